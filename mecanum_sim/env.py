@@ -252,6 +252,11 @@ class MecanumTrackEnv(gym.Env):
         return None if self._frame_every is None else self._frame_every * self.model.opt.timestep
 
     @property
+    def done(self) -> bool:
+        """True before the first reset and after the episode has ended (step() then raises)."""
+        return self._done
+
+    @property
     def time(self) -> float:
         """Simulated time of the current state [s]."""
         return self._k * self.control_period

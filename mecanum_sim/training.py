@@ -190,7 +190,7 @@ class MuJoCoPlant:
         self.shadow.set_state(self._state)
 
     def advance(self, u: np.ndarray) -> np.ndarray | None:
-        if self.shadow._done:
+        if self.shadow.done:
             return None
         _, _, terminated, _, info = self.shadow.step(u)
         return None if terminated else info["pose"]
