@@ -14,6 +14,7 @@ import numpy as np
 
 from mecanum_sim.kinematics import ChassisKinematics
 from mecanum_sim.model import ChassisIndex
+from mecanum_sim.robot import ChassisState, read_state
 
 __all__ = ["ChassisState", "read_state", "TwistResponse", "drive_twist", "REFERENCE_TWISTS"]
 
@@ -25,42 +26,6 @@ REFERENCE_TWISTS = {
     "rotation": (0.0, 0.0, 0.5),
     "translate+rotate": (0.25, 0.15, 0.4),
 }
-
-
-@dataclass(frozen=True)
-class ChassisState:
-    """Planar state of the chassis read from MjData.
-
-    Attributes:
-        pose: ``[x, y, phi]`` of P in the world [m, m, rad].
-        twist: Body twist ``[vx, vy, omega]`` in the chassis frame [m/s, m/s, rad/s].
-        wheel_speeds: Measured wheel speeds [rad/s], shape (4,).
-        height: Height of P above the world origin [m].
-        up: z component of the chassis z axis (1 when level) [-].
-    """
-
-    pose: np.ndarray
-    twist: np.ndarray
-    wheel_speeds: np.ndarray
-    height: float
-    up: float
-
-
-def read_state(index: ChassisIndex, data: mujoco.MjData) -> ChassisState:
-    """Pose, body twist and wheel speeds from the free joint and wheel hinges."""
-    qw, qx, qy, qz = data.qpos[index.qpos + 3 : index.qpos + 7]
-    phi = np.arctan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
-    R = data.xmat[index.body].reshape(3, 3)
-    # Free-joint velocity: linear part in the world frame, angular part in the body frame.
-    v_body = R.T @ data.qvel[index.qvel : index.qvel + 3]
-    omega_z = data.qvel[index.qvel + 5]
-    return ChassisState(
-        pose=np.array([data.qpos[index.qpos], data.qpos[index.qpos + 1], phi]),
-        twist=np.array([v_body[0], v_body[1], omega_z]),
-        wheel_speeds=data.qvel[index.wheel_dofs].copy(),
-        height=float(data.qpos[index.qpos + 2]),
-        up=float(R[2, 2]),
-    )
 
 
 @dataclass(frozen=True)

@@ -1,64 +1,48 @@
-"""``MecanumTrack-v0``: path tracking of the Mecanum chassis as a Gymnasium environment."""
+"""``MecanumTrack-v0``: path tracking of the Mecanum chassis as a Gymnasium environment.
+
+The env is the task: reference path, errors, observation, reward and
+termination. The physics is a backend from :data:`mecanum_sim.registry.BACKENDS`
+(:mod:`mecanum_sim.backends`) and the chassis a :class:`~mecanum_sim.robot.RobotSpec`
+read from the model; recordings attach a :class:`~mecanum_sim.frames.FrameSampler`.
+"""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import gymnasium as gym
-import mujoco
 import numpy as np
 from gymnasium import spaces
 
-from mecanum_sim.chassis_report import read_state
-from mecanum_sim.disturbance import Disturbance, PushReport, calibrate_push, parse_disturbance
+import mecanum_sim.backends  # noqa: F401  (registers the built-in backends)
+from mecanum_sim.backends.base import PhysicsBackend, PushEvent
+from mecanum_sim.disturbance import Disturbance, parse_disturbance
 from mecanum_sim.errors import ConfigError
-from mecanum_sim.kinematics import ChassisKinematics, integrate_pose, rotation, twist_between, wrap_angle
-from mecanum_sim.model import ChassisIndex, kinematics_from_model, load_model
+from mecanum_sim.frames import Frames, FrameSampler
+from mecanum_sim.kinematics import rotation, wrap_angle
+from mecanum_sim.model import load_model
 from mecanum_sim.paths import Path, get_path
+from mecanum_sim.registry import BACKENDS
+from mecanum_sim.robot import RobotSpec
 
-__all__ = ["MecanumTrackEnv", "EnvState", "Frames", "BACKENDS", "PAPER_DISTURBANCE"]
+__all__ = ["MecanumTrackEnv", "EnvState", "Frames", "PAPER_DISTURBANCE"]
 
-BACKENDS = ("mujoco", "kinematic")
 #: Sentinel default of ``disturbance``: the paper's push for the chosen path.
 PAPER_DISTURBANCE = "paper"
 
 
-@dataclass
-class Frames:
-    """Poses of every body of the model, sampled for visualisation.
-
-    Attributes:
-        t: Sample times [s], shape (F,).
-        xpos: Body positions in the world [m], shape (F, nbody, 3).
-        xquat: Body orientations (w, x, y, z), shape (F, nbody, 4).
-    """
-
-    t: np.ndarray
-    xpos: np.ndarray
-    xquat: np.ndarray
-
-
-_STATE_SPEC = mujoco.mjtState.mjSTATE_INTEGRATION
-
-
 @dataclass(frozen=True)
 class EnvState:
-    """What :meth:`MecanumTrackEnv.get_state` returns: step index, planar state, MuJoCo integration state."""
+    """What :meth:`MecanumTrackEnv.get_state` returns: control step, episode flag, the backend's snapshot."""
 
     k: int
-    pose: np.ndarray
-    wheel_speeds: np.ndarray
-    wheel_angles: np.ndarray
-    twist: np.ndarray
-    slip: np.ndarray
-    pulse: tuple | None
     done: bool
-    physics: np.ndarray | None
-    warnings0: np.ndarray
+    physics: Any
 
 
 class MecanumTrackEnv(gym.Env):
-    """Track a reference path with a 4-wheel Mecanum chassis.
+    """Track a reference path with a Mecanum chassis: the task (errors, observation, reward, termination).
 
     ## Description
     The chassis of ``models/mecanum.xml`` (four Mecanum wheels with passive
@@ -66,25 +50,28 @@ class MecanumTrackEnv(gym.Env):
     time-parametrised reference pose ``[x, y, phi](t)``: the paper's circle
     (Path I, Eq. 33), its infinity figure (Path II, Eq. 34), a callable or a CSV
     file. One step is one control period of physics at a constant wheel-speed
-    command. Backends: ``"mujoco"`` (contact physics, roller slip) or
-    ``"kinematic"`` (the paper's ideal model, Eq. 8 integrated exactly).
+    command. The physics is a backend (``mecanum_sim.backends``): ``"mujoco"``
+    (contact physics, roller slip) or ``"kinematic"`` (the paper's ideal model,
+    Eq. 8 integrated exactly); the env itself holds only the task.
 
     ## Action Space
-    ``Box(-7, 7, (4,), float32)``: wheel-speed commands [rad/s] for wheels
-    1..4 (alpha = 45, 135, -135, -45 deg). Non-finite values or a wrong shape
+    ``Box(low, high, (n_wheels,), float32)`` with the bounds of the wheel
+    actuators' ``ctrlrange`` (shipped chassis: 4 wheels, +-7 rad/s, the paper's
+    Eq. 31): wheel-speed commands [rad/s] in the model's actuator order (shipped
+    chassis: alpha = 45, 135, -135, -45 deg). Non-finite values or a wrong shape
     raise ``ValueError``; finite values outside the actuator range are clipped
     to it (the clipped command is ``info["command"]``).
 
     ## Observation Space
-    ``Box(-inf, inf, (10 + 3 * preview_steps,), float32)``:
+    ``Box(-inf, inf, (6 + n_wheels + 3 * preview_steps,), float32)``:
 
     | index | meaning | unit |
     |---|---|---|
     | 0-1 | reference position minus P, in the chassis frame | m |
     | 2 | reference heading minus phi, wrapped | rad |
     | 3-5 | measured body twist vx, vy, omega | m/s, rad/s |
-    | 6-9 | measured wheel speeds | rad/s |
-    | 10+3i .. 12+3i | reference at t + (i+1) control periods relative to the robot (x, y in the chassis frame, wrapped heading) | m, rad |
+    | 6 .. 5+n | measured wheel speeds (n = n_wheels, 4 for the shipped chassis) | rad/s |
+    | 6+n+3i .. 8+n+3i | reference at t + (i+1) control periods relative to the robot (x, y in the chassis frame, wrapped heading) | m, rad |
 
     ## Rewards
     ``reward = reward_distance + reward_heading`` with ``reward_distance =
@@ -117,7 +104,8 @@ class MecanumTrackEnv(gym.Env):
 
     ## Arguments
     - ``path``: ``"circle"`` | ``"infinity"`` | callable ``t -> pose`` | CSV file | ``Path``.
-    - ``backend``: ``"mujoco"`` (default) or ``"kinematic"``.
+    - ``backend``: a name registered in ``mecanum_sim.registry.BACKENDS``:
+      ``"mujoco"`` (default) or ``"kinematic"``.
     - ``control_period``: seconds per step [s], default 0.5 (the paper's T);
       a multiple of the physics timestep.
     - ``duration``: episode length [s], default 30.
@@ -126,7 +114,10 @@ class MecanumTrackEnv(gym.Env):
       for none, metres in X at 10 s, a dict of
       :class:`~mecanum_sim.disturbance.Disturbance` fields or a ``Disturbance``
       (its time must lie within the episode).
-    - ``variant``: model variant (``"default"``, ``"low_friction"``).
+    - ``variant``: model variant registered in ``mecanum_sim.registry.VARIANTS``
+      (``"default"``, ``"low_friction"``).
+    - ``xml_file``: a scene file of your own (a chassis body and free joint
+      named ``chassis`` with wheel actuators); overrides ``variant``.
     - ``floor_friction``: override of the floor's sliding friction [-].
     - ``initial_pose``: start pose ``[x, y, phi]``; default the path's.
     - ``max_distance_error``: termination threshold [m], default 2.0; None disables.
@@ -156,48 +147,33 @@ class MecanumTrackEnv(gym.Env):
         distance_weight: float = 1.0,
         heading_weight: float = 0.1,
         frame_rate: float | None = None,
+        xml_file: str | None = None,
     ):
-        if backend not in BACKENDS:
-            raise ConfigError(f"Unknown backend {backend!r}. Available: {', '.join(BACKENDS)}.")
+        backend_cls = BACKENDS.get(backend)
         self.backend = backend
         self.path = get_path(path)
         self.variant = variant
         self.floor_friction = floor_friction
-        self.model = load_model(variant, floor_friction=floor_friction)
-        self.data = mujoco.MjData(self.model)
-        self.index = ChassisIndex(self.model)
-        self.kinematics: ChassisKinematics = kinematics_from_model(self.model)[0]
-        #: The 3x4 wheel-to-body matrix of the loaded model (body twist = M @ u).
-        self.wheel_to_body = self.kinematics.body_from_wheel
-        self.ctrl_low = self.index.ctrl_range[:, 0].copy()
-        self.ctrl_high = self.index.ctrl_range[:, 1].copy()
+        self.xml_file = xml_file
+        self.model = load_model(variant, xml_path=xml_file, floor_friction=floor_friction)
+        self.robot = RobotSpec.from_model(self.model)
+        self.kinematics = self.robot.kinematics
+        #: The 3 x n_wheels wheel-to-body matrix of the loaded model (body twist = M @ u).
+        self.wheel_to_body = self.robot.wheel_to_body
+        self.ctrl_low = self.robot.wheel_speed_low.copy()
+        self.ctrl_high = self.robot.wheel_speed_high.copy()
 
         if not np.isfinite(control_period) or control_period <= 0.0:
             raise ConfigError(f"control_period must be a positive time [s], got {control_period!r}.")
-        dt = self.model.opt.timestep
-        n_sub = int(round(control_period / dt))
-        if n_sub < 1 or abs(n_sub * dt - control_period) > 1e-9:
-            raise ConfigError(
-                f"control_period {control_period!r} s must be a positive multiple of the physics timestep {dt} s."
-            )
+        self.physics: PhysicsBackend = backend_cls(self.model, self.robot, float(control_period))
+        self.data = self.physics.data
         self.control_period = float(control_period)
-        self._n_sub = n_sub
+        self._n_sub = self.physics.n_sub
         if not np.isfinite(duration) or duration < control_period:
             raise ConfigError(f"duration must be at least one control period ({control_period} s), got {duration!r}.")
         self.duration = float(duration)
         self.n_steps = int(np.floor(duration / control_period + 1e-9))
-
-        paper = isinstance(disturbance, str) and disturbance == PAPER_DISTURBANCE
-        if paper:
-            disturbance = self.path.default_disturbance_m or None
-        self.disturbance: Disturbance | None = parse_disturbance(disturbance)
-        if paper and self.disturbance is not None and self.disturbance.time_s >= self.duration:
-            self.disturbance = None  # the paper's push (t = 10 s) is not part of a shorter episode
-        if self.disturbance is not None and self.disturbance.time_s >= self.duration:
-            raise ConfigError(
-                f"disturbance at t = {self.disturbance.time_s:g} s is not within the {self.duration:g} s episode; "
-                "give a time < duration or disturbance=None."
-            )
+        self.disturbance = self._resolve_disturbance(disturbance)
 
         self._initial_pose = self._check_pose(self.path.start_pose if initial_pose is None else initial_pose, "initial_pose")
         if max_distance_error is not None and not (np.isfinite(max_distance_error) and max_distance_error > 0):
@@ -208,37 +184,46 @@ class MecanumTrackEnv(gym.Env):
         self.preview_steps = int(preview_steps)
         self.distance_weight = float(distance_weight)
         self.heading_weight = float(heading_weight)
-        if frame_rate is not None:
-            if not np.isfinite(frame_rate) or frame_rate <= 0 or frame_rate > 1.0 / dt + 1e-9:
-                raise ConfigError(f"frame_rate must be a rate in (0, {1.0 / dt:g}] Hz (at most one frame per physics step) or None, got {frame_rate!r}.")
-            self._frame_every = max(1, int(round(1.0 / (frame_rate * dt))))
-        else:
-            self._frame_every = None
+        self._sampler = self._frame_sampler(frame_rate)
 
         self.action_space = spaces.Box(
             low=self.ctrl_low.astype(np.float32), high=self.ctrl_high.astype(np.float32), dtype=np.float32
         )
-        n_obs = 10 + 3 * self.preview_steps
+        n_obs = 6 + self.robot.n_wheels + 3 * self.preview_steps
         self.observation_space = spaces.Box(-np.inf, np.inf, shape=(n_obs,), dtype=np.float32)
 
-        self._qpos0 = self.model.qpos0.copy()
         cache_times = self.control_period * np.arange(self.n_steps + self.preview_steps + 1)
         self._ref_cache = self.path.sample(cache_times)
         # Direction of travel at the samples, for the cross-track sign of dl (once, not every step).
         self._ref_vel_cache = self.path.velocity(cache_times)[:, :2]
         self._k = 0
-        self._pose = self._initial_pose.copy()
-        self._wheel_speeds = np.zeros(4)
-        self._wheel_angles = np.zeros(4)
-        self._twist = np.zeros(3)
-        self._slip = np.zeros(3)
         self._done = True  # until reset(): gymnasium's API starts every episode with reset()
         self.frames: Frames | None = None
-        self._frame_buf: tuple[list, list, list] | None = None
-        self._pulse: tuple[int, int, np.ndarray] | None = None
-        self._warnings0 = np.zeros(len(self.data.warning), dtype=int)
+        self.physics.reset(self._initial_pose)
 
-    # ------------------------------------------------------------------ helpers
+    # ------------------------------------------------------------------ construction helpers
+    def _resolve_disturbance(self, disturbance: object) -> Disturbance | None:
+        paper = isinstance(disturbance, str) and disturbance == PAPER_DISTURBANCE
+        if paper:
+            disturbance = self.path.default_disturbance_m or None
+        resolved = parse_disturbance(disturbance)
+        if paper and resolved is not None and resolved.time_s >= self.duration:
+            return None  # the paper's push (t = 10 s) is not part of a shorter episode
+        if resolved is not None and resolved.time_s >= self.duration:
+            raise ConfigError(
+                f"disturbance at t = {resolved.time_s:g} s is not within the {self.duration:g} s episode; "
+                "give a time < duration or disturbance=None."
+            )
+        return resolved
+
+    def _frame_sampler(self, frame_rate: float | None) -> FrameSampler | None:
+        if frame_rate is None:
+            return None
+        dt = self.robot.timestep_s
+        if not np.isfinite(frame_rate) or frame_rate <= 0 or frame_rate > 1.0 / dt + 1e-9:
+            raise ConfigError(f"frame_rate must be a rate in (0, {1.0 / dt:g}] Hz (at most one frame per physics step) or None, got {frame_rate!r}.")
+        return FrameSampler(max(1, int(round(1.0 / (frame_rate * dt)))))
+
     @staticmethod
     def _check_pose(pose, name: str) -> np.ndarray:
         arr = np.asarray(pose, dtype=float)
@@ -246,10 +231,11 @@ class MecanumTrackEnv(gym.Env):
             raise ConfigError(f"{name} must be 3 finite numbers [x m, y m, phi rad], got {pose!r}.")
         return arr.copy()
 
+    # ------------------------------------------------------------------ properties
     @property
     def frame_period(self) -> float | None:
         """Time between recorded frames [s] (a multiple of the physics step), or None without frames."""
-        return None if self._frame_every is None else self._frame_every * self.model.opt.timestep
+        return None if self._sampler is None else self._sampler.every * self.robot.timestep_s
 
     @property
     def done(self) -> bool:
@@ -275,36 +261,7 @@ class MecanumTrackEnv(gym.Env):
             return self._ref_cache[k]
         return self.path.sample(np.array([k * self.control_period]))[0]
 
-    def _place_chassis(self, pose: np.ndarray) -> None:
-        q = self.index.qpos
-        self.data.qpos[q] = pose[0]
-        self.data.qpos[q + 1] = pose[1]
-        self.data.qpos[q + 3 : q + 7] = [np.cos(pose[2] / 2), 0.0, 0.0, np.sin(pose[2] / 2)]
-
-    def _start_frames(self) -> None:
-        if self._frame_every is None:
-            return
-        self._frame_buf = ([], [], [])
-        self._append_frame(0.0)
-
-    def _append_frame(self, t: float) -> None:
-        if self.backend == "kinematic":
-            self._place_chassis(self._pose)
-            self.data.qpos[self.model.jnt_qposadr[self.index.wheel_joints]] = self._wheel_angles
-        # After mj_step the body poses lag qpos by one step; refresh them.
-        mujoco.mj_kinematics(self.model, self.data)
-        ts, xpos, xquat = self._frame_buf
-        ts.append(t)
-        xpos.append(self.data.xpos.copy())
-        xquat.append(self.data.xquat.copy())
-
-    def _finish_frames(self) -> None:
-        if self._frame_buf is not None:
-            ts, xpos, xquat = self._frame_buf
-            if ts[-1] < self.time - 1e-9:  # the episode's end is always a frame
-                self._append_frame(self.time)
-            self.frames = Frames(np.array(ts), np.array(xpos), np.array(xquat))
-
+    # ------------------------------------------------------------------ task
     def _errors(self, pose: np.ndarray, ref: np.ndarray) -> tuple[float, float, float]:
         delta = ref[:2] - pose[:2]
         distance = float(np.hypot(*delta))
@@ -315,14 +272,15 @@ class MecanumTrackEnv(gym.Env):
         return distance, heading, side
 
     def _observation(self) -> np.ndarray:
-        pose = self._pose
+        state = self.physics.state
+        pose = state.pose
         R = rotation(pose[2])
         ref = self._reference(self._k)
         parts = [
             (R @ np.array([ref[0] - pose[0], ref[1] - pose[1], 0.0]))[:2],
             [wrap_angle(ref[2] - pose[2])],
-            self._twist,
-            self._wheel_speeds,
+            state.twist,
+            state.wheel_speeds,
         ]
         for i in range(1, self.preview_steps + 1):
             r = self._reference(self._k + i)
@@ -331,23 +289,44 @@ class MecanumTrackEnv(gym.Env):
         return np.concatenate(parts).astype(np.float32)
 
     def _info(self) -> dict:
+        state = self.physics.state
         ref = self._reference(self._k)
-        distance, heading, side = self._errors(self._pose, ref)
+        distance, heading, side = self._errors(state.pose, ref)
         reward_distance = -self.distance_weight * distance
         reward_heading = -self.heading_weight * abs(heading)
         return {
             "time": self.time,
-            "pose": self._pose.copy(),
+            "pose": state.pose.copy(),
             "reference": ref.copy(),
             "dl": 100.0 * distance,
             "dl_signed": 100.0 * distance * side,
             "dphi": 100.0 * heading,
-            "wheel_speeds": self._wheel_speeds.copy(),
-            "body_twist": self._twist.copy(),
-            "slip": self._slip.copy(),
+            "wheel_speeds": state.wheel_speeds.copy(),
+            "body_twist": state.twist.copy(),
+            "slip": state.slip.copy(),
             "reward_distance": reward_distance,
             "reward_heading": reward_heading,
         }
+
+    def _push_events(self) -> tuple[PushEvent, ...]:
+        d, t0 = self.disturbance, self.time
+        if d is None or not (t0 - 1e-9 <= d.time_s < t0 + self.control_period - 1e-9):
+            return ()
+        return (PushEvent(self._k * self._n_sub + int(round((d.time_s - t0) / self.robot.timestep_s)), d),)
+
+    # ------------------------------------------------------------------ frames
+    def _start_frames(self) -> None:
+        self.frames = None
+        if self._sampler is not None:
+            self._sampler.clear()
+            self._sampler.sample(self.time, self.physics)
+
+    def _finish_frames(self) -> None:
+        s = self._sampler
+        if s is not None:
+            if s.last_time < self.time - 1e-9:  # the episode's end is always a frame
+                s.sample(self.time, self.physics)
+            self.frames = s.frames()
 
     # ------------------------------------------------------------------ API
     def get_state(self) -> EnvState:
@@ -356,39 +335,16 @@ class MecanumTrackEnv(gym.Env):
         ``set_state`` on this env, or on another env made with the same
         arguments, continues bit-identically. Recorded frames are not part of it.
         """
-        physics = None
-        if self.backend == "mujoco":
-            physics = np.empty(mujoco.mj_stateSize(self.model, _STATE_SPEC))
-            mujoco.mj_getState(self.model, self.data, physics, _STATE_SPEC)
-        return EnvState(
-            self._k, self._pose.copy(), self._wheel_speeds.copy(), self._wheel_angles.copy(), self._twist.copy(),
-            self._slip.copy(), self._pulse, self._done, physics, self._warnings0.copy(),
-        )
+        return EnvState(self._k, self._done, self.physics.get_state())
 
     def set_state(self, state: EnvState) -> None:
         """Restore a :meth:`get_state` snapshot (frame sampling restarts empty)."""
         if not isinstance(state, EnvState):
             raise TypeError(f"set_state() needs an EnvState from get_state(), got {type(state).__name__}")
-        if (state.physics is None) != (self.backend != "mujoco") or (
-            state.physics is not None and state.physics.shape != (mujoco.mj_stateSize(self.model, _STATE_SPEC),)
-        ):
-            raise ConfigError("this EnvState comes from an env with another backend or model")
+        self.physics.set_state(state.physics)
         self._k = state.k
-        self._pose = state.pose.copy()
-        self._wheel_speeds = state.wheel_speeds.copy()
-        self._wheel_angles = state.wheel_angles.copy()
-        self._twist = state.twist.copy()
-        self._slip = state.slip.copy()
-        self._pulse = state.pulse
         self._done = state.done
-        self._warnings0 = state.warnings0.copy()
-        if state.physics is not None:
-            mujoco.mj_setState(self.model, self.data, state.physics, _STATE_SPEC)
-        self.frames = None
-        self._frame_buf = None
-        if self._frame_every is not None:
-            self._frame_buf = ([], [], [])
-            self._append_frame(self.time)
+        self._start_frames()
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
@@ -396,31 +352,19 @@ class MecanumTrackEnv(gym.Env):
         if options and "initial_pose" in options:
             pose = self._check_pose(options["initial_pose"], "options['initial_pose']")
         self._k = 0
-        self._pose = pose.copy()
-        self._wheel_speeds = np.zeros(4)
-        self._wheel_angles = np.zeros(4)
-        self._twist = np.zeros(3)
-        self._slip = np.zeros(3)
         self._done = False
-        self.frames = None
-        self._frame_buf = None
-        self._pulse = None
-        mujoco.mj_resetData(self.model, self.data)
-        if self.backend == "mujoco":
-            self.data.qpos[:] = self._qpos0
-            self._place_chassis(pose)
-            mujoco.mj_forward(self.model, self.data)
-            self._warnings0 = np.array([w.number for w in self.data.warning])
+        self.physics.reset(pose)
         self._start_frames()
         return self._observation(), self._info()
 
     def _check_action(self, action) -> np.ndarray:
+        n = self.robot.n_wheels
         try:
             a = np.asarray(action, dtype=float)
         except (TypeError, ValueError):
-            raise ValueError(f"Action must be 4 wheel speeds [rad/s], got {action!r}.") from None
-        if a.shape != (4,):
-            raise ValueError(f"Action must have shape (4,) (wheel speeds [rad/s]), got shape {a.shape}.")
+            raise ValueError(f"Action must be {n} wheel speeds [rad/s], got {action!r}.") from None
+        if a.shape != (n,):
+            raise ValueError(f"Action must have shape ({n},) (wheel speeds [rad/s]), got shape {a.shape}.")
         if not np.all(np.isfinite(a)):
             raise ValueError(f"Action must be finite, got {a}.")
         return np.clip(a, self.ctrl_low, self.ctrl_high)
@@ -429,22 +373,17 @@ class MecanumTrackEnv(gym.Env):
         if self._done:
             raise RuntimeError("No episode is running (not reset yet, or it has ended): call reset() before step().")
         command = self._check_action(action)
-        t0 = self.time
-        push = None
-        if self.backend == "mujoco":
-            push, fault = self._step_mujoco(command, t0)
-        else:
-            push, fault = self._step_kinematic(command, t0)
+        outcome = self.physics.step(command, self._push_events(), self._sampler)
         self._k += 1
         info = self._info()
         info["command"] = command
-        if push is not None:
-            info["push"] = push
+        if outcome.push is not None:
+            info["push"] = outcome.push
         reward = info["reward_distance"] + info["reward_heading"]
         terminated = False
-        if fault is not None:
+        if outcome.fault is not None:
             terminated = True
-            info["termination_reason"] = f"physics_fault: {fault}"
+            info["termination_reason"] = f"physics_fault: {outcome.fault}"
         elif self.max_distance_error is not None and info["dl"] / 100.0 > self.max_distance_error:
             terminated = True
             info["termination_reason"] = "off_path"
@@ -455,98 +394,3 @@ class MecanumTrackEnv(gym.Env):
             self._done = True
             self._finish_frames()
         return self._observation(), float(reward), terminated, truncated, info
-
-    def _push_starts_in(self, t0: float) -> bool:
-        d = self.disturbance
-        return d is not None and t0 - 1e-9 <= d.time_s < t0 + self.control_period - 1e-9
-
-    def _step_kinematic(self, command: np.ndarray, t0: float):
-        twist = self.wheel_to_body @ command
-        dt = self.model.opt.timestep
-        # Integrate piecewise between frame samples and the push, exactly (closed form).
-        cuts = {self._n_sub}
-        base = self._k * self._n_sub  # global index of this period's first physics step
-        fe = self._frame_every
-        if fe is not None:
-            # Frames sit on a global grid of physics steps, so their spacing is uniform across periods.
-            cuts.update(g - base for g in range((base // fe + 1) * fe, base + self._n_sub + 1, fe))
-        push = None
-        push_at = None
-        if self._push_starts_in(t0):
-            push_at = int(round((self.disturbance.time_s - t0) / dt))
-            cuts.add(push_at)
-        done = 0
-        for cut in sorted(cuts):
-            self._pose = integrate_pose(self._pose, twist, (cut - done) * dt)
-            self._wheel_angles = self._wheel_angles + command * (cut - done) * dt
-            done = cut
-            if cut == push_at:
-                self._pose[:2] += self.disturbance.offset
-                d = self.disturbance
-                push = PushReport(d.time_s, 0.0, d.displacement_m, d.displacement_m, np.zeros(3), tuple(d.direction))
-            if fe is not None and (base + cut) % fe == 0:
-                self._append_frame(t0 + cut * dt)
-        self._wheel_speeds = command.copy()
-        self._twist = twist
-        self._slip = np.zeros(3)
-        return push, None
-
-    def _step_mujoco(self, command: np.ndarray, t0: float):
-        m, d = self.model, self.data
-        d.ctrl[self.index.actuators] = command
-        wheel_q = m.jnt_qposadr[self.index.wheel_joints]
-        angles0 = d.qpos[wheel_q].copy()
-        pose0 = self._pose.copy()
-        dt = m.opt.timestep
-        n = self._n_sub
-        base = self._k * n  # global index of this period's first physics step
-        push = None
-        if self._push_starts_in(t0):
-            dist = self.disturbance
-            push = calibrate_push(m, d, self.index.body, dist)
-            first = base + int(round((dist.time_s - t0) / dt))
-            self._pulse = (first, first + max(1, int(round(dist.pulse_s / dt))), push.force)
-        i = 0
-        while i < n:
-            # Physics in chunks: one step at a time during the push pulse, up to the next frame otherwise.
-            stop = n
-            if self._frame_every is not None:
-                fe = self._frame_every
-                stop = min(n, ((base + i) // fe + 1) * fe - base)
-            if self._pulse is not None:
-                first, last, force = self._pulse
-                g = base + i
-                if g < first:
-                    stop = min(stop, first - base)
-                elif g < last:
-                    # Half-sine profile sampled at mid-step (the same as the calibration).
-                    d.xfrc_applied[self.index.body, :3] = force * np.sin(np.pi * (g - first + 0.5) / (last - first))
-                    stop = i + 1
-            mujoco.mj_step(m, d, nstep=stop - i)
-            i = stop
-            if self._pulse is not None and base + i >= self._pulse[1]:
-                d.xfrc_applied[self.index.body, :3] = 0.0
-                self._pulse = None
-            if self._frame_every is not None and (base + i) % self._frame_every == 0:
-                self._append_frame(t0 + i * dt)
-        fault = self._physics_fault()
-        if fault is not None:
-            return push, fault
-        state = read_state(self.index, d)
-        # Keep phi continuous across +-pi (the kinematic backend never wraps it either).
-        pose = state.pose
-        pose[2] = pose0[2] + wrap_angle(pose[2] - pose0[2])
-        self._pose = pose
-        self._wheel_speeds = (d.qpos[wheel_q] - angles0) / self.control_period
-        self._twist = twist_between(pose0, pose, self.control_period)
-        self._slip = self.wheel_to_body @ self._wheel_speeds - self._twist
-        return push, None
-
-    def _physics_fault(self) -> str | None:
-        counts = np.array([w.number for w in self.data.warning])
-        new = np.nonzero(counts > self._warnings0)[0]
-        if len(new):
-            return ", ".join(mujoco.mjtWarning(i).name for i in new)
-        if not (np.all(np.isfinite(self.data.qpos)) and np.all(np.isfinite(self.data.qvel))):
-            return "non-finite state"
-        return None

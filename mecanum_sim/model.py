@@ -35,7 +35,8 @@ VARIANTS: dict[str, str] = {
     "low_friction": "scene_low_friction.xml",
 }
 
-#: Wheel (joint and actuator) names in the paper's order: alpha = 45, 135, -135, -45 deg.
+#: Wheel (joint and actuator) names of the shipped chassis in the paper's order: alpha = 45, 135, -135, -45 deg.
+#: Code reads a model's wheels from :class:`ChassisIndex`; this names the shipped ones for tests and docs.
 WHEEL_NAMES: tuple[str, ...] = ("wheel_fl", "wheel_rl", "wheel_rr", "wheel_fr")
 
 
@@ -127,9 +128,12 @@ def plain_wheel_model(variant: str | None = "default") -> mujoco.MjModel:
     It cannot strafe; it exists to measure what the passive rollers cost
     (``benchmarks/bench_model.py``).
     """
-    _, geometry = kinematics_from_model(load_model(variant))
+    model = load_model(variant)
+    _, geometry = kinematics_from_model(model)
+    index = ChassisIndex(model)
     spec = _spec(variant, None)
-    for wheel, radius in zip(WHEEL_NAMES, geometry.rolling_radius):
+    for wheel_body, radius in zip(index.wheel_bodies, geometry.rolling_radius):
+        wheel = model.body(wheel_body).name
         body = spec.body(wheel)
         for child in list(body.bodies):
             spec.delete(child)
@@ -146,7 +150,14 @@ def plain_wheel_model(variant: str | None = "default") -> mujoco.MjModel:
 
 
 class ChassisIndex:
-    """Addresses of the chassis' free joint, wheel joints and actuators in a model."""
+    """Addresses of the chassis' free joint, wheel joints and actuators in a model.
+
+    The chassis is the body and free joint named ``chassis``. Its wheels are
+    read off the model: every actuator that drives a hinge of a body attached
+    directly to the chassis is a wheel, in actuator order (for the shipped
+    model the paper's order, alpha = 45, 135, -135, -45 deg). Nothing here
+    assumes four wheels or their names.
+    """
 
     def __init__(self, model: mujoco.MjModel):
         def need(kind: mujoco.mjtObj, name: str) -> int:
@@ -157,12 +168,39 @@ class ChassisIndex:
 
         self.body = need(mujoco.mjtObj.mjOBJ_BODY, "chassis")
         free = need(mujoco.mjtObj.mjOBJ_JOINT, "chassis")
+        if model.jnt_type[free] != mujoco.mjtJoint.mjJNT_FREE:
+            raise ModelError("The joint named 'chassis' must be a free joint.")
         self.qpos = int(model.jnt_qposadr[free])
         self.qvel = int(model.jnt_dofadr[free])
-        self.wheel_joints = np.array([need(mujoco.mjtObj.mjOBJ_JOINT, n) for n in WHEEL_NAMES])
+        actuators, joints = [], []
+        for a in range(model.nu):
+            j = int(model.actuator_trnid[a, 0])
+            if model.actuator_trntype[a] != mujoco.mjtTrn.mjTRN_JOINT or model.jnt_type[j] != mujoco.mjtJoint.mjJNT_HINGE:
+                continue
+            if model.body_parentid[model.jnt_bodyid[j]] == self.body:
+                actuators.append(a)
+                joints.append(j)
+        if len(actuators) < 3:
+            raise ModelError(
+                f"The model has {len(actuators)} wheel actuators (actuators on hinges of bodies attached to 'chassis'); "
+                "an omni-directional chassis needs at least 3."
+            )
+        self.actuators = np.array(actuators)
+        self.wheel_joints = np.array(joints)
+        self.wheel_qpos = model.jnt_qposadr[self.wheel_joints].copy()
         self.wheel_dofs = model.jnt_dofadr[self.wheel_joints].copy()
-        self.actuators = np.array([need(mujoco.mjtObj.mjOBJ_ACTUATOR, n) for n in WHEEL_NAMES])
+        self.wheel_names = tuple(model.actuator(a).name or model.joint(j).name for a, j in zip(actuators, joints))
+        self.wheel_bodies = model.jnt_bodyid[self.wheel_joints].copy()
         self.ctrl_range = model.actuator_ctrlrange[self.actuators].copy()
+        limited = model.actuator_ctrllimited[self.actuators].astype(bool)
+        if not np.all(limited):
+            names = [n for n, lim in zip(self.wheel_names, limited) if not lim]
+            raise ModelError(f"Wheel actuators {names} have no ctrlrange; the wheel-speed limits come from it.")
+
+    @property
+    def n_wheels(self) -> int:
+        """Number of driven wheels."""
+        return len(self.actuators)
 
 
 @dataclass(frozen=True)
@@ -170,12 +208,12 @@ class ModelGeometry:
     """Wheel geometry read off a compiled model, in the chassis frame at ``qpos0``.
 
     Attributes:
-        positions: Wheel centres relative to P, shape (4, 2) [m].
-        axles: Unit axle (hinge) directions, shape (4, 3).
-        rolling_directions: Unit ground direction a positive wheel speed rolls towards, (4, 2).
-        roller_axes: Unit roller-axis direction at the contact (the driven direction), (4, 2).
-        rolling_radius: Effective rolling radius of each wheel's hull, (4,) [m].
-        hull_ripple: Peak-to-peak variation of the hull's lowest point over a turn, (4,) [m].
+        positions: Wheel centres relative to P, shape (n_wheels, 2) [m].
+        axles: Unit axle (hinge) directions, shape (n_wheels, 3).
+        rolling_directions: Unit ground direction a positive wheel speed rolls towards, (n_wheels, 2).
+        roller_axes: Unit roller-axis direction at the contact (the driven direction), (n_wheels, 2).
+        rolling_radius: Effective rolling radius of each wheel's hull, (n_wheels,) [m].
+        hull_ripple: Peak-to-peak variation of the hull's lowest point over a turn, (n_wheels,) [m].
     """
 
     positions: np.ndarray

@@ -1,0 +1,169 @@
+"""MuJoCo contact physics of the chassis: rollers, slip, the push as a real force.
+
+One :meth:`MuJoCoBackend.step` holds the wheel-speed command on the velocity
+servos for the period's physics steps. A push event is calibrated from the
+current state (:func:`~mecanum_sim.disturbance.calibrate_push`) and applied as
+a half-sine ``xfrc_applied`` pulse, stepping one physics step at a time while
+the pulse lasts; otherwise physics runs in chunks up to the next frame sample.
+After the period the planar state is read from the free joint and the wheel
+hinges, and MuJoCo's warning counters and the state's finiteness are checked.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from mecanum_sim.backends.base import PlanarState, PushEvent, StepOutcome, substeps_per_period
+from mecanum_sim.backends.kinematic import place_chassis
+from mecanum_sim.disturbance import calibrate_push
+from mecanum_sim.errors import ConfigError
+from mecanum_sim.frames import FrameSampler
+from mecanum_sim.kinematics import twist_between, wrap_angle
+from mecanum_sim.robot import RobotSpec, read_state
+
+__all__ = ["MuJoCoBackend"]
+
+_STATE_SPEC = mujoco.mjtState.mjSTATE_INTEGRATION
+
+
+@dataclass(frozen=True)
+class _Pulse:
+    """A force pulse in progress: global physics steps [first, last) and the peak force [N]."""
+
+    first: int
+    last: int
+    force: np.ndarray
+
+
+@dataclass(frozen=True)
+class _Snapshot:
+    backend: str
+    period: int
+    state: PlanarState
+    pulse: _Pulse | None
+    physics: np.ndarray
+    warnings0: np.ndarray
+
+
+class MuJoCoBackend:
+    """Contact physics of the MJCF chassis.
+
+    Args:
+        model: The chassis scene.
+        robot: The chassis spec of ``model``.
+        control_period_s: Length of one :meth:`step` [s], a multiple of the timestep.
+    """
+
+    name = "mujoco"
+
+    def __init__(self, model: mujoco.MjModel, robot: RobotSpec, control_period_s: float) -> None:
+        self.model = model
+        self.data = mujoco.MjData(model)
+        self.robot = robot
+        self.control_period_s = float(control_period_s)
+        self.n_sub = substeps_per_period(self.control_period_s, robot.timestep_s)
+        self._qpos0 = model.qpos0.copy()
+        self._period = 0
+        self._pulse: _Pulse | None = None
+        self._warnings0 = np.zeros(len(self.data.warning), dtype=int)
+        self.state = PlanarState.at_rest(np.zeros(3), robot.n_wheels)
+
+    def reset(self, pose: np.ndarray) -> None:
+        m, d = self.model, self.data
+        mujoco.mj_resetData(m, d)
+        d.qpos[:] = self._qpos0
+        place_chassis(m, d, self.robot, pose)
+        mujoco.mj_forward(m, d)
+        self._warnings0 = np.array([w.number for w in d.warning])
+        self._period = 0
+        self._pulse = None
+        self.state = PlanarState.at_rest(pose, self.robot.n_wheels)
+
+    def step(
+        self, command: np.ndarray, events: tuple[PushEvent, ...] = (), observer: FrameSampler | None = None
+    ) -> StepOutcome:
+        m, d, index = self.model, self.data, self.robot.index
+        d.ctrl[index.actuators] = command
+        angles0 = d.qpos[index.wheel_qpos].copy()
+        pose0 = self.state.pose
+        push = None
+        base = self._period * self.n_sub  # global index of this period's first physics step
+        for event in events:
+            push = calibrate_push(m, d, index.body, event.disturbance)
+            n_pulse = max(1, int(round(event.disturbance.pulse_s / self.robot.timestep_s)))
+            self._pulse = _Pulse(event.step, event.step + n_pulse, push.force)
+        self._run(base, observer)
+        self._period += 1
+        fault = self._physics_fault()
+        if fault is not None:
+            return StepOutcome(push=push, fault=fault)
+        pose = read_state(index, d).pose
+        # Keep phi continuous across +-pi (the kinematic backend never wraps it either).
+        pose[2] = pose0[2] + wrap_angle(pose[2] - pose0[2])
+        wheel_speeds = (d.qpos[index.wheel_qpos] - angles0) / self.control_period_s
+        twist = twist_between(pose0, pose, self.control_period_s)
+        slip = self.robot.wheel_to_body @ wheel_speeds - twist
+        self.state = PlanarState(pose, wheel_speeds, d.qpos[index.wheel_qpos].copy(), twist, slip)
+        return StepOutcome(push=push)
+
+    def _run(self, base: int, observer: FrameSampler | None) -> None:
+        """Physics for one period: one step at a time during a pulse, up to the next frame otherwise."""
+        m, d, body = self.model, self.data, self.robot.index.body
+        n, dt = self.n_sub, self.robot.timestep_s
+        t0 = self._period * self.control_period_s
+        i = 0
+        while i < n:
+            stop = n
+            if observer is not None:
+                stop = min(n, ((base + i) // observer.every + 1) * observer.every - base)
+            pulse = self._pulse
+            if pulse is not None:
+                g = base + i
+                if g < pulse.first:
+                    stop = min(stop, pulse.first - base)
+                elif g < pulse.last:
+                    # Half-sine profile sampled at mid-step (the same as the calibration).
+                    d.xfrc_applied[body, :3] = pulse.force * np.sin(np.pi * (g - pulse.first + 0.5) / (pulse.last - pulse.first))
+                    stop = i + 1
+            mujoco.mj_step(m, d, nstep=stop - i)
+            i = stop
+            if pulse is not None and base + i >= pulse.last:
+                d.xfrc_applied[body, :3] = 0.0
+                self._pulse = None
+            if observer is not None and (base + i) % observer.every == 0:
+                observer.sample(t0 + i * dt, self)
+
+    def _physics_fault(self) -> str | None:
+        counts = np.array([w.number for w in self.data.warning])
+        new = np.nonzero(counts > self._warnings0)[0]
+        if len(new):
+            return ", ".join(mujoco.mjtWarning(i).name for i in new)
+        if not (np.all(np.isfinite(self.data.qpos)) and np.all(np.isfinite(self.data.qvel))):
+            return "non-finite state"
+        return None
+
+    def body_poses(self) -> tuple[np.ndarray, np.ndarray]:
+        # After mj_step the body poses lag qpos by one step; refresh them.
+        mujoco.mj_kinematics(self.model, self.data)
+        return self.data.xpos.copy(), self.data.xquat.copy()
+
+    def get_state(self) -> _Snapshot:
+        physics = np.empty(mujoco.mj_stateSize(self.model, _STATE_SPEC))
+        mujoco.mj_getState(self.model, self.data, physics, _STATE_SPEC)
+        return _Snapshot(self.name, self._period, self.state, self._pulse, physics, self._warnings0.copy())
+
+    def set_state(self, state: _Snapshot) -> None:
+        if (
+            not isinstance(state, _Snapshot)
+            or state.backend != self.name
+            or state.physics.shape != (mujoco.mj_stateSize(self.model, _STATE_SPEC),)
+        ):
+            raise ConfigError("this state comes from an env with another backend or model; restore it on an env made with the same arguments")
+        self._period = state.period
+        self.state = state.state
+        self._pulse = state.pulse
+        self._warnings0 = state.warnings0.copy()
+        mujoco.mj_setState(self.model, self.data, state.physics, _STATE_SPEC)

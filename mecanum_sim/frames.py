@@ -1,0 +1,63 @@
+"""Body poses sampled for visualisation: an observer a physics backend feeds while it steps.
+
+Recordings (and anything else that wants to see the motion between control
+samples) attach a :class:`FrameSampler`; the backend calls it on a global grid
+of physics steps, so frames are evenly spaced across control periods.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["Frames", "FrameSampler"]
+
+
+@dataclass
+class Frames:
+    """Poses of every body of the model, sampled for visualisation.
+
+    Attributes:
+        t: Sample times [s], shape (F,).
+        xpos: Body positions in the world [m], shape (F, nbody, 3).
+        xquat: Body orientations (w, x, y, z), shape (F, nbody, 4).
+    """
+
+    t: np.ndarray
+    xpos: np.ndarray
+    xquat: np.ndarray
+
+
+class FrameSampler:
+    """Collects body poses every ``every`` physics steps.
+
+    Args:
+        every: Sampling interval in physics steps, >= 1.
+    """
+
+    def __init__(self, every: int) -> None:
+        self.every = int(every)
+        self._t: list[float] = []
+        self._xpos: list[np.ndarray] = []
+        self._xquat: list[np.ndarray] = []
+
+    def clear(self) -> None:
+        """Forget every sample (a new episode, or a restored state)."""
+        self._t, self._xpos, self._xquat = [], [], []
+
+    def sample(self, t: float, backend) -> None:
+        """Store the body poses of ``backend`` (anything with ``body_poses()``) at time ``t`` [s]."""
+        xpos, xquat = backend.body_poses()
+        self._t.append(t)
+        self._xpos.append(xpos)
+        self._xquat.append(xquat)
+
+    @property
+    def last_time(self) -> float | None:
+        """Time of the latest sample [s], or None before the first."""
+        return self._t[-1] if self._t else None
+
+    def frames(self) -> Frames:
+        """The samples so far as arrays."""
+        return Frames(np.array(self._t), np.array(self._xpos), np.array(self._xquat))
