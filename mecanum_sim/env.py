@@ -88,8 +88,10 @@ class MecanumTrackEnv(gym.Env):
     Truncated when ``duration`` is reached (the env's own time limit, so it is
     right for any ``duration``). Terminated when the distance error exceeds
     ``max_distance_error`` [m] (``info["termination_reason"] = "off_path"``) or
-    the physics faults (a MuJoCo warning or a non-finite state:
-    ``"physics_fault: ..."``).
+    the physics faults: ``"physics_fault: <kind>"`` with ``kind`` one of
+    ``mujoco_warning``, ``non_finite``, ``below_floor``, ``airborne``,
+    ``tilted``, ``overspeed`` (see ``mecanum_sim.backends.faults``) and the
+    measured values in ``info["fault"]``.
 
     ## Info
     ``time`` [s], ``pose``, ``reference`` (pose at this time), ``dl`` and
@@ -383,7 +385,8 @@ class MecanumTrackEnv(gym.Env):
         terminated = False
         if outcome.fault is not None:
             terminated = True
-            info["termination_reason"] = f"physics_fault: {outcome.fault}"
+            info["termination_reason"] = f"physics_fault: {outcome.fault.kind}"
+            info["fault"] = outcome.fault.detail
         elif self.max_distance_error is not None and info["dl"] / 100.0 > self.max_distance_error:
             terminated = True
             info["termination_reason"] = "off_path"

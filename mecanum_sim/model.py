@@ -20,6 +20,7 @@ from mecanum_sim.kinematics import ChassisKinematics
 
 __all__ = [
     "VARIANTS",
+    "FLOOR_FRICTION_RANGE",
     "WHEEL_NAMES",
     "ChassisIndex",
     "ModelGeometry",
@@ -34,6 +35,11 @@ VARIANTS: dict[str, str] = {
     "default": "scene.xml",
     "low_friction": "scene_low_friction.xml",
 }
+
+#: Floor sliding-friction coefficients the chassis model is valid for [-]. Rubber on
+#: floors is 0.3-1.5; above 2 the soft contacts let the chassis sink (1.0 mm at 2,
+#: 1.7 mm at 3, 4.7 mm at 5, 25 mm at 10, through the floor at 100: models/README.md).
+FLOOR_FRICTION_RANGE: tuple[float, float] = (0.01, 2.0)
 
 #: Wheel (joint and actuator) names of the shipped chassis in the paper's order: alpha = 45, 135, -135, -45 deg.
 #: Code reads a model's wheels from :class:`ChassisIndex`; this names the shipped ones for tests and docs.
@@ -106,15 +112,24 @@ def load_model(
     spec = _spec(variant, xml_path)
     origin = str(xml_path) if xml_path is not None else str(variant)
     if floor_friction is not None:
-        if not np.isfinite(floor_friction) or floor_friction <= 0.0:
-            raise ModelError(f"floor_friction must be a positive number, got {floor_friction!r}.")
+        low, high = FLOOR_FRICTION_RANGE
+        try:
+            value = float(floor_friction) if not isinstance(floor_friction, (bool, str)) else float("nan")
+        except (TypeError, ValueError):
+            value = float("nan")
+        if not (low <= value <= high):
+            raise ModelError(
+                f"floor_friction must be a sliding friction coefficient in [{low}, {high}], got {floor_friction!r} "
+                "(above it the soft contacts let the chassis sink into the floor: 4.7 mm at 5, 25 mm at 10; "
+                "see models/README.md)."
+            )
         try:
             floor = spec.geom("floor")
         except Exception:
             floor = None
         if floor is None:
             raise ModelError(f"Model '{origin}' has no geom named 'floor' to set the friction of.")
-        floor.friction = [float(floor_friction), floor.friction[1], floor.friction[2]]
+        floor.friction = [value, floor.friction[1], floor.friction[2]]
     if timestep is not None:
         if not np.isfinite(timestep) or not 0.0 < timestep <= 0.01:
             raise ModelError(f"timestep must be in (0, 0.01] s, got {timestep!r}.")

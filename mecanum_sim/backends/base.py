@@ -21,6 +21,7 @@ from typing import Any, Protocol, runtime_checkable
 import mujoco
 import numpy as np
 
+from mecanum_sim.backends.faults import Fault
 from mecanum_sim.disturbance import Disturbance, PushReport
 from mecanum_sim.errors import ConfigError
 from mecanum_sim.frames import FrameSampler
@@ -67,11 +68,11 @@ class StepOutcome:
 
     Attributes:
         push: The realised push if one started in this period, else None.
-        fault: Name of a physics fault (the state is then not trustworthy), else None.
+        fault: A physics fault (the state is then not trustworthy), else None.
     """
 
     push: PushReport | None = None
-    fault: str | None = None
+    fault: Fault | None = None
     extra: dict[str, Any] = field(default_factory=dict)
 
 

@@ -6,7 +6,8 @@ current state (:func:`~mecanum_sim.disturbance.calibrate_push`) and applied as
 a half-sine ``xfrc_applied`` pulse, stepping one physics step at a time while
 the pulse lasts; otherwise physics runs in chunks up to the next frame sample.
 After the period the planar state is read from the free joint and the wheel
-hinges, and MuJoCo's warning counters and the state's finiteness are checked.
+hinges, after :class:`~mecanum_sim.backends.faults.FaultMonitor` has checked
+the state for physics faults (warnings, NaN, sinking, lift-off, tilt, overspeed).
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ import mujoco
 import numpy as np
 
 from mecanum_sim.backends.base import PlanarState, PushEvent, StepOutcome, substeps_per_period
+from mecanum_sim.backends.faults import FaultLimits, FaultMonitor
 from mecanum_sim.backends.kinematic import place_chassis
 from mecanum_sim.disturbance import calibrate_push
 from mecanum_sim.errors import ConfigError
@@ -45,7 +47,7 @@ class _Snapshot:
     state: PlanarState
     pulse: _Pulse | None
     physics: np.ndarray
-    warnings0: np.ndarray
+    fault_baseline: tuple
 
 
 class MuJoCoBackend:
@@ -55,11 +57,14 @@ class MuJoCoBackend:
         model: The chassis scene.
         robot: The chassis spec of ``model``.
         control_period_s: Length of one :meth:`step` [s], a multiple of the timestep.
+        fault_limits: Thresholds of the physics fault checks.
     """
 
     name = "mujoco"
 
-    def __init__(self, model: mujoco.MjModel, robot: RobotSpec, control_period_s: float) -> None:
+    def __init__(
+        self, model: mujoco.MjModel, robot: RobotSpec, control_period_s: float, fault_limits: FaultLimits = FaultLimits()
+    ) -> None:
         self.model = model
         self.data = mujoco.MjData(model)
         self.robot = robot
@@ -68,7 +73,7 @@ class MuJoCoBackend:
         self._qpos0 = model.qpos0.copy()
         self._period = 0
         self._pulse: _Pulse | None = None
-        self._warnings0 = np.zeros(len(self.data.warning), dtype=int)
+        self.faults = FaultMonitor(model, robot, fault_limits)
         self.state = PlanarState.at_rest(np.zeros(3), robot.n_wheels)
 
     def reset(self, pose: np.ndarray) -> None:
@@ -77,7 +82,7 @@ class MuJoCoBackend:
         d.qpos[:] = self._qpos0
         place_chassis(m, d, self.robot, pose)
         mujoco.mj_forward(m, d)
-        self._warnings0 = np.array([w.number for w in d.warning])
+        self.faults.start(d)
         self._period = 0
         self._pulse = None
         self.state = PlanarState.at_rest(pose, self.robot.n_wheels)
@@ -97,7 +102,7 @@ class MuJoCoBackend:
             self._pulse = _Pulse(event.step, event.step + n_pulse, push.force)
         self._run(base, observer)
         self._period += 1
-        fault = self._physics_fault()
+        fault = self.faults.check(d)
         if fault is not None:
             return StepOutcome(push=push, fault=fault)
         pose = read_state(index, d).pose
@@ -136,15 +141,6 @@ class MuJoCoBackend:
             if observer is not None and (base + i) % observer.every == 0:
                 observer.sample(t0 + i * dt, self)
 
-    def _physics_fault(self) -> str | None:
-        counts = np.array([w.number for w in self.data.warning])
-        new = np.nonzero(counts > self._warnings0)[0]
-        if len(new):
-            return ", ".join(mujoco.mjtWarning(i).name for i in new)
-        if not (np.all(np.isfinite(self.data.qpos)) and np.all(np.isfinite(self.data.qvel))):
-            return "non-finite state"
-        return None
-
     def body_poses(self) -> tuple[np.ndarray, np.ndarray]:
         # After mj_step the body poses lag qpos by one step; refresh them.
         mujoco.mj_kinematics(self.model, self.data)
@@ -153,7 +149,7 @@ class MuJoCoBackend:
     def get_state(self) -> _Snapshot:
         physics = np.empty(mujoco.mj_stateSize(self.model, _STATE_SPEC))
         mujoco.mj_getState(self.model, self.data, physics, _STATE_SPEC)
-        return _Snapshot(self.name, self._period, self.state, self._pulse, physics, self._warnings0.copy())
+        return _Snapshot(self.name, self._period, self.state, self._pulse, physics, self.faults.baseline)
 
     def set_state(self, state: _Snapshot) -> None:
         if (
@@ -165,5 +161,5 @@ class MuJoCoBackend:
         self._period = state.period
         self.state = state.state
         self._pulse = state.pulse
-        self._warnings0 = state.warnings0.copy()
+        self.faults.restore(state.fault_baseline)
         mujoco.mj_setState(self.model, self.data, state.physics, _STATE_SPEC)
