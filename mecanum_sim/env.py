@@ -30,6 +30,24 @@ __all__ = ["MecanumTrackEnv", "EnvState", "Frames", "PAPER_DISTURBANCE"]
 
 #: Sentinel default of ``disturbance``: the paper's push for the chosen path.
 PAPER_DISTURBANCE = "paper"
+#: Longest episode in control periods: the reference tables of an episode (env and MPC) are
+#: allocated up front, and 20 000 periods (10 000 s at T = 0.5 s) keep them under ~100 MB.
+MAX_EPISODE_STEPS = 20_000
+#: Keys ``reset(options=...)`` accepts.
+RESET_OPTIONS = ("initial_pose",)
+
+
+def _real(value: Any, name: str, unit: str) -> float:
+    """``value`` as a finite float, or a ConfigError naming it (no bools, strings, None or complex)."""
+    if isinstance(value, (bool, str, bytes, complex)) or value is None or np.iscomplexobj(value):
+        raise ConfigError(f"{name} must be a real number [{unit}], got {value!r}.")
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        raise ConfigError(f"{name} must be a real number [{unit}], got {value!r}.") from None
+    if not np.isfinite(number):
+        raise ConfigError(f"{name} must be finite [{unit}], got {value!r}.")
+    return number
 
 
 @dataclass(frozen=True)
@@ -39,6 +57,7 @@ class EnvState:
     k: int
     done: bool
     physics: Any
+    scenario: tuple
 
 
 class MecanumTrackEnv(gym.Env):
@@ -165,27 +184,28 @@ class MecanumTrackEnv(gym.Env):
         self.ctrl_low = self.robot.wheel_speed_low.copy()
         self.ctrl_high = self.robot.wheel_speed_high.copy()
 
-        if not np.isfinite(control_period) or control_period <= 0.0:
+        control_period = _real(control_period, "control_period", "s")
+        if control_period <= 0.0:
             raise ConfigError(f"control_period must be a positive time [s], got {control_period!r}.")
-        self.physics: PhysicsBackend = backend_cls(self.model, self.robot, float(control_period))
+        self.physics: PhysicsBackend = backend_cls(self.model, self.robot, control_period)
         self.data = self.physics.data
-        self.control_period = float(control_period)
+        self.control_period = control_period
         self._n_sub = self.physics.n_sub
-        if not np.isfinite(duration) or duration < control_period:
-            raise ConfigError(f"duration must be at least one control period ({control_period} s), got {duration!r}.")
-        self.duration = float(duration)
-        self.n_steps = int(np.floor(duration / control_period + 1e-9))
+        self.duration = self._check_duration(_real(duration, "duration", "s"))
+        self.n_steps = int(np.floor(self.duration / control_period + 1e-9))
         self.disturbance = self._resolve_disturbance(disturbance)
 
         self._initial_pose = self._check_pose(self.path.start_pose if initial_pose is None else initial_pose, "initial_pose")
-        if max_distance_error is not None and not (np.isfinite(max_distance_error) and max_distance_error > 0):
+        if max_distance_error is not None and not _real(max_distance_error, "max_distance_error", "m") > 0:
             raise ConfigError(f"max_distance_error must be a positive distance [m] or None, got {max_distance_error!r}.")
         self.max_distance_error = max_distance_error
         if not isinstance(preview_steps, (int, np.integer)) or preview_steps < 0:
             raise ConfigError(f"preview_steps must be an integer >= 0, got {preview_steps!r}.")
         self.preview_steps = int(preview_steps)
-        self.distance_weight = float(distance_weight)
-        self.heading_weight = float(heading_weight)
+        self.distance_weight = _real(distance_weight, "distance_weight", "1/m")
+        self.heading_weight = _real(heading_weight, "heading_weight", "1/rad")
+        if self.distance_weight < 0 or self.heading_weight < 0:
+            raise ConfigError(f"reward weights must be >= 0, got distance_weight={distance_weight!r}, heading_weight={heading_weight!r}.")
         self._sampler = self._frame_sampler(frame_rate)
 
         self.action_space = spaces.Box(
@@ -204,6 +224,23 @@ class MecanumTrackEnv(gym.Env):
         self.physics.reset(self._initial_pose)
 
     # ------------------------------------------------------------------ construction helpers
+    def _check_duration(self, duration: float) -> float:
+        T = self.control_period
+        if duration < T:
+            raise ConfigError(f"duration must be at least one control period ({T} s), got {duration!r}.")
+        if duration / T > MAX_EPISODE_STEPS + 1e-9:
+            raise ConfigError(
+                f"duration {duration:g} s is {duration / T:.0f} control periods; at most {MAX_EPISODE_STEPS} "
+                f"({MAX_EPISODE_STEPS * T:g} s at T = {T:g} s) are allowed (tables are allocated up front)."
+            )
+        span = self.path.time_span
+        if span is not None and duration > span[1] + 1e-9:
+            raise ConfigError(
+                f"duration {duration:g} s runs past the end of path {self.path.name!r}, which covers "
+                f"t = {span[0]:g}..{span[1]:g} s; give a duration <= {span[1]:g} s or a longer path."
+            )
+        return duration
+
     def _resolve_disturbance(self, disturbance: object) -> Disturbance | None:
         paper = isinstance(disturbance, str) and disturbance == PAPER_DISTURBANCE
         if paper:
@@ -228,8 +265,11 @@ class MecanumTrackEnv(gym.Env):
 
     @staticmethod
     def _check_pose(pose, name: str) -> np.ndarray:
-        arr = np.asarray(pose, dtype=float)
-        if arr.shape != (3,) or not np.all(np.isfinite(arr)):
+        try:
+            arr = np.asarray(pose, dtype=float) if not isinstance(pose, (str, bytes)) and not np.iscomplexobj(pose) else None
+        except (TypeError, ValueError):
+            arr = None
+        if arr is None or arr.shape != (3,) or not np.all(np.isfinite(arr)):
             raise ConfigError(f"{name} must be 3 finite numbers [x m, y m, phi rad], got {pose!r}.")
         return arr.copy()
 
@@ -337,12 +377,24 @@ class MecanumTrackEnv(gym.Env):
         ``set_state`` on this env, or on another env made with the same
         arguments, continues bit-identically. Recorded frames are not part of it.
         """
-        return EnvState(self._k, self._done, self.physics.get_state())
+        return EnvState(self._k, self._done, self.physics.get_state(), self._scenario())
+
+    def _scenario(self) -> tuple:
+        """What must match for a snapshot to be restored here."""
+        return (self.backend, self.path.name, self.path.description, self.variant, self.xml_file, self.floor_friction,
+                self.control_period, self.n_steps, self.disturbance)
 
     def set_state(self, state: EnvState) -> None:
         """Restore a :meth:`get_state` snapshot (frame sampling restarts empty)."""
         if not isinstance(state, EnvState):
             raise TypeError(f"set_state() needs an EnvState from get_state(), got {type(state).__name__}")
+        if state.scenario != self._scenario():
+            raise ConfigError(
+                "this EnvState comes from an env with other arguments (backend, path, model, period, duration or push); "
+                "restore it on an env made with the same arguments."
+            )
+        if not (isinstance(state.k, int) and 0 <= state.k <= self.n_steps):
+            raise ConfigError(f"EnvState step {state.k!r} is outside this episode's 0..{self.n_steps}.")
         self.physics.set_state(state.physics)
         self._k = state.k
         self._done = state.done
@@ -350,6 +402,11 @@ class MecanumTrackEnv(gym.Env):
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
+        if options is not None and not isinstance(options, dict):
+            raise ConfigError(f"reset options must be a dict or None, got {type(options).__name__}; valid keys: {', '.join(RESET_OPTIONS)}.")
+        unknown = sorted(set(options or {}) - set(RESET_OPTIONS), key=str)
+        if unknown:
+            raise ConfigError(f"unknown reset option(s) {unknown}; valid keys: {', '.join(RESET_OPTIONS)}.")
         pose = self._initial_pose
         if options and "initial_pose" in options:
             pose = self._check_pose(options["initial_pose"], "options['initial_pose']")
@@ -361,6 +418,8 @@ class MecanumTrackEnv(gym.Env):
 
     def _check_action(self, action) -> np.ndarray:
         n = self.robot.n_wheels
+        if np.iscomplexobj(action):
+            raise ValueError(f"Action must be {n} real wheel speeds [rad/s], got complex values {action!r}.")
         try:
             a = np.asarray(action, dtype=float)
         except (TypeError, ValueError):

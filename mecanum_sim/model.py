@@ -17,6 +17,7 @@ import numpy as np
 
 from mecanum_sim.errors import ModelError
 from mecanum_sim.kinematics import ChassisKinematics
+from mecanum_sim.registry import VARIANTS as _VARIANTS
 
 __all__ = [
     "VARIANTS",
@@ -31,10 +32,10 @@ __all__ = [
 ]
 
 #: Scene files shipped in ``models/``, by variant name.
-VARIANTS: dict[str, str] = {
-    "default": "scene.xml",
-    "low_friction": "scene_low_friction.xml",
-}
+VARIANTS = _VARIANTS
+if "default" not in VARIANTS:
+    VARIANTS.register("default", "scene.xml", "the chassis on a rubber-on-concrete floor (friction 1.0)")
+    VARIANTS.register("low_friction", "scene_low_friction.xml", "the same on a low-friction floor (0.3)")
 
 #: Floor sliding-friction coefficients the chassis model is valid for [-]. Rubber on
 #: floors is 0.3-1.5; above 2 the soft contacts let the chassis sink (1.0 mm at 2,
@@ -67,7 +68,7 @@ def _resolve(variant: str | None, xml_path: str | Path | None) -> Path:
     name = "default" if variant is None else variant
     if name not in VARIANTS:
         raise ModelError(f"Unknown model variant '{name}'. Available: {', '.join(VARIANTS)}.")
-    path = model_dir() / VARIANTS[name]
+    path = model_dir() / VARIANTS.get(name)
     if not path.is_file():
         raise ModelError(f"Model file '{path}' for variant '{name}' is missing from the installation.")
     return path

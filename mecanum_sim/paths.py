@@ -33,11 +33,35 @@ import numpy as np
 
 from mecanum_sim.errors import PathError
 from mecanum_sim.kinematics import wrap_angle
+from mecanum_sim.registry import PATHS
 
 __all__ = ["Path", "PathError", "PAPER_PATHS", "get_path", "circle", "infinity"]
 
 
 _FD_STEP_S = 1e-4
+#: Largest magnitude of any CSV value (t [s], x, y [m], phi [rad]): beyond it the spline overflows.
+_MAX_CSV_VALUE = 1e6
+
+
+class _SplinePoses:
+    """Poses of a CSV path: the spline inside ``[lo, hi]``, the end poses held outside (picklable)."""
+
+    def __init__(self, spline, lo: float, hi: float) -> None:
+        self.spline, self.lo, self.hi = spline, lo, hi
+
+    def __call__(self, t: np.ndarray) -> np.ndarray:
+        out = self.spline(np.clip(t, self.lo, self.hi))
+        out[:, 2] = wrap_angle(out[:, 2])
+        return out
+
+
+class _SplineVelocities(_SplinePoses):
+    """Velocities of a CSV path: the spline's derivative inside ``[lo, hi]``, zero outside."""
+
+    def __call__(self, t: np.ndarray) -> np.ndarray:
+        out = self.spline(np.clip(t, self.lo, self.hi))
+        out[(t < self.lo) | (t > self.hi)] = 0.0
+        return out
 
 
 @dataclass(frozen=True)
@@ -142,7 +166,7 @@ class Path:
         if not file.is_file():
             raise PathError(f"path CSV file {str(file)!r} does not exist (expected a file with columns t, x, y, phi)")
         try:
-            with file.open(newline="") as fh:
+            with file.open(newline="", encoding="utf-8-sig") as fh:
                 reader = csv.reader(fh)
                 header = next(reader, None)
                 rows = list(reader)
@@ -165,6 +189,11 @@ class Path:
                 raise PathError(f"path CSV file {str(file)!r} row {i}: expected numbers in columns t, x, y, phi, got {row}") from None
             if not all(math.isfinite(v) for v in values):
                 raise PathError(f"path CSV file {str(file)!r} row {i}: non-finite value in {values}")
+            if max(abs(v) for v in values) > _MAX_CSV_VALUE:
+                raise PathError(
+                    f"path CSV file {str(file)!r} row {i}: {values} has a value beyond +-{_MAX_CSV_VALUE:g} "
+                    "(t [s], x, y [m], phi [rad]); a chassis path lies well inside that"
+                )
             if data and values[0] <= data[-1][0]:
                 raise PathError(f"path CSV file {str(file)!r} row {i}: t = {values[0]:g} is not greater than the previous t = {data[-1][0]:g}; t must increase strictly")
             data.append(values)
@@ -175,18 +204,9 @@ class Path:
         xyz = arr[:, 1:].copy()
         xyz[:, 2] = np.unwrap(xyz[:, 2])
         spline = CubicSpline(t_knots, xyz, axis=0, bc_type="not-a-knot")
-        dspline = spline.derivative()
         lo, hi = float(t_knots[0]), float(t_knots[-1])
-
-        def poses(t: np.ndarray) -> np.ndarray:
-            out = spline(np.clip(t, lo, hi))
-            out[:, 2] = wrap_angle(out[:, 2])
-            return out
-
-        def velocities(t: np.ndarray) -> np.ndarray:
-            out = dspline(np.clip(t, lo, hi))
-            out[(t < lo) | (t > hi)] = 0.0
-            return out
+        poses = _SplinePoses(spline, lo, hi)
+        velocities = _SplineVelocities(spline.derivative(), lo, hi)
 
         unknown = set(kwargs) - {"start_pose", "name", "default_q", "q_range", "default_disturbance_m"}
         if unknown:
@@ -253,7 +273,11 @@ def infinity() -> Path:
     return Path("infinity", _infinity_pose, _infinity_vel, (1.1, 0.6, 0.0), 15.0, (9.0, 15.0), 0.1, "Path II: infinity, Eq. 34")
 
 
+#: The paper's two paths (the ones its ANFIS files and published tables exist for).
 PAPER_PATHS: dict[str, Callable[[], Path]] = {"circle": circle, "infinity": infinity}
+for _name, _factory in PAPER_PATHS.items():
+    if _name not in PATHS:
+        PATHS.register(_name, _factory, _factory.__doc__.split(":")[0])
 
 
 def get_path(spec: Any) -> Path:
@@ -264,13 +288,13 @@ def get_path(spec: Any) -> Path:
     """
     if isinstance(spec, Path):
         return spec
-    if isinstance(spec, str) and spec in PAPER_PATHS:
-        return PAPER_PATHS[spec]()
+    if isinstance(spec, str) and spec in PATHS:
+        return PATHS.get(spec)()
     if isinstance(spec, (str, FilePath)):
         text = str(spec)
         if text.lower().endswith(".csv") or FilePath(text).is_file():
             return Path.from_csv(text)
-        raise PathError(f"unknown path {text!r}; valid: {', '.join(PAPER_PATHS)}, a CSV file (columns t, x, y, phi) or a callable t -> [x, y, phi]")
+        raise PathError(f"unknown path {text!r}; valid: {', '.join(PATHS)}, a CSV file (columns t, x, y, phi) or a callable t -> [x, y, phi]")
     if callable(spec):
         return Path.from_callable(spec)
-    raise PathError(f"path must be {', '.join(PAPER_PATHS)}, a CSV file or a callable t -> [x, y, phi]; got {type(spec).__name__}")
+    raise PathError(f"path must be {', '.join(PATHS)}, a CSV file or a callable t -> [x, y, phi]; got {type(spec).__name__}")
