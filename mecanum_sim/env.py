@@ -16,7 +16,7 @@ import numpy as np
 from gymnasium import spaces
 
 import mecanum_sim.backends  # noqa: F401  (registers the built-in backends)
-from mecanum_sim.backends.base import PhysicsBackend, PushEvent
+from mecanum_sim.backends.base import PhysicsBackend, PhysicsParameters, PushEvent
 from mecanum_sim.disturbance import Disturbance, parse_disturbance
 from mecanum_sim.errors import ConfigError
 from mecanum_sim.frames import Frames, FrameSampler
@@ -25,6 +25,7 @@ from mecanum_sim.model import load_model
 from mecanum_sim.paths import Path, get_path
 from mecanum_sim.registry import BACKENDS
 from mecanum_sim.robot import RobotSpec
+from mecanum_sim.scenario import Randomization, Scenario, draw_scenario, parse_randomization
 
 __all__ = ["MecanumTrackEnv", "EnvState", "Frames", "PAPER_DISTURBANCE"]
 
@@ -98,10 +99,14 @@ class MecanumTrackEnv(gym.Env):
     |phi_ref - phi|`` [rad], both in ``info``.
 
     ## Starting State
-    The path's start pose (the paper's: [0, 0, 0] on Path I, [1.1, 0.6, 0] on
-    Path II) or ``initial_pose``, at rest. ``reset(options={"initial_pose": ...})``
-    overrides it for one episode. The dynamics are deterministic; the seed only
-    seeds ``np_random`` for wrappers and agents.
+    At rest at the nominal start pose (the path's: the paper's [0, 0, 0] on
+    Path I, [1.1, 0.6, 0] on Path II; or ``initial_pose``; or
+    ``reset(options={"initial_pose": ...})`` for one episode) plus the seed's
+    start noise: by default uniform +-2 mm on x, y and +-2 mrad on phi. The
+    seed draws the whole scenario (``randomization``, see
+    :mod:`mecanum_sim.scenario`): same seed, bit-identical episode; what was
+    drawn is ``info["scenario"]`` at reset. ``randomization="none"`` gives the
+    paper's exact start for every seed.
 
     ## Episode End
     Truncated when ``duration`` is reached (the env's own time limit, so it is
@@ -144,6 +149,10 @@ class MecanumTrackEnv(gym.Env):
     - ``max_distance_error``: termination threshold [m], default 2.0; None disables.
     - ``preview_steps``: reference poses ahead in the observation, default 5.
     - ``distance_weight``, ``heading_weight``: reward weights, default 1.0 and 0.1.
+    - ``randomization``: ``"default"`` (start noise only), ``"none"``, or a
+      dict / :class:`~mecanum_sim.scenario.Randomization` of ranges (start
+      noise, push magnitude / direction / time, floor friction, payload and
+      centre of mass, wheel-speed limits).
     - ``frame_rate``: if set [Hz], body poses are sampled for recordings
       (``env.unwrapped.frames``); default None.
 
@@ -169,6 +178,7 @@ class MecanumTrackEnv(gym.Env):
         heading_weight: float = 0.1,
         frame_rate: float | None = None,
         xml_file: str | None = None,
+        randomization: Randomization | dict | str | None = "default",
     ):
         backend_cls = BACKENDS.get(backend)
         self.backend = backend
@@ -193,7 +203,11 @@ class MecanumTrackEnv(gym.Env):
         self._n_sub = self.physics.n_sub
         self.duration = self._check_duration(_real(duration, "duration", "s"))
         self.n_steps = int(np.floor(self.duration / control_period + 1e-9))
-        self.disturbance = self._resolve_disturbance(disturbance)
+        self.nominal_disturbance = self._resolve_disturbance(disturbance)
+        self.disturbance = self.nominal_disturbance
+        self.randomization = parse_randomization(randomization)
+        self._check_push_times()
+        self.scenario: Scenario | None = None
 
         self._initial_pose = self._check_pose(self.path.start_pose if initial_pose is None else initial_pose, "initial_pose")
         if max_distance_error is not None and not _real(max_distance_error, "max_distance_error", "m") > 0:
@@ -221,6 +235,7 @@ class MecanumTrackEnv(gym.Env):
         self._k = 0
         self._done = True  # until reset(): gymnasium's API starts every episode with reset()
         self.frames: Frames | None = None
+        self._limits = (self.ctrl_low, self.ctrl_high)
         self.physics.reset(self._initial_pose)
 
     # ------------------------------------------------------------------ construction helpers
@@ -254,6 +269,14 @@ class MecanumTrackEnv(gym.Env):
                 "give a time < duration or disturbance=None."
             )
         return resolved
+
+    def _check_push_times(self) -> None:
+        window = self.randomization.push_time_s
+        if window is not None and window[1] >= self.duration:
+            raise ConfigError(
+                f"randomization push_time_s {window} reaches past the {self.duration:g} s episode; "
+                f"give times below {self.duration:g} s."
+            )
 
     def _frame_sampler(self, frame_rate: float | None) -> FrameSampler | None:
         if frame_rate is None:
@@ -382,7 +405,7 @@ class MecanumTrackEnv(gym.Env):
     def _scenario(self) -> tuple:
         """What must match for a snapshot to be restored here."""
         return (self.backend, self.path.name, self.path.description, self.variant, self.xml_file, self.floor_friction,
-                self.control_period, self.n_steps, self.disturbance)
+                self.control_period, self.n_steps, self.nominal_disturbance, self.randomization)
 
     def set_state(self, state: EnvState) -> None:
         """Restore a :meth:`get_state` snapshot (frame sampling restarts empty)."""
@@ -410,11 +433,18 @@ class MecanumTrackEnv(gym.Env):
         pose = self._initial_pose
         if options and "initial_pose" in options:
             pose = self._check_pose(options["initial_pose"], "options['initial_pose']")
+        self.scenario = draw_scenario(self.randomization, self.np_random, seed, pose, self.nominal_disturbance)
+        self.disturbance = self.scenario.disturbance
+        scale = self.scenario.wheel_speed_limit_scale
+        self._limits = (self.ctrl_low * scale, self.ctrl_high * scale)
+        self.physics.configure(PhysicsParameters(self.scenario.floor_friction, self.scenario.payload_kg, self.scenario.com_offset_m))
         self._k = 0
         self._done = False
-        self.physics.reset(pose)
+        self.physics.reset(np.array(self.scenario.initial_pose))
         self._start_frames()
-        return self._observation(), self._info()
+        info = self._info()
+        info["scenario"] = self.scenario.to_dict()
+        return self._observation(), info
 
     def _check_action(self, action) -> np.ndarray:
         n = self.robot.n_wheels
@@ -428,7 +458,7 @@ class MecanumTrackEnv(gym.Env):
             raise ValueError(f"Action must have shape ({n},) (wheel speeds [rad/s]), got shape {a.shape}.")
         if not np.all(np.isfinite(a)):
             raise ValueError(f"Action must be finite, got {a}.")
-        return np.clip(a, self.ctrl_low, self.ctrl_high)
+        return np.clip(a, *self._limits)
 
     def step(self, action):
         if self._done:

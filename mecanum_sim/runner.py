@@ -197,6 +197,7 @@ def run_episode(
         "floor_friction": base.floor_friction,
         "initial_pose": infos[0]["pose"].tolist(),
         "seed": seed,
+        "scenario": infos[0].get("scenario"),
         "versions": _versions(),
     }
     meta.update(metadata or {})

@@ -264,7 +264,8 @@ def _collect_run(args: tuple[LabelConfig, str, int, MPCConfig]) -> tuple[np.ndar
 
     path = get_path(path_name)
     offset, extra = _run_variation(cfg, path_name, run)
-    common = dict(path=path, backend=cfg.backend, control_period=cfg.control_period_s, duration=cfg.duration_s, max_distance_error=None)
+    # The labelling runs set their own start variations: no seeded randomisation on top.
+    common = dict(path=path, backend=cfg.backend, control_period=cfg.control_period_s, duration=cfg.duration_s, max_distance_error=None, randomization="none")
     env = MecanumTrackEnv(initial_pose=np.asarray(path.start_pose) + offset, **common, **extra)
     M = env.wheel_to_body
     # The lookahead never sees a push (the controller cannot know one is coming).

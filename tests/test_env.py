@@ -59,9 +59,9 @@ def test_same_seed_and_actions_bit_identical():
 
 
 def test_info_keys_and_paper_errors():
-    env = gym.make("MecanumTrack-v0", backend="kinematic")
+    env = gym.make("MecanumTrack-v0", backend="kinematic", randomization="none")
     _, info = env.reset()
-    for key in ("pose", "reference", "dl", "dphi", "wheel_speeds", "slip", "time"):
+    for key in ("pose", "reference", "dl", "dphi", "wheel_speeds", "slip", "time", "scenario"):
         assert key in info
     # Path I starts at [0, 0, 0] against a reference at [0, 1, 0.5]: 1 m and 0.5 rad, x100 (Eq. 29).
     assert info["dl"] == pytest.approx(100.0) and info["dphi"] == pytest.approx(50.0)

@@ -61,6 +61,9 @@ class FrozenBackend:
         self.n_sub = substeps_per_period(control_period_s, robot.timestep_s)
         self.state = PlanarState.at_rest(np.zeros(3), robot.n_wheels)
 
+    def configure(self, physics):
+        pass
+
     def reset(self, pose):
         self.state = PlanarState.at_rest(pose, self.robot.n_wheels)
 
@@ -87,7 +90,7 @@ def frozen_backend():
 
 def test_new_backend_is_a_registry_entry(frozen_backend):
     assert isinstance(FrozenBackend(*_args()), PhysicsBackend)
-    env = MecanumTrackEnv(backend="frozen", disturbance=None, duration=2.0)
+    env = MecanumTrackEnv(backend="frozen", disturbance=None, duration=2.0, randomization="none")
     obs, info = env.reset()
     for _ in range(env.n_steps):
         obs, _, terminated, truncated, info = env.step(np.full(4, 5.0))

@@ -27,7 +27,7 @@ from mecanum_sim.errors import ConfigError
 from mecanum_sim.frames import FrameSampler
 from mecanum_sim.robot import RobotSpec
 
-__all__ = ["PhysicsBackend", "PlanarState", "PushEvent", "StepOutcome", "substeps_per_period"]
+__all__ = ["PhysicsBackend", "PhysicsParameters", "PlanarState", "PushEvent", "StepOutcome", "substeps_per_period"]
 
 
 @dataclass(frozen=True)
@@ -52,6 +52,21 @@ class PlanarState:
     def at_rest(cls, pose: np.ndarray, n_wheels: int) -> PlanarState:
         z = np.zeros(n_wheels)
         return cls(np.array(pose, dtype=float), z, z.copy(), np.zeros(3), np.zeros(3))
+
+
+@dataclass(frozen=True)
+class PhysicsParameters:
+    """Physical parameters a scenario may vary per episode.
+
+    Attributes:
+        floor_friction: Floor sliding friction [-], or None for the model's.
+        payload_kg: Mass added to the chassis [kg].
+        com_offset_m: Offset (x, y) of the payload's centre of mass from the chassis' [m].
+    """
+
+    floor_friction: float | None = None
+    payload_kg: float = 0.0
+    com_offset_m: tuple[float, float] = (0.0, 0.0)
 
 
 @dataclass(frozen=True)
@@ -112,6 +127,9 @@ class PhysicsBackend(Protocol):
 
     def reset(self, pose: np.ndarray) -> None:
         """Put the chassis at rest at ``pose`` [m, m, rad]; physics step counter to 0."""
+
+    def configure(self, physics: PhysicsParameters) -> None:
+        """Apply an episode's physical parameters before :meth:`reset` (a no-op where the backend lacks that physics)."""
 
     def step(
         self, command: np.ndarray, events: tuple[PushEvent, ...] = (), observer: FrameSampler | None = None

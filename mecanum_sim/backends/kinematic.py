@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from mecanum_sim.backends.base import PlanarState, PushEvent, StepOutcome, substeps_per_period
+from mecanum_sim.backends.base import PhysicsParameters, PlanarState, PushEvent, StepOutcome, substeps_per_period
 from mecanum_sim.disturbance import PushReport
 from mecanum_sim.errors import ConfigError
 from mecanum_sim.frames import FrameSampler
@@ -60,6 +60,9 @@ class KinematicBackend:
         self.n_sub = substeps_per_period(self.control_period_s, robot.timestep_s)
         self._period = 0
         self.state = PlanarState.at_rest(np.zeros(3), robot.n_wheels)
+
+    def configure(self, physics: PhysicsParameters) -> None:
+        """The ideal model has no friction, mass or servo: nothing to apply."""
 
     def reset(self, pose: np.ndarray) -> None:
         mujoco.mj_resetData(self.model, self.data)

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from mecanum_sim.backends.base import PlanarState, PushEvent, StepOutcome, substeps_per_period
+from mecanum_sim.backends.base import PhysicsParameters, PlanarState, PushEvent, StepOutcome, substeps_per_period
 from mecanum_sim.backends.faults import FaultLimits, FaultMonitor
 from mecanum_sim.backends.kinematic import place_chassis
 from mecanum_sim.disturbance import calibrate_push
@@ -74,7 +74,32 @@ class MuJoCoBackend:
         self._period = 0
         self._pulse: _Pulse | None = None
         self.faults = FaultMonitor(model, robot, fault_limits)
+        self._floor = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "floor")
+        body = robot.index.body
+        self._nominal = (None if self._floor < 0 else float(model.geom_friction[self._floor, 0]),
+                         float(model.body_mass[body]), model.body_ipos[body].copy())
         self.state = PlanarState.at_rest(np.zeros(3), robot.n_wheels)
+
+    def configure(self, physics: PhysicsParameters) -> None:
+        """Set the floor friction and the chassis mass and centre of mass of the next episode.
+
+        The payload is a point mass at the chassis' centre of mass moved by
+        ``com_offset_m``: the combined centre of mass moves by the mass-weighted
+        share of the offset; the inertia tensor is kept (a stated simplification).
+        """
+        m, body = self.model, self.robot.index.body
+        friction0, mass0, ipos0 = self._nominal
+        if physics.floor_friction is not None:
+            if self._floor < 0:
+                raise ConfigError("this model has no geom named 'floor', so its friction cannot be randomised.")
+            m.geom_friction[self._floor, 0] = physics.floor_friction
+        elif friction0 is not None:
+            m.geom_friction[self._floor, 0] = friction0
+        m.body_mass[body] = mass0 + physics.payload_kg
+        shift = np.zeros(3)
+        if physics.payload_kg > 0:
+            shift[:2] = np.asarray(physics.com_offset_m) * physics.payload_kg / (mass0 + physics.payload_kg)
+        m.body_ipos[body] = ipos0 + shift
 
     def reset(self, pose: np.ndarray) -> None:
         m, d = self.model, self.data
