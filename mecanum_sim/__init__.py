@@ -12,9 +12,21 @@ __version__ = "0.1.0"
 
 ENV_ID = "MecanumTrack-v0"
 
-if ENV_ID not in gymnasium.registry:
-    # No max_episode_steps: the env truncates itself at `duration`, which a
-    # fixed step count registered here could not follow.
-    gymnasium.register(id=ENV_ID, entry_point="mecanum_sim.env:MecanumTrackEnv")
+#: The configurable env with today's reward and seeded scenarios (any duration: no fixed step limit,
+#: the env truncates itself at ``duration``).
+ENV_ID_V1 = "MecanumTrack-v1"
 
-__all__ = ["ConfigError", "ENV_ID", "MecanumSimError", "ModelError", "PathError", "__version__"]
+if ENV_ID not in gymnasium.registry:
+    # v0 keeps its reward (negative error, heading weight 0.1) and its deterministic start.
+    gymnasium.register(
+        id=ENV_ID,
+        entry_point="mecanum_sim.env:MecanumTrackEnv",
+        kwargs={"reward": "error_penalty", "heading_weight": 0.1, "randomization": "none"},
+    )
+    gymnasium.register(id=ENV_ID_V1, entry_point="mecanum_sim.env:MecanumTrackEnv")
+
+from mecanum_sim.suite import register_suite  # noqa: E402  (after gymnasium is imported)
+
+register_suite()
+
+__all__ = ["ConfigError", "ENV_ID", "ENV_ID_V1", "MecanumSimError", "ModelError", "PathError", "__version__"]

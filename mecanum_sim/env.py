@@ -17,38 +17,21 @@ from gymnasium import spaces
 
 import mecanum_sim.backends  # noqa: F401  (registers the built-in backends)
 from mecanum_sim.backends.base import PhysicsBackend, PhysicsParameters, PushEvent
-from mecanum_sim.disturbance import Disturbance, parse_disturbance
 from mecanum_sim.errors import ConfigError
 from mecanum_sim.frames import Frames, FrameSampler
-from mecanum_sim.kinematics import rotation, wrap_angle
 from mecanum_sim.model import load_model
 from mecanum_sim.paths import Path, get_path
 from mecanum_sim.registry import BACKENDS
+from mecanum_sim.reward import TrackingReward
+from mecanum_sim.reference import ReferenceWindow
 from mecanum_sim.robot import RobotSpec
 from mecanum_sim.scenario import Randomization, Scenario, draw_scenario, parse_randomization
+from mecanum_sim.validation import MAX_EPISODE_STEPS, PAPER_DISTURBANCE, episode_disturbance, episode_duration, pose3, real_number
 
-__all__ = ["MecanumTrackEnv", "EnvState", "Frames", "PAPER_DISTURBANCE"]
+__all__ = ["MecanumTrackEnv", "EnvState", "Frames", "MAX_EPISODE_STEPS", "PAPER_DISTURBANCE"]
 
-#: Sentinel default of ``disturbance``: the paper's push for the chosen path.
-PAPER_DISTURBANCE = "paper"
-#: Longest episode in control periods: the reference tables of an episode (env and MPC) are
-#: allocated up front, and 20 000 periods (10 000 s at T = 0.5 s) keep them under ~100 MB.
-MAX_EPISODE_STEPS = 20_000
 #: Keys ``reset(options=...)`` accepts.
 RESET_OPTIONS = ("initial_pose",)
-
-
-def _real(value: Any, name: str, unit: str) -> float:
-    """``value`` as a finite float, or a ConfigError naming it (no bools, strings, None or complex)."""
-    if isinstance(value, (bool, str, bytes, complex)) or value is None or np.iscomplexobj(value):
-        raise ConfigError(f"{name} must be a real number [{unit}], got {value!r}.")
-    try:
-        number = float(value)
-    except (TypeError, ValueError):
-        raise ConfigError(f"{name} must be a real number [{unit}], got {value!r}.") from None
-    if not np.isfinite(number):
-        raise ConfigError(f"{name} must be finite [{unit}], got {value!r}.")
-    return number
 
 
 @dataclass(frozen=True)
@@ -94,9 +77,14 @@ class MecanumTrackEnv(gym.Env):
     | 6+n+3i .. 8+n+3i | reference at t + (i+1) control periods relative to the robot (x, y in the chassis frame, wrapped heading) | m, rad |
 
     ## Rewards
-    ``reward = reward_distance + reward_heading`` with ``reward_distance =
-    -distance_weight * |p_ref - p|`` [m] and ``reward_heading = -heading_weight *
-    |phi_ref - phi|`` [rad], both in ``info``.
+    ``reward = reward_distance + reward_heading`` (both in ``info``). With
+    ``reward="tracking"`` (default) each step earns a bounded score in [0, 1]:
+    the weighted mean of dm_control-style tolerances of the distance error
+    (1 within 1 cm, 0.1 at 51 cm) and of the heading error (1 within 0.01 rad,
+    0.1 at 0.51 rad), weights ``distance_weight`` and ``heading_weight``; ending
+    an episode early is never better than staying (see :mod:`mecanum_sim.reward`).
+    ``reward="error_penalty"`` is the ``-v0`` reward ``-w_d |p_ref - p| - w_h
+    |phi_ref - phi|`` [m, rad].
 
     ## Starting State
     At rest at the nominal start pose (the path's: the paper's [0, 0, 0] on
@@ -118,7 +106,9 @@ class MecanumTrackEnv(gym.Env):
     measured values in ``info["fault"]``.
 
     ## Info
-    ``time`` [s], ``pose``, ``reference`` (pose at this time), ``dl`` and
+    ``is_success`` at the episode's end (it reached ``duration`` and over its last
+    quarter the distance error stayed <= ``success_distance_m`` and the heading
+    error <= ``success_heading_rad``), ``scenario`` at reset, ``time`` [s], ``pose``, ``reference`` (pose at this time), ``dl`` and
     ``dphi`` (the paper's Eq. 29: 100 x distance error [m], 100 x heading error
     [rad]), ``dl_signed`` (dl with the sign of the cross-track side, left of the
     reference direction positive), ``wheel_speeds`` (measured, mean over the
@@ -148,7 +138,9 @@ class MecanumTrackEnv(gym.Env):
     - ``initial_pose``: start pose ``[x, y, phi]``; default the path's.
     - ``max_distance_error``: termination threshold [m], default 2.0; None disables.
     - ``preview_steps``: reference poses ahead in the observation, default 5.
-    - ``distance_weight``, ``heading_weight``: reward weights, default 1.0 and 0.1.
+    - ``reward``: ``"tracking"`` (default) or ``"error_penalty"`` (``-v0``).
+    - ``distance_weight``, ``heading_weight``: reward weights, default 1.0 and 0.5.
+    - ``success_distance_m``, ``success_heading_rad``: success thresholds, default 0.05 m and 0.05 rad.
     - ``randomization``: ``"default"`` (start noise only), ``"none"``, or a
       dict / :class:`~mecanum_sim.scenario.Randomization` of ranges (start
       noise, push magnitude / direction / time, floor friction, payload and
@@ -157,7 +149,8 @@ class MecanumTrackEnv(gym.Env):
       (``env.unwrapped.frames``); default None.
 
     ## Version History
-    - v0: initial version.
+    - v1: bounded tracking reward, ``is_success``, seeded scenarios, ``dt``.
+    - v0: initial version (reward ``error_penalty`` with heading weight 0.1).
     """
 
     metadata = {"render_modes": []}
@@ -174,8 +167,11 @@ class MecanumTrackEnv(gym.Env):
         initial_pose: np.ndarray | None = None,
         max_distance_error: float | None = 2.0,
         preview_steps: int = 5,
+        reward: str = "tracking",
         distance_weight: float = 1.0,
-        heading_weight: float = 0.1,
+        heading_weight: float = 0.5,
+        success_distance_m: float = 0.05,
+        success_heading_rad: float = 0.05,
         frame_rate: float | None = None,
         xml_file: str | None = None,
         randomization: Randomization | dict | str | None = "default",
@@ -194,32 +190,37 @@ class MecanumTrackEnv(gym.Env):
         self.ctrl_low = self.robot.wheel_speed_low.copy()
         self.ctrl_high = self.robot.wheel_speed_high.copy()
 
-        control_period = _real(control_period, "control_period", "s")
+        control_period = real_number(control_period, "control_period", "s")
         if control_period <= 0.0:
             raise ConfigError(f"control_period must be a positive time [s], got {control_period!r}.")
         self.physics: PhysicsBackend = backend_cls(self.model, self.robot, control_period)
         self.data = self.physics.data
         self.control_period = control_period
         self._n_sub = self.physics.n_sub
-        self.duration = self._check_duration(_real(duration, "duration", "s"))
+        self.duration = episode_duration(real_number(duration, "duration", "s"), control_period, self.path)
         self.n_steps = int(np.floor(self.duration / control_period + 1e-9))
-        self.nominal_disturbance = self._resolve_disturbance(disturbance)
+        self.nominal_disturbance = episode_disturbance(disturbance, self.path, self.duration)
         self.disturbance = self.nominal_disturbance
         self.randomization = parse_randomization(randomization)
         self._check_push_times()
         self.scenario: Scenario | None = None
 
-        self._initial_pose = self._check_pose(self.path.start_pose if initial_pose is None else initial_pose, "initial_pose")
-        if max_distance_error is not None and not _real(max_distance_error, "max_distance_error", "m") > 0:
+        self._initial_pose = pose3(self.path.start_pose if initial_pose is None else initial_pose, "initial_pose")
+        if max_distance_error is not None and not real_number(max_distance_error, "max_distance_error", "m") > 0:
             raise ConfigError(f"max_distance_error must be a positive distance [m] or None, got {max_distance_error!r}.")
         self.max_distance_error = max_distance_error
         if not isinstance(preview_steps, (int, np.integer)) or preview_steps < 0:
             raise ConfigError(f"preview_steps must be an integer >= 0, got {preview_steps!r}.")
         self.preview_steps = int(preview_steps)
-        self.distance_weight = _real(distance_weight, "distance_weight", "1/m")
-        self.heading_weight = _real(heading_weight, "heading_weight", "1/rad")
-        if self.distance_weight < 0 or self.heading_weight < 0:
-            raise ConfigError(f"reward weights must be >= 0, got distance_weight={distance_weight!r}, heading_weight={heading_weight!r}.")
+        self.reward = TrackingReward(
+            reward, real_number(distance_weight, "distance_weight", "1/m"), real_number(heading_weight, "heading_weight", "1/rad")
+        )
+        self.reward_range = self.reward.bounds
+        self.success_distance_m = real_number(success_distance_m, "success_distance_m", "m")
+        self.success_heading_rad = real_number(success_heading_rad, "success_heading_rad", "rad")
+        #: Success is judged on the last quarter of the episode (after any start transient or push).
+        self._success_from = int(np.ceil(0.75 * self.n_steps))
+        self._tail_error = (0.0, 0.0)
         self._sampler = self._frame_sampler(frame_rate)
 
         self.action_space = spaces.Box(
@@ -228,10 +229,7 @@ class MecanumTrackEnv(gym.Env):
         n_obs = 6 + self.robot.n_wheels + 3 * self.preview_steps
         self.observation_space = spaces.Box(-np.inf, np.inf, shape=(n_obs,), dtype=np.float32)
 
-        cache_times = self.control_period * np.arange(self.n_steps + self.preview_steps + 1)
-        self._ref_cache = self.path.sample(cache_times)
-        # Direction of travel at the samples, for the cross-track sign of dl (once, not every step).
-        self._ref_vel_cache = self.path.velocity(cache_times)[:, :2]
+        self.reference = ReferenceWindow(self.path, self.control_period, self.n_steps, self.preview_steps)
         self._k = 0
         self._done = True  # until reset(): gymnasium's API starts every episode with reset()
         self.frames: Frames | None = None
@@ -239,37 +237,6 @@ class MecanumTrackEnv(gym.Env):
         self.physics.reset(self._initial_pose)
 
     # ------------------------------------------------------------------ construction helpers
-    def _check_duration(self, duration: float) -> float:
-        T = self.control_period
-        if duration < T:
-            raise ConfigError(f"duration must be at least one control period ({T} s), got {duration!r}.")
-        if duration / T > MAX_EPISODE_STEPS + 1e-9:
-            raise ConfigError(
-                f"duration {duration:g} s is {duration / T:.0f} control periods; at most {MAX_EPISODE_STEPS} "
-                f"({MAX_EPISODE_STEPS * T:g} s at T = {T:g} s) are allowed (tables are allocated up front)."
-            )
-        span = self.path.time_span
-        if span is not None and duration > span[1] + 1e-9:
-            raise ConfigError(
-                f"duration {duration:g} s runs past the end of path {self.path.name!r}, which covers "
-                f"t = {span[0]:g}..{span[1]:g} s; give a duration <= {span[1]:g} s or a longer path."
-            )
-        return duration
-
-    def _resolve_disturbance(self, disturbance: object) -> Disturbance | None:
-        paper = isinstance(disturbance, str) and disturbance == PAPER_DISTURBANCE
-        if paper:
-            disturbance = self.path.default_disturbance_m or None
-        resolved = parse_disturbance(disturbance)
-        if paper and resolved is not None and resolved.time_s >= self.duration:
-            return None  # the paper's push (t = 10 s) is not part of a shorter episode
-        if resolved is not None and resolved.time_s >= self.duration:
-            raise ConfigError(
-                f"disturbance at t = {resolved.time_s:g} s is not within the {self.duration:g} s episode; "
-                "give a time < duration or disturbance=None."
-            )
-        return resolved
-
     def _check_push_times(self) -> None:
         window = self.randomization.push_time_s
         if window is not None and window[1] >= self.duration:
@@ -286,21 +253,16 @@ class MecanumTrackEnv(gym.Env):
             raise ConfigError(f"frame_rate must be a rate in (0, {1.0 / dt:g}] Hz (at most one frame per physics step) or None, got {frame_rate!r}.")
         return FrameSampler(max(1, int(round(1.0 / (frame_rate * dt)))))
 
-    @staticmethod
-    def _check_pose(pose, name: str) -> np.ndarray:
-        try:
-            arr = np.asarray(pose, dtype=float) if not isinstance(pose, (str, bytes)) and not np.iscomplexobj(pose) else None
-        except (TypeError, ValueError):
-            arr = None
-        if arr is None or arr.shape != (3,) or not np.all(np.isfinite(arr)):
-            raise ConfigError(f"{name} must be 3 finite numbers [x m, y m, phi rad], got {pose!r}.")
-        return arr.copy()
-
     # ------------------------------------------------------------------ properties
     @property
     def frame_period(self) -> float | None:
         """Time between recorded frames [s] (a multiple of the physics step), or None without frames."""
         return None if self._sampler is None else self._sampler.every * self.robot.timestep_s
+
+    @property
+    def dt(self) -> float:
+        """Time of one env step, the control period [s] (Gymnasium's MuJoCo-env convention)."""
+        return self.control_period
 
     @property
     def done(self) -> bool:
@@ -317,48 +279,17 @@ class MecanumTrackEnv(gym.Env):
 
         This is what a controller is handed (row k = reference at t = k T).
         """
-        if extra_steps <= self.preview_steps:
-            return self._ref_cache[: self.n_steps + 1 + extra_steps].copy()
-        return self.path.sample(self.control_period * np.arange(self.n_steps + 1 + extra_steps))
-
-    def _reference(self, k: int) -> np.ndarray:
-        if k < len(self._ref_cache):
-            return self._ref_cache[k]
-        return self.path.sample(np.array([k * self.control_period]))[0]
+        return self.reference.samples(extra_steps)
 
     # ------------------------------------------------------------------ task
-    def _errors(self, pose: np.ndarray, ref: np.ndarray) -> tuple[float, float, float]:
-        delta = ref[:2] - pose[:2]
-        distance = float(np.hypot(*delta))
-        heading = float(wrap_angle(ref[2] - pose[2]))
-        # Cross-track side: positive when the robot is left of the reference's direction of travel.
-        vel = self._ref_vel_cache[self._k]
-        side = float(np.sign(vel[0] * (-delta[1]) - vel[1] * (-delta[0]))) or 1.0
-        return distance, heading, side
-
     def _observation(self) -> np.ndarray:
         state = self.physics.state
-        pose = state.pose
-        R = rotation(pose[2])
-        ref = self._reference(self._k)
-        parts = [
-            (R @ np.array([ref[0] - pose[0], ref[1] - pose[1], 0.0]))[:2],
-            [wrap_angle(ref[2] - pose[2])],
-            state.twist,
-            state.wheel_speeds,
-        ]
-        for i in range(1, self.preview_steps + 1):
-            r = self._reference(self._k + i)
-            parts.append((R @ np.array([r[0] - pose[0], r[1] - pose[1], 0.0]))[:2])
-            parts.append([wrap_angle(r[2] - pose[2])])
-        return np.concatenate(parts).astype(np.float32)
+        return self.reference.observation(self._k, state.pose, state.twist, state.wheel_speeds)
 
     def _info(self) -> dict:
         state = self.physics.state
-        ref = self._reference(self._k)
-        distance, heading, side = self._errors(state.pose, ref)
-        reward_distance = -self.distance_weight * distance
-        reward_heading = -self.heading_weight * abs(heading)
+        ref = self.reference.pose(self._k)
+        distance, heading, side = self.reference.errors(self._k, state.pose)
         return {
             "time": self.time,
             "pose": state.pose.copy(),
@@ -369,8 +300,7 @@ class MecanumTrackEnv(gym.Env):
             "wheel_speeds": state.wheel_speeds.copy(),
             "body_twist": state.twist.copy(),
             "slip": state.slip.copy(),
-            "reward_distance": reward_distance,
-            "reward_heading": reward_heading,
+            **self.reward.terms(distance, heading),
         }
 
     def _push_events(self) -> tuple[PushEvent, ...]:
@@ -432,7 +362,7 @@ class MecanumTrackEnv(gym.Env):
             raise ConfigError(f"unknown reset option(s) {unknown}; valid keys: {', '.join(RESET_OPTIONS)}.")
         pose = self._initial_pose
         if options and "initial_pose" in options:
-            pose = self._check_pose(options["initial_pose"], "options['initial_pose']")
+            pose = pose3(options["initial_pose"], "options['initial_pose']")
         self.scenario = draw_scenario(self.randomization, self.np_random, seed, pose, self.nominal_disturbance)
         self.disturbance = self.scenario.disturbance
         scale = self.scenario.wheel_speed_limit_scale
@@ -440,6 +370,7 @@ class MecanumTrackEnv(gym.Env):
         self.physics.configure(PhysicsParameters(self.scenario.floor_friction, self.scenario.payload_kg, self.scenario.com_offset_m))
         self._k = 0
         self._done = False
+        self._tail_error = (0.0, 0.0)
         self.physics.reset(np.array(self.scenario.initial_pose))
         self._start_frames()
         info = self._info()
@@ -482,7 +413,12 @@ class MecanumTrackEnv(gym.Env):
         truncated = (not terminated) and self._k >= self.n_steps
         if truncated:
             info["termination_reason"] = "duration"
+        if self._k >= self._success_from:
+            self._tail_error = (max(self._tail_error[0], info["dl"] / 100.0), max(self._tail_error[1], abs(info["dphi"]) / 100.0))
         if terminated or truncated:
             self._done = True
             self._finish_frames()
+            info["is_success"] = bool(
+                truncated and self._tail_error[0] <= self.success_distance_m and self._tail_error[1] <= self.success_heading_rad
+            )
         return self._observation(), float(reward), terminated, truncated, info

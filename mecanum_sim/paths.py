@@ -35,7 +35,7 @@ from mecanum_sim.errors import PathError
 from mecanum_sim.kinematics import wrap_angle
 from mecanum_sim.registry import PATHS
 
-__all__ = ["Path", "PathError", "PAPER_PATHS", "get_path", "circle", "infinity"]
+__all__ = ["Path", "PathError", "PAPER_PATHS", "get_path", "circle", "infinity", "line", "spin", "tight"]
 
 
 _FD_STEP_S = 1e-4
@@ -273,9 +273,60 @@ def infinity() -> Path:
     return Path("infinity", _infinity_pose, _infinity_vel, (1.1, 0.6, 0.0), 15.0, (9.0, 15.0), 0.1, "Path II: infinity, Eq. 34")
 
 
+def _vector_path(name: str, pose_fn, vel_fn, description: str) -> Path:
+    """A built-in path beyond the paper: starts on the path, the circle's MPC settings, no push."""
+    start = tuple(float(v) for v in pose_fn(np.zeros(1))[0])
+    return Path(name, pose_fn, vel_fn, start, 25.0, (13.0, 50.0), 0.0, description)
+
+
+def _line_pose(t: np.ndarray) -> np.ndarray:
+    return np.stack([np.zeros_like(t), 0.3 * t, np.zeros_like(t)], axis=1)
+
+
+def _line_vel(t: np.ndarray) -> np.ndarray:
+    return np.stack([np.zeros_like(t), np.full_like(t, 0.3), np.zeros_like(t)], axis=1)
+
+
+_SPIN_W = 2 * np.pi / 15.0
+
+
+def _spin_pose(t: np.ndarray) -> np.ndarray:
+    return np.stack([1.5 * np.sin(_W * t), 1.5 - 1.5 * np.cos(_W * t), wrap_angle(_SPIN_W * t)], axis=1)
+
+
+def _spin_vel(t: np.ndarray) -> np.ndarray:
+    return np.stack([1.5 * _W * np.cos(_W * t), 1.5 * _W * np.sin(_W * t), np.full_like(t, _SPIN_W)], axis=1)
+
+
+_TIGHT_W = 2 * np.pi / 6.0
+
+
+def _tight_pose(t: np.ndarray) -> np.ndarray:
+    return np.stack([0.5 * np.sin(_TIGHT_W * t), 0.5 - 0.5 * np.cos(_TIGHT_W * t), np.full_like(t, 0.5)], axis=1)
+
+
+def _tight_vel(t: np.ndarray) -> np.ndarray:
+    return np.stack([0.5 * _TIGHT_W * np.cos(_TIGHT_W * t), 0.5 * _TIGHT_W * np.sin(_TIGHT_W * t), np.zeros_like(t)], axis=1)
+
+
+def line() -> Path:
+    """Strafe: straight along world +Y at 0.3 m/s with phi = 0, so the chassis moves purely sideways; starts on the path."""
+    return _vector_path("line", _line_pose, _line_vel, "strafe along +Y at 0.3 m/s, phi = 0")
+
+
+def spin() -> Path:
+    """Spin: a 1.5 m circle in 30 s while the heading turns twice (phi through +-pi at 7.5 s and 22.5 s); starts on the path."""
+    return _vector_path("spin", _spin_pose, _spin_vel, "1.5 m circle, heading turning 2 turns in 30 s")
+
+
+def tight() -> Path:
+    """Tight turn: a 0.5 m circle every 6 s (0.52 m/s, 83 % of the diagonal wheel-speed limit); starts on the path."""
+    return _vector_path("tight", _tight_pose, _tight_vel, "0.5 m circle in 6 s, near the wheel-speed limit")
+
+
 #: The paper's two paths (the ones its ANFIS files and published tables exist for).
 PAPER_PATHS: dict[str, Callable[[], Path]] = {"circle": circle, "infinity": infinity}
-for _name, _factory in PAPER_PATHS.items():
+for _name, _factory in (*PAPER_PATHS.items(), ("line", line), ("spin", spin), ("tight", tight)):
     if _name not in PATHS:
         PATHS.register(_name, _factory, _factory.__doc__.split(":")[0])
 

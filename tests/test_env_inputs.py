@@ -17,7 +17,8 @@ BAD_CSV = sorted((Path(__file__).parent / "data" / "bad_csv").glob("*.csv"))
     "kwargs, fragment",
     [
         ({"distance_weight": float("nan")}, "distance_weight must be finite"),
-        ({"heading_weight": -1.0}, "reward weights must be >= 0"),
+        ({"heading_weight": -1.0}, "reward heading_weight must be a finite number >= 0"),
+        ({"reward": "sparse"}, "Unknown reward 'sparse'. Available: tracking, error_penalty"),
         ({"control_period": "0.5"}, "control_period must be a real number"),
         ({"control_period": None}, "control_period must be a real number"),
         ({"duration": None}, "duration must be a real number"),
