@@ -1,4 +1,4 @@
-"""MecanumTrack-v0: API conformance, determinism, action handling, faults and the push."""
+"""MecanumTrack-v1 (and -v0): API conformance, determinism, action handling, faults and the push."""
 
 from __future__ import annotations
 
@@ -18,20 +18,20 @@ from mecanum_sim.runner import run_episode
 
 @pytest.mark.parametrize("backend", ["mujoco", "kinematic"])
 def test_check_env_passes(backend):
-    env = gym.make("MecanumTrack-v0", backend=backend, duration=3.0)
+    env = gym.make("MecanumTrack-v1", backend=backend, duration=3.0)
     check_env(env.unwrapped, skip_render_check=True)
     env.close()
 
 
 def test_make_without_prior_import():
-    code = "import gymnasium as g; e = g.make('mecanum_sim:MecanumTrack-v0', duration=1.0, backend='kinematic'); print(e.reset(seed=0)[0].shape)"
+    code = "import gymnasium as g; e = g.make('mecanum_sim:MecanumTrack-v1', duration=1.0, backend='kinematic'); print(e.reset(seed=0)[0].shape)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "(25,)"
 
 
 @pytest.mark.parametrize("mode", ["sync", "async"])
 def test_make_vec(mode):
-    envs = gym.make_vec("mecanum_sim:MecanumTrack-v0", num_envs=2, vectorization_mode=mode, duration=1.0)
+    envs = gym.make_vec("mecanum_sim:MecanumTrack-v1", num_envs=2, vectorization_mode=mode, duration=1.0)
     obs, info = envs.reset(seed=0)
     assert obs.shape == (2, 25)
     obs, rew, term, trunc, info = envs.step(np.zeros((2, 4), dtype=np.float32))
@@ -51,15 +51,15 @@ def _rollout(env, actions, seed=0):
 def test_same_seed_and_actions_bit_identical():
     rng = np.random.default_rng(3)
     actions = rng.uniform(-2, 2, size=(8, 4)).astype(np.float32)
-    env = gym.make("MecanumTrack-v0", duration=4.0, disturbance=None, max_distance_error=None)
+    env = gym.make("MecanumTrack-v1", duration=4.0, disturbance=None, max_distance_error=None)
     a = _rollout(env, actions)
-    b = _rollout(gym.make("MecanumTrack-v0", duration=4.0, disturbance=None, max_distance_error=None), actions)
+    b = _rollout(gym.make("MecanumTrack-v1", duration=4.0, disturbance=None, max_distance_error=None), actions)
     c = _rollout(env, actions)  # the same env again after reset
     assert np.array_equal(a, b) and np.array_equal(a, c)
 
 
 def test_info_keys_and_paper_errors():
-    env = gym.make("MecanumTrack-v0", backend="kinematic", randomization="none")
+    env = gym.make("MecanumTrack-v1", backend="kinematic", randomization="none")
     _, info = env.reset()
     for key in ("pose", "reference", "dl", "dphi", "wheel_speeds", "slip", "time", "scenario"):
         assert key in info
@@ -70,7 +70,7 @@ def test_info_keys_and_paper_errors():
 
 
 def test_actions_checked_and_clipped():
-    env = gym.make("MecanumTrack-v0", backend="kinematic", duration=2.0)
+    env = gym.make("MecanumTrack-v1", backend="kinematic", duration=2.0)
     env.reset()
     with pytest.raises(ValueError, match=r"shape \(4,\)"):
         env.step(np.zeros(3))
@@ -81,7 +81,7 @@ def test_actions_checked_and_clipped():
 
 
 def test_truncates_at_duration_and_resets_after_termination():
-    env = gym.make("MecanumTrack-v0", backend="kinematic", duration=2.0, max_distance_error=None)
+    env = gym.make("MecanumTrack-v1", backend="kinematic", duration=2.0, max_distance_error=None)
     env.reset()
     steps = 0
     while True:
@@ -91,7 +91,7 @@ def test_truncates_at_duration_and_resets_after_termination():
             break
     assert trunc and steps == 4 and info["termination_reason"] == "duration"
     # Drive away from the path: terminated off_path, then reset works.
-    env = gym.make("MecanumTrack-v0", backend="kinematic", duration=2.0, max_distance_error=1.2)
+    env = gym.make("MecanumTrack-v1", backend="kinematic", duration=2.0, max_distance_error=1.2)
     env.reset()
     away = env.unwrapped.kinematics.wheel_from_body @ np.array([0.0, -1.0, 0.0])  # body -y = away from the circle
     for _ in range(4):
@@ -107,7 +107,7 @@ def test_truncates_at_duration_and_resets_after_termination():
 
 def test_physics_fault_ends_episode_with_reason(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)  # MuJoCo writes MUJOCO_LOG.TXT into the working directory on a warning
-    env = gym.make("MecanumTrack-v0", duration=3.0, disturbance=None)
+    env = gym.make("MecanumTrack-v1", duration=3.0, disturbance=None)
     env.reset()
     env.unwrapped.data.qvel[0] = np.nan
     _, _, term, trunc, info = env.step(np.zeros(4))
@@ -132,11 +132,11 @@ def test_physics_fault_ends_episode_with_reason(tmp_path, monkeypatch):
 )
 def test_bad_options_raise_project_error(kwargs, message):
     with pytest.raises((ConfigError, mecanum_sim.MecanumSimError), match=message):
-        gym.make("MecanumTrack-v0", **kwargs)
+        gym.make("MecanumTrack-v1", **kwargs)
 
 
 def _feedforward_run(**kwargs):
-    env = gym.make("MecanumTrack-v0", initial_pose=[0.0, 1.0, 0.5], **kwargs)
+    env = gym.make("MecanumTrack-v1", initial_pose=[0.0, 1.0, 0.5], **kwargs)
     base = env.unwrapped
     return run_episode(env, FeedForwardController(base.wheel_to_body, base.control_period), seed=0)
 
@@ -169,7 +169,7 @@ def test_frame_sampling_does_not_change_the_physics(backend):
     """30 Hz frames (every 17 physics steps, not a divisor of the 250 per period) keep the time exact and the spacing uniform."""
     runs = {}
     for rate in (None, 30.0):
-        env = gym.make("MecanumTrack-v0", backend=backend, duration=2.0, frame_rate=rate, disturbance=None)
+        env = gym.make("MecanumTrack-v1", backend=backend, duration=2.0, frame_rate=rate, disturbance=None)
         obs = _rollout(env, [np.array([1.0, 2.0, 1.5, 0.5])] * 4)
         runs[rate] = obs
         if backend == "mujoco":
@@ -184,13 +184,13 @@ def test_frame_sampling_does_not_change_the_physics(backend):
 @pytest.mark.parametrize("backend", ["mujoco", "kinematic"])
 def test_get_set_state_continues_bit_identically(backend):
     actions = [np.array([2.0, 1.0, -1.0, 0.5])] * 3 + [np.array([-1.0, 2.0, 2.0, 1.0])] * 3
-    env = gym.make("MecanumTrack-v0", backend=backend, duration=5.0).unwrapped
+    env = gym.make("MecanumTrack-v1", backend=backend, duration=5.0).unwrapped
     env.reset()
     for a in actions[:2]:
         env.step(a)
     state = env.get_state()
     first = [env.step(a)[0] for a in actions[2:]]
-    other = gym.make("MecanumTrack-v0", backend=backend, duration=5.0).unwrapped
+    other = gym.make("MecanumTrack-v1", backend=backend, duration=5.0).unwrapped
     other.reset()
     other.set_state(state)
     env.set_state(state)
@@ -201,7 +201,7 @@ def test_get_set_state_continues_bit_identically(backend):
 
 
 def test_step_before_reset_is_refused():
-    env = gym.make("MecanumTrack-v0", backend="kinematic").unwrapped
+    env = gym.make("MecanumTrack-v1", backend="kinematic").unwrapped
     with pytest.raises(RuntimeError, match="reset"):
         env.step(np.zeros(4))
 
@@ -209,6 +209,19 @@ def test_step_before_reset_is_refused():
 def test_runner_refuses_a_controller_built_for_another_period():
     from controllers import MPCConfig, MPCController
 
-    env = gym.make("MecanumTrack-v0", backend="kinematic", control_period=0.25)
+    env = gym.make("MecanumTrack-v1", backend="kinematic", control_period=0.25)
     with pytest.raises(ConfigError, match=r"control period \(0.5 s\) differs from the env's \(0.25 s\)"):
         run_episode(env, MPCController(env.unwrapped.wheel_to_body, MPCConfig()))
+
+
+def test_v0_keeps_its_reward_and_deterministic_start():
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DeprecationWarning)
+        env = gym.make("mecanum_sim:MecanumTrack-v0", backend="kinematic")
+    a = env.reset(seed=0)[1]["pose"]
+    b = env.reset(seed=1)[1]["pose"]
+    assert np.array_equal(a, b) and np.array_equal(a, [0.0, 0.0, 0.0])
+    _, reward, _, _, info = env.step(np.zeros(4))
+    assert reward == pytest.approx(-info["dl"] / 100.0 - 0.1 * abs(info["dphi"]) / 100.0)

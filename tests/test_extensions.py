@@ -109,12 +109,12 @@ def line_path():
     def line() -> RefPath:
         return RefPath.from_callable(lambda t: [0.0, 0.1 * t, 0.0], name="line")
 
-    PATHS.register("line", line, "toy: strafe along +y at 0.1 m/s")
+    PATHS.register("toy_line", line, "toy: strafe along +y at 0.1 m/s")
     yield
-    PATHS.unregister("line")
+    PATHS.unregister("toy_line")
 
 
 def test_new_path_is_a_registry_entry(line_path):
-    env = MecanumTrackEnv(path="line", backend="kinematic", disturbance=None, duration=3.0)
+    env = MecanumTrackEnv(path="toy_line", backend="kinematic", disturbance=None, duration=3.0)
     assert env.path.name == "line"
     assert np.allclose(env.reference_samples()[-1], [0.0, 0.3, 0.0])

@@ -51,7 +51,7 @@ class ReportingFeedForward(FeedForwardController):
 
 
 def _rollout(backend: str, frame_rate: float | None = 50.0, controller=ReportingFeedForward):
-    env = gym.make("MecanumTrack-v0", backend=backend, duration=DURATION_S, disturbance=PUSH, frame_rate=frame_rate,
+    env = gym.make("MecanumTrack-v1", backend=backend, duration=DURATION_S, disturbance=PUSH, frame_rate=frame_rate,
                    initial_pose=[0.0, 1.0, 0.5])  # the circle's reference at t = 0
     base = env.unwrapped
     result = run_episode(env, controller(base.wheel_to_body, base.control_period), seed=0)
