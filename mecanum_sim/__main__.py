@@ -1,0 +1,5 @@
+"""``python -m mecanum_sim``: the same as the ``mecanum-sim`` command."""
+
+from mecanum_sim.cli import main
+
+raise SystemExit(main())
