@@ -53,7 +53,8 @@ def has_display() -> bool:
 def failure_message(failures: dict[str, str]) -> str:
     """One error message for backends that failed, with the reason and the fix for each."""
     tried = "; ".join(f"{name}: {reason} (fix: {GL_BACKEND_FIXES[name]})" for name, reason in failures.items())
-    return f"No OpenGL backend for rendering works. Tried {', '.join(failures)}. {tried}"
+    choose = f"Choose one with MUJOCO_GL={'|'.join(GL_BACKEND_FIXES)}."
+    return f"No OpenGL backend for rendering works. Tried {', '.join(failures)}. {tried}. {choose}"
 
 
 def probe(backend: str) -> str | None:

@@ -27,9 +27,11 @@ SIZE = 121  # odd: the centre pixel lies exactly on the optical axis
 
 
 @pytest.fixture(scope="module")
-def gl() -> str:
+def gl(default_model) -> str:
+    """The working GL backend; skips, with each backend's failure, where none renders."""
     try:
-        return select_gl_backend()
+        with ChassisRenderer(default_model, width=8, height=8) as renderer:
+            return renderer.backend
     except RenderError as exc:
         pytest.skip(f"no headless OpenGL here: {exc}")
 
