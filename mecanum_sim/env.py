@@ -145,6 +145,9 @@ class MecanumTrackEnv(gym.Env):
       dict / :class:`~mecanum_sim.scenario.Randomization` of ranges (start
       noise, push magnitude / direction / time, floor friction, payload and
       centre of mass, wheel-speed limits).
+    - ``render_mode``: None, ``"rgb_array"``, ``"depth_array"`` or ``"human"``;
+      ``width``, ``height``: frame size [px], default 480 x 480 (``render_fps`` =
+      1 / control period). Headless via EGL, else OSMesa (``mecanum_sim.gl_backend``).
     - ``frame_rate``: if set [Hz], body poses are sampled for recordings
       (``env.unwrapped.frames``); default None.
 
@@ -153,7 +156,7 @@ class MecanumTrackEnv(gym.Env):
     - v0: initial version (reward ``error_penalty`` with heading weight 0.1).
     """
 
-    metadata = {"render_modes": []}
+    metadata = {"render_modes": ["rgb_array", "depth_array", "human"], "render_fps": 2}
 
     def __init__(
         self,
@@ -175,6 +178,9 @@ class MecanumTrackEnv(gym.Env):
         frame_rate: float | None = None,
         xml_file: str | None = None,
         randomization: Randomization | dict | str | None = "default",
+        render_mode: str | None = None,
+        width: int = 480,
+        height: int = 480,
     ):
         backend_cls = BACKENDS.get(backend)
         self.backend = backend
@@ -234,6 +240,12 @@ class MecanumTrackEnv(gym.Env):
         self._done = True  # until reset(): gymnasium's API starts every episode with reset()
         self.frames: Frames | None = None
         self._limits = (self.ctrl_low, self.ctrl_high)
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ConfigError(f"Unknown render_mode {render_mode!r}. Available: None, {', '.join(self.metadata['render_modes'])}.")
+        self.render_mode = render_mode
+        self.metadata = {**self.metadata, "render_fps": 1.0 / self.control_period}
+        self._render_size = (width, height)
+        self._renderer = None
         self.physics.reset(self._initial_pose)
 
     # ------------------------------------------------------------------ construction helpers
@@ -323,6 +335,32 @@ class MecanumTrackEnv(gym.Env):
                 s.sample(self.time, self.physics)
             self.frames = s.frames()
 
+    # ------------------------------------------------------------------ rendering
+    def render(self):
+        """A frame of the current state in ``render_mode`` (RGB uint8 or metric depth), or None for ``"human"``.
+
+        The camera follows the chassis; the reference path and the current
+        reference pose are drawn (``mecanum_sim.render.ChassisRenderer``).
+        """
+        if self.render_mode is None:
+            gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array' to the env.")
+            return None
+        if self._renderer is None:
+            from mecanum_sim.render import ChassisRenderer
+
+            width, height = self._render_size
+            self._renderer = ChassisRenderer(
+                self.model, mode=self.render_mode, width=width, height=height, reference_path=self.reference.samples()
+            )
+        self.physics.body_poses()  # make the body poses current (the kinematic backend places them)
+        return self._renderer.render(self.data, reference_pose=self.reference.pose(self._k))
+
+    def close(self):
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+        super().close()
+
     # ------------------------------------------------------------------ API
     def get_state(self) -> EnvState:
         """Snapshot of the episode (physics and bookkeeping) for what-if rollouts.
@@ -375,6 +413,8 @@ class MecanumTrackEnv(gym.Env):
         self._start_frames()
         info = self._info()
         info["scenario"] = self.scenario.to_dict()
+        if self.render_mode == "human":
+            self.render()
         return self._observation(), info
 
     def _check_action(self, action) -> np.ndarray:
@@ -421,4 +461,6 @@ class MecanumTrackEnv(gym.Env):
             info["is_success"] = bool(
                 truncated and self._tail_error[0] <= self.success_distance_m and self._tail_error[1] <= self.success_heading_rad
             )
+        if self.render_mode == "human":
+            self.render()
         return self._observation(), float(reward), terminated, truncated, info

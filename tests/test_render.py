@@ -361,3 +361,27 @@ def test_gymnasium_record_video_works_with_the_video_extra(gl, default_model, tm
     env.close()
     (video,) = (tmp_path / "videos").glob("*.mp4")
     assert len(list(imageio.get_reader(video).iter_data())) == 6  # the reset frame and one per step
+
+
+@pytest.mark.parametrize("backend", ["mujoco", "kinematic"])
+def test_env_renders_rgb_and_depth_on_both_backends(backend):
+    import gymnasium as gym
+
+    try:
+        select_gl_backend()
+    except RenderError as exc:
+        pytest.skip(f"no headless GL here: {exc}")
+    env = gym.make("mecanum_sim:MecanumStrafe-v1", backend=backend, render_mode="rgb_array", width=96, height=96)
+    env.reset(seed=0)
+    first = env.render()
+    for _ in range(4):
+        env.step(np.full(4, 6.0))
+    later = env.render()
+    assert first.shape == (96, 96, 3) and first.dtype == np.uint8 and first.std() > 1.0
+    assert not np.array_equal(first, later)  # the chassis moved (the kinematic backend places it too)
+    env.close()
+    depth = gym.make("mecanum_sim:MecanumStrafe-v1", backend=backend, render_mode="depth_array", width=64, height=64)
+    depth.reset(seed=0)
+    d = depth.render()
+    assert d.shape == (64, 64) and 0.1 < float(np.median(d)) < 50.0
+    depth.close()
