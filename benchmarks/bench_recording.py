@@ -21,13 +21,17 @@ import argparse
 import statistics
 import tempfile
 import time
+import uuid
 from pathlib import Path
 
 import gymnasium as gym
+import mujoco
+import rerun as rr
 
 import mecanum_sim  # noqa: F401  (registers the env)
 import controllers
-from mecanum_sim.recording import Recorder, columnar_speedup
+from mecanum_sim.recording import Recorder
+from mecanum_sim.recording_scene import TIMELINE, body_paths, relative_poses, time_index, xyzw
 from mecanum_sim.runner import run_episode
 
 
@@ -52,6 +56,44 @@ def rollout(frame_rate: float | None, out: Path | None) -> tuple[float, float, f
         recorder.record(result, env.unwrapped.model)
     t2, c2 = time.perf_counter(), time.process_time()
     return t2 - t0, c2 - c0, t2 - t1
+
+
+def columnar_speedup(result, model: mujoco.MjModel, folder: Path, max_frames: int = 300) -> tuple[float, float, int]:
+    """Time the body transforms logged as columns (what :class:`Recorder` does) vs one ``log`` per body per frame.
+
+    Both go to ``.rrd`` files in ``folder`` over the first ``max_frames`` frames of
+    ``result.frames``.
+
+    Returns:
+        ``(columnar_s, row_by_row_s, n_logged)``: the two wall times [s] and the number of poses logged.
+    """
+    frames = result.frames
+    n = min(max_frames, len(frames.t))
+    ts = frames.t[:n]
+    rel_t, rel_q = relative_poses(model, frames.xpos[:n], frames.xquat[:n])
+    quat = xyzw(rel_q)
+    paths = body_paths(model)
+
+    rec = rr.RecordingStream("mecanum_sim_bench", recording_id=uuid.uuid4())
+    rec.save(folder / "columns.rrd")
+    t0 = time.perf_counter()
+    for b in range(1, model.nbody):
+        rec.send_columns(paths[b], indexes=time_index(ts), columns=rr.Transform3D.columns(translation=rel_t[:, b], quaternion=quat[:, b]))
+    rec.flush()
+    columnar = time.perf_counter() - t0
+    rec.disconnect()
+
+    rec = rr.RecordingStream("mecanum_sim_bench", recording_id=uuid.uuid4())
+    rec.save(folder / "rows.rrd")
+    t0 = time.perf_counter()
+    for i in range(n):
+        rec.set_time(TIMELINE, duration=float(ts[i]))
+        for b in range(1, model.nbody):
+            rec.log(paths[b], rr.Transform3D(translation=rel_t[i, b], quaternion=quat[i, b]))
+    rec.flush()
+    rows = time.perf_counter() - t0
+    rec.disconnect()
+    return columnar, rows, n * (model.nbody - 1)
 
 
 def main() -> None:
@@ -85,7 +127,8 @@ def main() -> None:
     # Why the body transforms are logged as columns: the same data row by row, in one run.
     env = gym.make("mecanum_sim:MecanumTrack-v0", backend="kinematic", frame_rate=args.frame_rate, disturbance=None)
     result = run_episode(env, make_controller(env)[0])
-    columns, rows, count = columnar_speedup(result, env.unwrapped.model)
+    with tempfile.TemporaryDirectory() as folder:
+        columns, rows, count = columnar_speedup(result, env.unwrapped.model, Path(folder))
     print(f"body transforms, {count} poses: send_columns {columns * 1e3:.1f} ms, one log() per pose {rows * 1e3:.1f} ms "
           f"-> columnar {rows / columns:.0f}x faster")
 

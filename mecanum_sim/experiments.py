@@ -9,6 +9,8 @@ can farm rollouts out to worker processes.
 from __future__ import annotations
 
 import math
+import time
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path as FilePath
 from typing import Any
@@ -17,7 +19,7 @@ import numpy as np
 
 from mecanum_sim.errors import ConfigError
 
-__all__ = ["worker_pool", "rescore", "fixed_q_sweep", "CONTROLLERS", "PAPER_RESULTS", "RolloutSpec", "make_env", "make_controller", "run_spec", "paper_cases"]
+__all__ = ["rescore", "run_specs", "fixed_q_sweep", "CONTROLLERS", "PAPER_RESULTS", "RolloutSpec", "make_env", "make_controller", "run_spec", "paper_cases"]
 
 CONTROLLERS = ("anfis-mpc", "mpc", "feedforward")
 
@@ -170,27 +172,42 @@ def run_spec(spec: RolloutSpec, recorder=None):
     return run_episode(env, controller, recorder=recorder, seed=spec.seed, metadata=meta)
 
 
-def worker_pool(workers: int):
-    """A process pool for rollouts: fresh (spawned) interpreters with one BLAS thread each.
+#: Called after each rollout of :func:`run_specs` with (rollouts done, total, spec, result, wall time [s]).
+OnResult = Callable[[int, int, RolloutSpec, Any, float], None]
 
-    Our matrices are small (QPs of ~10 variables, a 2000 x 192 regressor); with
-    two OpenBLAS threads per process on a 2-core machine the workers fight over
-    the cores (measured: a 64-rule ANFIS fit took 26 s instead of 1.4 s).
-    Workers ignore Ctrl-C: the parent cancels the queue and exits cleanly.
+
+def run_specs(specs: Sequence[RolloutSpec], workers: int = 1, on_result: OnResult | None = None) -> list:
+    """Run every spec (without body frames) on ``workers`` processes; results in the order of ``specs``.
+
+    Args:
+        specs: The rollouts.
+        workers: Worker processes, >= 1 (1: in this process).
+        on_result: Called after each rollout, in the order they finish.
     """
-    import multiprocessing
-    import os
-    from concurrent.futures import ProcessPoolExecutor
+    results: list = [None] * len(specs)
+    if workers <= 1:
+        finished = (_run_indexed(item) for item in enumerate(specs))
+        return _collect(finished, specs, results, on_result)
+    from mecanum_sim.workers import worker_pool
 
-    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-    os.environ.setdefault("OMP_NUM_THREADS", "1")
-    return ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"), initializer=_ignore_sigint)
+    with worker_pool(workers) as pool:
+        return _collect(pool.imap_unordered(_run_indexed, enumerate(specs)), specs, results, on_result)
 
 
-def _ignore_sigint() -> None:
-    import signal
+def _collect(finished, specs, results: list, on_result: OnResult | None) -> list:
+    for done, (i, result, wall) in enumerate(finished, start=1):
+        results[i] = result
+        if on_result is not None:
+            on_result(done, len(specs), specs[i], result, wall)
+    return results
 
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+def _run_indexed(item: tuple[int, RolloutSpec]) -> tuple[int, Any, float]:
+    i, spec = item
+    t0 = time.perf_counter()
+    result = run_spec(spec)
+    result.frames = None
+    return i, result, time.perf_counter() - t0
 
 
 def rescore(result, settle_time_s: float):

@@ -58,9 +58,10 @@ from controllers.anfis import ANFIS
 from controllers.anfis_mpc import paper_errors
 from controllers.mpc import MPCConfig, MPCController
 from mecanum_sim.errors import ConfigError
-from mecanum_sim.experiments import worker_pool
+from mecanum_sim.files import atomic_output
 from mecanum_sim.kinematics import integrate_pose
 from mecanum_sim.paths import PAPER_PATHS, get_path
+from mecanum_sim.workers import worker_pool
 
 __all__ = ["KinematicPlant", "MuJoCoPlant", "train_single_threaded", "LabelConfig", "TrainConfig", "TrainingData", "collect", "train", "train_and_save", "anfis_file", "label_step"]
 
@@ -121,7 +122,8 @@ class TrainingData:
     run: np.ndarray
 
     def save_csv(self, file: str | os.PathLike) -> None:
-        with open(file, "w", newline="") as fh:
+        """Write the samples as CSV with columns run, dl, dphi, q (complete or not at all)."""
+        with atomic_output(file, "training data") as tmp, open(tmp, "w", newline="") as fh:
             w = csv.writer(fh)
             w.writerow(["run", "dl", "dphi", "q"])
             for r, (dl, dphi), q in zip(self.run, self.X, self.q):
@@ -140,7 +142,7 @@ def train_single_threaded(data: TrainingData, cfg: TrainConfig = TrainConfig()) 
     os.environ.update({k: "1" for k in saved})
     try:
         with worker_pool(1) as pool:
-            return pool.submit(train, data, cfg).result()
+            return pool.apply(train, (data, cfg))
     finally:
         for k, v in saved.items():
             if v is None:
@@ -301,7 +303,7 @@ def collect(
     results: list[tuple[np.ndarray, np.ndarray]] = []
     if workers > 1:
         with worker_pool(workers) as pool:
-            for i, res in enumerate(pool.map(_collect_run, jobs)):
+            for i, res in enumerate(pool.imap(_collect_run, jobs)):
                 results.append(res)
                 if progress:
                     progress(i + 1, len(jobs))
@@ -369,13 +371,8 @@ def train_and_save(
         "mecanum_sim_version": mecanum_sim.__version__,
         "command": f"mecanum-sim train-anfis --path {path_name} --seed {label_cfg.seed} --backend {label_cfg.backend}",
     }
-    tmp = target.with_name(target.name + ".tmp")
-    try:
+    with atomic_output(target, "ANFIS file") as tmp:
         model.save(tmp, metadata=metadata)
-        os.replace(tmp, target)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
     if data_csv is not None:
         data.save_csv(data_csv)
     return target, {**summary, "data_size": int(len(data.q)), "file": str(target)}

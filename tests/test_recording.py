@@ -17,7 +17,7 @@ from rerun.chunk import RrdReader
 
 import mecanum_sim  # noqa: F401  (registers the env)
 from controllers.feedforward import FeedForwardController
-from mecanum_sim import recording
+from mecanum_sim import files, recording, recording_scene
 from mecanum_sim.errors import RecordingError
 from mecanum_sim.recording import WHEELS, Recorder
 from mecanum_sim.runner import run_episode
@@ -168,7 +168,7 @@ def test_no_blueprint_when_disabled(runs, tmp_path):
 
 def _pose_chain(entities, model, body, frame):
     """World pose of ``body`` at frame index ``frame``, composed from the logged parent-relative transforms."""
-    paths = recording._body_paths(model)
+    paths = recording_scene.body_paths(model)
     chain = []
     while body != 0:
         chain.append(body)
@@ -323,7 +323,7 @@ def test_unwritable_folder_is_one_clear_error(tmp_path, monkeypatch):
             probe.touch()
             probe.unlink()
             # Permission bits do not stop root: make the folder unwritable for the recorder instead.
-            monkeypatch.setattr(recording, "_create_new", _deny)
+            monkeypatch.setattr(files, "_create_new", _deny)
         except PermissionError:
             pass
         with pytest.raises(RecordingError) as info:

@@ -1,0 +1,95 @@
+"""Argument helpers shared by the commands: the parser class, value types and common options.
+
+A bad value is reported by argparse in one line with exit code 2 (see
+:class:`Parser`); the types here say what was given and what is valid.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+
+__all__ = ["EXIT_INTERRUPTED", "EXIT_USAGE", "Parser", "add_scenario_options", "mpc_overrides", "pose", "positive", "progress_enabled", "q_range"]
+
+EXIT_USAGE = 2
+EXIT_INTERRUPTED = 130
+
+
+class Parser(argparse.ArgumentParser):
+    """argparse that reports a bad option in one line (no usage dump) with exit code 2."""
+
+    def error(self, message: str):  # noqa: D401 - argparse API
+        self.exit(EXIT_USAGE, f"{self.prog}: error: {message} (see --help)\n")
+
+
+def positive(kind: str):
+    """An argparse type: a finite number > 0, named ``kind`` in its error message."""
+
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{kind} must be a number, got {text!r}") from None
+        if not (math.isfinite(value) and value > 0):
+            raise argparse.ArgumentTypeError(f"{kind} must be a positive number, got {text!r}")
+        return value
+
+    return parse
+
+
+def q_range(text: str) -> tuple[float, float]:
+    """An argparse type: ``LOW,HIGH`` with 0 < LOW <= HIGH [-]."""
+    try:
+        lo, hi = (float(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"q range must be 'LOW,HIGH' (e.g. '13,50'), got {text!r}") from None
+    if not (math.isfinite(lo) and math.isfinite(hi) and 0 < lo <= hi):
+        raise argparse.ArgumentTypeError(f"q range must satisfy 0 < LOW <= HIGH, got {text!r}")
+    return lo, hi
+
+
+def pose(text: str) -> tuple[float, float, float]:
+    """An argparse type: a pose ``X,Y,PHI`` [m, m, rad], all finite."""
+    try:
+        x, y, phi = (float(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"initial pose must be 'X,Y,PHI' [m, m, rad], got {text!r}") from None
+    if not all(math.isfinite(v) for v in (x, y, phi)):
+        raise argparse.ArgumentTypeError(f"initial pose must be finite, got {text!r}")
+    return x, y, phi
+
+
+def add_scenario_options(p: argparse.ArgumentParser, *, single: bool) -> None:
+    """The options that define the simulated scenario; ``single``: those of one rollout too (path, backend, push)."""
+    if single:
+        p.add_argument("--path", default="circle", help="reference: 'circle' (paper Path I, Eq. 33), 'infinity' (Path II, Eq. 34) or a CSV file with columns t,x,y,phi [s, m, m, rad] (default: circle)")
+        p.add_argument("--backend", default="mujoco", choices=["mujoco", "kinematic"], help="'mujoco' = contact physics with roller slip, 'kinematic' = the paper's ideal model (default: mujoco)")
+        p.add_argument(
+            "--disturbance",
+            default="paper",
+            help="push of the chassis: 'paper' (0.2 m on circle, 0.1 m on infinity, in +X at t = 10 s; none on a CSV path), 'none', "
+            "metres in +X at 10 s (e.g. 0.3), or 'METRES,TIME[,DX,DY]' (direction DX,DY in the world frame) (default: paper)",
+        )
+    p.add_argument("--variant", default="default", help="model variant: 'default' (floor friction 1.0) or 'low_friction' (0.3) (default: default)")
+    p.add_argument("--floor-friction", type=positive("floor friction"), default=None, help="override the floor's sliding friction coefficient [-] (default: the variant's)")
+    p.add_argument("--duration", type=positive("duration"), default=30.0, help="simulated time [s] (default: 30, the paper's)")
+    p.add_argument("--control-period", type=positive("control period"), default=0.5, help="MPC sampling period T [s], a multiple of the 2 ms physics step (default: 0.5, the paper's)")
+    p.add_argument("--horizon", type=int, default=None, metavar="N_P", help="MPC prediction horizon N_p [control periods] (default: 15)")
+    p.add_argument("--control-horizon", type=int, default=None, metavar="N_C", help="MPC control horizon N_c [control periods], < N_p (default: 2)")
+    p.add_argument("--quiet", action="store_true", help="no progress output (also off when stdout is not a terminal)")
+
+
+def mpc_overrides(args: argparse.Namespace) -> dict:
+    """The :class:`controllers.MPCConfig` fields the user set (horizons)."""
+    out = {}
+    if args.horizon is not None:
+        out["prediction_horizon"] = args.horizon
+    if args.control_horizon is not None:
+        out["control_horizon"] = args.control_horizon
+    return out
+
+
+def progress_enabled(args: argparse.Namespace) -> bool:
+    """Progress lines only for a person: not with ``--quiet``, not when stdout is not a terminal."""
+    return not args.quiet and sys.stdout.isatty()

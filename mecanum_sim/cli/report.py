@@ -1,0 +1,50 @@
+"""What the commands print and write: number formatting, the metrics table, output to a file or stdout."""
+
+from __future__ import annotations
+
+import math
+import sys
+
+from mecanum_sim.files import json_text, write_text_atomic
+
+__all__ = ["finite_or_none", "fmt", "metrics_table", "write_json", "write_text"]
+
+
+def fmt(value) -> str:
+    """A table cell: ``-`` for None, 6 significant digits for floats."""
+    if value is None:
+        return "-"
+    if isinstance(value, float):
+        if math.isnan(value):
+            return "nan"
+        return f"{value:.6g}"
+    return str(value)
+
+
+def metrics_table(metrics: dict) -> str:
+    """The metrics as aligned lines: label, key, value, unit."""
+    from mecanum_sim.metrics import METRIC_LABELS
+
+    rows = [(METRIC_LABELS.get(k, (k, ""))[0], k, fmt(v), METRIC_LABELS.get(k, ("", ""))[1]) for k, v in metrics.items()]
+    w0 = max(len(r[0]) for r in rows)
+    w1 = max(len(r[1]) for r in rows)
+    w2 = max(len(r[2]) for r in rows)
+    return "\n".join(f"  {a:<{w0}}  {b:<{w1}}  {c:>{w2}} {d}" for a, b, c, d in rows)
+
+
+def finite_or_none(d: dict) -> dict:
+    """``d`` with non-finite floats replaced by None (JSON has no NaN)."""
+    return {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in d.items()}
+
+
+def write_text(file: str, text: str, what: str) -> None:
+    """Write ``text`` to ``file`` atomically, or to stdout for ``-``."""
+    if file == "-":
+        sys.stdout.write(text)
+        return
+    write_text_atomic(file, text, what)
+
+
+def write_json(file: str, doc, what: str = "JSON") -> None:
+    """Write ``doc`` as indented JSON to ``file`` atomically, or to stdout for ``-``."""
+    write_text(file, json_text(doc), what)

@@ -1,0 +1,81 @@
+"""``mecanum-sim train-anfis``: label data with the automatic rule, train the ANFIS, write its file."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+from pathlib import Path as FilePath
+
+from mecanum_sim.cli.args import progress_enabled
+from mecanum_sim.cli.report import fmt
+from mecanum_sim.errors import ConfigError
+from mecanum_sim.files import probe_folder
+
+__all__ = ["add_parser", "run"]
+
+
+def add_parser(sub) -> None:
+    """Add the ``train-anfis`` command to the subparsers ``sub``."""
+    t = sub.add_parser("train-anfis", help="collect labelled data, train the ANFIS, write models/anfis_<path>.json", description="Collect (dl, dphi) -> q training data with the automatic labelling rule on the kinematic backend, train the 64-rule ANFIS and write it (see mecanum_sim/training.py).")
+    t.add_argument("--path", default="all", help="'circle', 'infinity' or 'all' (default: all)")
+    t.add_argument("--seed", type=int, default=0, help="seed of the run variations; same seed, same file (default: 0)")
+    t.add_argument("--runs", type=int, default=None, help="labelled episodes per path (default: 20)")
+    t.add_argument("--backend", default="kinematic", choices=["kinematic", "mujoco"], help="plant of the runs and of the labelling lookahead; 'mujoco' labels under slip at ~100x the cost and writes anfis_<path>_mujoco.json (default: kinematic)")
+    t.add_argument("--candidates", type=int, default=None, help="candidate q per labelled step, log-spaced over the path's q range (default: 12)")
+    t.add_argument("--lookahead", type=int, default=None, help="control periods each candidate is run for [periods] (default: 6)")
+    t.add_argument("--epochs", type=int, default=None, help="training epochs (default: 150, the paper's Table 2)")
+    t.add_argument("--out-dir", default=None, metavar="DIR", help="where anfis_<path>.json is written (default: the package's models/ folder)")
+    t.add_argument("--data-csv", action="store_true", help="also write the labelled data as anfis_<path>_data.csv next to it")
+    t.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1), help="worker processes (default: 2)")
+    t.add_argument("--quiet", action="store_true", help="no progress output")
+    t.set_defaults(run=run)
+
+
+def _configs(args: argparse.Namespace):
+    from mecanum_sim.training import LabelConfig, TrainConfig
+
+    label_kwargs = {"seed": args.seed, "backend": args.backend}
+    for name, key in (("runs", "runs"), ("candidates", "candidates"), ("lookahead", "lookahead_steps")):
+        if getattr(args, name) is not None:
+            label_kwargs[key] = getattr(args, name)
+    train_kwargs = {}
+    if args.epochs is not None:
+        if args.epochs < 1:
+            raise ConfigError(f"--epochs must be >= 1, got {args.epochs}")
+        train_kwargs["epochs"] = args.epochs
+    return LabelConfig(**label_kwargs), TrainConfig(**train_kwargs)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the ``train-anfis`` command; returns the exit code."""
+    from mecanum_sim.training import anfis_file, train_and_save
+
+    paths = ["circle", "infinity"] if args.path == "all" else [args.path]
+    for p in paths:
+        if p not in ("circle", "infinity"):
+            raise ConfigError(f"--path must be circle, infinity or all; got {args.path!r}")
+    label_cfg, train_cfg = _configs(args)
+    if args.workers < 1:
+        raise ConfigError(f"--workers must be >= 1, got {args.workers}")
+    out_dir = FilePath(args.out_dir) if args.out_dir else anfis_file("circle").parent
+    if not out_dir.is_dir():
+        raise ConfigError(f"cannot write to {str(out_dir)!r}: the folder does not exist")
+    probe_folder(out_dir, f"ANFIS files into {str(out_dir)!r}")
+    progress = progress_enabled(args)
+    for p in paths:
+        t0 = time.perf_counter()
+
+        def show(done, total, p=p):
+            if progress:
+                print(f"  {p}: labelled run {done}/{total}", flush=True)
+
+        stem = f"anfis_{p}" if args.backend == "kinematic" else f"anfis_{p}_{args.backend}"
+        target = out_dir / f"{stem}.json"
+        data_csv = out_dir / f"{stem}_data.csv" if args.data_csv else None
+        file, summary = train_and_save(p, target, label_cfg, train_cfg, workers=args.workers, progress=show, data_csv=data_csv)
+        print(
+            f"{p}: {summary['data_size']} samples, train RMSE {summary['train_rmse']:.4g}, check RMSE {fmt(summary['check_rmse'])} "
+            f"(q label std {summary['label_std']:.3g}), {time.perf_counter() - t0:.1f} s -> {file}"
+        )
+    return 0
