@@ -17,7 +17,7 @@ from dataclasses import dataclass
 from typing import NamedTuple
 
 from mecanum_sim.errors import ConfigError
-from mecanum_sim.experiments import PAPER_RESULTS, OnResult, RolloutSpec, fixed_q_sweep, paper_cases, rescore, run_specs
+from mecanum_sim.experiments import PAPER_RESULTS, OnResult, RolloutSpec, fixed_q_sweep, make_env, paper_cases, rescore, run_specs
 from mecanum_sim.metrics import Metrics, optimisation_ratio
 from mecanum_sim.paths import PAPER_PATHS, get_path
 
@@ -139,10 +139,11 @@ def compare(
 
     Raises:
         ConfigError: A bad backend, path, sweep size, worker count, or a duration
-            that does not contain the paper's push.
+            that does not contain the paper's push and its settling.
     """
     validate(backends, paths, sweep, workers, overrides.get("duration", RolloutSpec.duration))
     runs, specs = _plan(backends, paths, sweep, anfis_tag, overrides)
+    _check_pushes(specs)
     t0 = time.perf_counter()
     results = run_specs(specs, workers, on_result)
     wall = time.perf_counter() - t0
@@ -168,6 +169,16 @@ def validate(backends, paths, sweep: int, workers: int, duration: float) -> None
         raise ConfigError(f"sweep must be 0 (none) or >= 2 fixed-q values, got {sweep}")
     if workers < 1:
         raise ConfigError(f"workers must be >= 1, got {workers}")
+
+
+def _check_pushes(specs: list[RolloutSpec]) -> None:
+    """Build one pushed env per path before any rollout: it refuses a push that would not complete."""
+    first_pushed = {}
+    for spec in specs:
+        if spec.disturbance is not None:
+            first_pushed.setdefault(spec.path, spec)
+    for spec in first_pushed.values():
+        make_env(spec)
 
 
 def _plan(backends, paths, sweep: int, anfis_tag: str | None, overrides: dict) -> tuple[list[tuple[Scenario, str]], list[RolloutSpec]]:

@@ -26,6 +26,7 @@ __all__ = [
     "check_output_file",
     "json_text",
     "probe_folder",
+    "same_file",
     "write_json_atomic",
     "write_text_atomic",
 ]
@@ -140,3 +141,13 @@ def write_json_atomic(file: str | os.PathLike, doc, what: str, error: ErrorType 
     """Write ``doc`` as indented JSON to ``file`` atomically."""
     write_text_atomic(file, json_text(doc), what, error)
 
+
+
+def same_file(a: str | os.PathLike, b: str | os.PathLike) -> bool:
+    """Whether two paths name one file: equal once resolved (symbolic links followed), or one inode (hard links)."""
+    if Path(a).resolve() == Path(b).resolve():
+        return True
+    try:
+        return os.path.samefile(a, b)
+    except OSError:
+        return False

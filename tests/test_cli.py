@@ -1,20 +1,24 @@
-"""The `mecanum-sim` CLI: a recorded rollout read back, --metrics-json, errors, Ctrl-C."""
+"""The `mecanum-sim` CLI: a recorded rollout read back, --metrics-json, bad input, signals, output files."""
 
 from __future__ import annotations
 
 import json
 import os
+import select
+import shlex
 import signal
 import subprocess
 import sys
 import time
 from pathlib import Path
 
+import mujoco
 import numpy as np
 import pyarrow as pa
 import pytest
 from rerun.chunk import RrdReader
 
+from mecanum_sim import recording
 from mecanum_sim.cli import main
 from mecanum_sim.experiments import RolloutSpec, run_spec
 
@@ -99,32 +103,16 @@ def test_unwritable_json_fails_before_the_run(tmp_path, capsys):
     assert not rrd.exists() and list(tmp_path.iterdir()) == []
 
 
-@pytest.mark.parametrize(
-    "argv, message",
-    [
-        (["rollout", "--q", "-3"], "positive"),
-        (["rollout", "--q", "20"], "fixed q applies to the 'mpc' controller"),
-        (["rollout", "--path", "no_such.csv", "--no-record"], "does not exist"),
-        (["rollout", "--path", "square", "--no-record"], "valid: circle, infinity"),
-        (["rollout", "--out", "/no/such/folder/x.rrd"], "does not exist"),
-        (["rollout", "--out", "x.txt"], ".rrd"),
-        (["rollout", "--out", "pyproject.toml/x.rrd"], "not a folder"),
-        (["rollout", "--disturbance", "lots", "--no-record"], "disturbance"),
-        (["rollout", "--backend", "bullet"], "invalid choice"),
-        (["rollout", "--control-period", "0.0031", "--no-record"], "control_period"),
-        (["rollout", "--anfis", "missing.json", "--no-record"], "does not exist"),
-        (["rollout", "--controller", "mpc", "--q-range", "13,50"], "--q-range applies to --controller anfis-mpc"),
-        (["rollout", "--disturbance", "0.3,40"], "not within the 30 s run"),
-        (["rollout", "--frame-rate", "1000"], "at most one frame per physics step"),
-        (["rollout", "--initial-pose", "1,2"], "X,Y,PHI"),
-        (["compare", "--backend", "gpu"], "backends must be a non-empty list of mujoco, kinematic"),
-        (["compare", "--duration", "8"], "duration > 10 s"),
-        (["compare", "--json", "/proc/x.json"], "not writable"),
-        (["compare", "--anfis-tag", "nosuch"], "anfis_circle_nosuch.json' does not exist"),
-        (["train-anfis", "--out-dir", "/proc"], "not writable"),
-        (["train-anfis", "--path", "square"], "--path"),
-    ],
-)
+def _bad_cli_args() -> list:
+    cases = []
+    for line in (Path(__file__).parent / "data" / "bad_cli_args.txt").read_text().splitlines():
+        if line.strip() and not line.startswith("#"):
+            argv, fragment = line.split(" => ")
+            cases.append(pytest.param(shlex.split(argv), fragment, id=argv))
+    return cases
+
+
+@pytest.mark.parametrize("argv, message", _bad_cli_args())
 def test_bad_input_is_one_line_exit_2(argv, message, capsys, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     (tmp_path / "pyproject.toml").write_text("")
@@ -134,7 +122,7 @@ def test_bad_input_is_one_line_exit_2(argv, message, capsys, tmp_path, monkeypat
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and message in err, err
     assert "Traceback" not in err
-    assert not list(tmp_path.glob("**/*.rrd*")) and not (tmp_path / "out").exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["pyproject.toml"]
 
 
 def test_unwritable_folder(tmp_path, capsys):
@@ -150,21 +138,165 @@ def test_unwritable_folder(tmp_path, capsys):
         locked.chmod(0o700)
 
 
-def test_ctrl_c_leaves_no_file(tmp_path):
-    out = tmp_path / "run.rrd"
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "mecanum_sim.cli", "rollout", "--duration", "300", "--out", str(out)],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        cwd=tmp_path,
-    )
-    time.sleep(3.0)
-    proc.send_signal(signal.SIGINT)
-    _, err = proc.communicate(timeout=60)
-    assert proc.returncode == 130, err
-    assert "interrupted" in err and "Traceback" not in err
+def _proc_stat(pid: int) -> list[str] | None:
+    """Fields of /proc/<pid>/stat after the command name (state, ppid, ...), or None once the process is gone."""
+    try:
+        text = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return None
+    return text[text.rindex(")") + 2 :].split()
+
+
+def _children(pid: int) -> set[int]:
+    kids = set()
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        fields = _proc_stat(int(stat.parent.name))
+        if fields is not None and int(fields[1]) == pid:
+            kids.add(int(stat.parent.name))
+    return kids
+
+
+def _alive(pid: int) -> bool:
+    fields = _proc_stat(pid)
+    return fields is not None and fields[0] != "Z"
+
+
+def _wait_for(condition, timeout_s: float = 60.0, what: str = "condition") -> None:
+    deadline = time.monotonic() + timeout_s
+    while not condition():
+        if time.monotonic() > deadline:
+            raise AssertionError(f"timed out after {timeout_s:g} s waiting for {what}")
+        time.sleep(0.05)
+
+
+def _cli(args: list[str], cwd: Path) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-m", "mecanum_sim.cli", *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=cwd)
+
+
+def _wait_for_stderr(proc: subprocess.Popen, fragment: str, timeout_s: float = 60.0) -> str:
+    """Read ``proc``'s stderr (unbuffered) until ``fragment`` appears; returns what was read."""
+    fd, seen = proc.stderr.fileno(), ""
+    deadline = time.monotonic() + timeout_s
+    while fragment not in seen:
+        ready, _, _ = select.select([fd], [], [], max(0.0, deadline - time.monotonic()))
+        chunk = os.read(fd, 4096).decode(errors="replace") if ready else ""
+        if not chunk:
+            raise AssertionError(f"no {fragment!r} on stderr (got {seen!r})")
+        seen += chunk
+    return seen
+
+
+@pytest.mark.parametrize("sig, code, word", [(signal.SIGINT, 130, "interrupted"), (signal.SIGTERM, 143, "terminated")])
+def test_a_signal_during_a_rollout_leaves_no_file(sig, code, word, tmp_path):
+    proc = _cli(["rollout", "--duration", "300", "--out", str(tmp_path / "run.rrd"), "--metrics-json", "-"], tmp_path)
+    # The frame-rate note is the last line before the rollout starts (30 Hz is not a multiple of the step).
+    seen = _wait_for_stderr(proc, "note: frames are recorded")
+    proc.send_signal(sig)
+    out, err = proc.communicate(timeout=60)
+    err = seen + err
+    assert proc.returncode == code, err
+    assert word in err and "Traceback" not in err and out == ""
     assert list(tmp_path.iterdir()) == []
+
+
+def test_sigterm_stops_compare_and_its_workers(tmp_path):
+    proc = _cli(["compare", "--backend", "mujoco", "--paths", "circle", "--sweep", "2", "--workers", "2", "--json", "c.json"], tmp_path)
+
+    def workers() -> set[int]:
+        return {c for c in _children(proc.pid) if "spawn_main" in Path(f"/proc/{c}/cmdline").read_text(errors="replace")}
+
+    _wait_for(lambda: len(workers()) >= 2 or proc.poll() is not None, what="two worker processes")
+    children = _children(proc.pid)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 143, err
+    assert err.count("\n") == 1 and "terminated" in err and "Traceback" not in err
+    _wait_for(lambda: not any(_alive(c) for c in children), timeout_s=10.0, what="the workers to exit")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_sigterm_while_writing_the_recording_leaves_no_file(tmp_path, monkeypatch, capsys):
+    log_paths = recording._log_paths
+
+    def terminated_midway(*args, **kwargs):
+        log_paths(*args, **kwargs)
+        os.kill(os.getpid(), signal.SIGTERM)
+
+    monkeypatch.setattr(recording, "_log_paths", terminated_midway)
+    monkeypatch.chdir(tmp_path)
+    assert main(["rollout", "--backend", "kinematic", "--controller", "mpc", "--duration", "3", "--out", "run.rrd"]) == 143
+    assert "terminated" in capsys.readouterr().err
+    assert list(tmp_path.iterdir()) == []
+    assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL
+
+
+def test_metrics_json_stdout_stays_pure_when_a_library_prints(tmp_path):
+    # q = 1e300 makes OSQP's C code print "ERROR in osqp_update_data_mat" to file descriptor 1.
+    argv = ["rollout", "--backend", "kinematic", "--controller", "mpc", "--q", "1e300", "--duration", "3", "--no-record", "--metrics-json", "-"]
+    proc = subprocess.run([sys.executable, "-m", "mecanum_sim.cli", *argv], capture_output=True, text=True, cwd=tmp_path, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert "osqp" in proc.stderr.lower()
+    assert json.loads(proc.stdout)["end_time_s"] > 0
+
+
+@pytest.mark.parametrize("link", ["symlink", "hardlink"])
+def test_outputs_that_are_one_file_through_a_link_are_refused(link, tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "run.rrd").write_text("old")
+    getattr(os, "symlink" if link == "symlink" else "link")("run.rrd", "other.rrd")
+    assert main(["rollout", "--backend", "kinematic", "--out", "run.rrd", "--metrics-json", "other.rrd"]) == 2
+    assert "are the same file" in capsys.readouterr().err
+    assert (tmp_path / "run.rrd").read_text() == "old"
+
+
+def test_metrics_json_on_the_default_recording_is_refused(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "out").mkdir()
+    assert main(["rollout", "--backend", "kinematic", "--metrics-json", "out/rollout_circle_anfis-mpc_kinematic.rrd"]) == 2
+    assert "the default recording 'out/rollout_circle_anfis-mpc_kinematic.rrd' and --metrics-json" in capsys.readouterr().err
+    assert list((tmp_path / "out").iterdir()) == []
+
+
+def test_default_recording_names_differ_by_scenario(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    common = ["rollout", "--backend", "kinematic", "--controller", "mpc", "--duration", "12", "--frame-rate", "5"]
+    for extra in ([], ["--disturbance", "none"], ["--disturbance", "0.3,11"], ["--disturbance", "0.2"], ["--q", "30"], ["--seed", "1"]):
+        assert main(common + extra) == 0
+    names = sorted(p.name for p in (tmp_path / "out").iterdir())
+    assert names == sorted([
+        "rollout_circle_mpc_kinematic_dur12s.rrd",  # the paper's push, also what --disturbance 0.2 is on the circle
+        "rollout_circle_mpc_kinematic_nopush_dur12s.rrd",
+        "rollout_circle_mpc_kinematic_push0.3m-at11s_dur12s.rrd",
+        "rollout_circle_mpc_kinematic_q30_dur12s.rrd",
+        "rollout_circle_mpc_kinematic_dur12s_seed1.rrd",
+    ])
+
+
+def _unstable_step(_=None) -> int:
+    """Step a free ball with a NaN velocity: MuJoCo warns (and by default appends to MUJOCO_LOG.TXT)."""
+    model = mujoco.MjModel.from_xml_string("<mujoco><worldbody><body><freejoint/><geom size='.1'/></body></worldbody></mujoco>")
+    data = mujoco.MjData(model)
+    data.qvel[0] = np.nan
+    mujoco.mj_step(model, data)
+    return int(data.warning[mujoco.mjtWarning.mjWARN_BADQVEL].number)
+
+
+def test_mujoco_warnings_go_to_stderr_not_to_a_log_file(tmp_path, monkeypatch, capfd):
+    from mecanum_sim.cli import rollout as rollout_command
+    from mecanum_sim.workers import worker_pool
+
+    def warn_here_and_in_a_worker(args):
+        assert _unstable_step() == 1
+        with worker_pool(1) as pool:
+            assert pool.apply(_unstable_step) == 1
+        return 0
+
+    monkeypatch.setattr(rollout_command, "run", warn_here_and_in_a_worker)
+    monkeypatch.chdir(tmp_path)
+    assert main(["rollout"]) == 0
+    assert list(tmp_path.iterdir()) == []
+    assert capfd.readouterr().err.count("Nan, Inf or huge value in QVEL") == 2
+    assert mujoco.MjLogConfig.get().logto_file
 
 
 def test_help_explains_units_and_defaults():

@@ -5,18 +5,23 @@ One module per command (:mod:`~mecanum_sim.cli.rollout`,
 its parser and running it; :mod:`~mecanum_sim.cli.args` holds the shared
 argument types and :mod:`~mecanum_sim.cli.report` the output formatting.
 
-Every bad value ends in one line on stderr and exit code 2; Ctrl-C stops
-with exit code 130 and never leaves a half-written recording or model file.
+Every bad value ends in one line on stderr and exit code 2. Ctrl-C (exit code
+130) and SIGTERM (exit code 143) stop the same way: the interrupt unwinds the
+command, so no half-written file and no worker process is left. MuJoCo's
+warnings go to stderr only, never into a ``MUJOCO_LOG.TXT`` in the working
+directory.
 """
 
 from __future__ import annotations
 
 import os
+import signal
 import sys
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 
 from mecanum_sim.cli import compare, rollout, train
-from mecanum_sim.cli.args import EXIT_INTERRUPTED, EXIT_USAGE, Parser
+from mecanum_sim.cli.args import EXIT_INTERRUPTED, EXIT_TERMINATED, EXIT_USAGE, Parser
 from mecanum_sim.errors import MecanumSimError
 
 __all__ = ["build_parser", "main"]
@@ -38,20 +43,67 @@ def _user_errors() -> tuple[type[BaseException], ...]:
     return (MecanumSimError, ControllerError, ANFISFormatError)
 
 
+class _Terminated(KeyboardInterrupt):
+    """SIGTERM, raised in the main thread so that the clean-up of Ctrl-C runs for it too."""
+
+
+def _raise_terminated(signum, frame) -> None:
+    # A second SIGTERM must not interrupt the clean-up the first one started.
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    raise _Terminated
+
+
+@contextmanager
+def _command_process() -> Iterator[None]:
+    """SIGTERM raises :class:`_Terminated`; MuJoCo logs to the console only. Both restored afterwards."""
+    import mujoco
+
+    log = mujoco.MjLogConfig.get()
+    to_file = log.logto_file
+    log.logto_file = False
+    log.set()
+    previous = signal.signal(signal.SIGTERM, _raise_terminated)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+        log.logto_file = to_file
+        log.set()
+
+
+def _interrupt_behind(exc: BaseException | None) -> KeyboardInterrupt | None:
+    """The Ctrl-C or SIGTERM behind ``exc``: itself, or the cause of an ImportError.
+
+    An extension module whose initialisation is interrupted (pybind11's
+    mujoco, for one) reports ImportError("initialization failed") with the
+    interrupt as its cause.
+    """
+    while exc is not None:
+        if isinstance(exc, KeyboardInterrupt):
+            return exc
+        exc = exc.__cause__ or exc.__context__
+    return None
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command in ``argv`` (default: ``sys.argv[1:]``); returns the exit code."""
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        return args.run(args)
+        with _command_process():
+            return args.run(args)
     except BrokenPipeError:
         # The reader went away (e.g. `| head`): stop quietly like any Unix tool.
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, sys.stdout.fileno())
         return 0
-    except KeyboardInterrupt:
-        print(f"{parser.prog} {args.command}: interrupted; no partial output was written", file=sys.stderr)
-        return EXIT_INTERRUPTED
+    except (KeyboardInterrupt, ImportError) as exc:
+        interrupt = _interrupt_behind(exc)
+        if interrupt is None:
+            raise
+        what, code = ("terminated", EXIT_TERMINATED) if isinstance(interrupt, _Terminated) else ("interrupted", EXIT_INTERRUPTED)
+        print(f"{parser.prog} {args.command}: {what}; no partial output was written", file=sys.stderr)
+        return code
     except _user_errors() as exc:
         # Project errors and the controllers' ControllerError / ANFISFormatError are
         # problems with what the user gave: one line, exit 2. Anything else is a bug

@@ -10,10 +10,30 @@ import argparse
 import math
 import sys
 
-__all__ = ["EXIT_INTERRUPTED", "EXIT_USAGE", "Parser", "add_scenario_options", "mpc_overrides", "pose", "positive", "progress_enabled", "q_range"]
+from mecanum_sim.errors import ConfigError
 
+__all__ = [
+    "EXIT_INTERRUPTED",
+    "EXIT_TERMINATED",
+    "EXIT_USAGE",
+    "Parser",
+    "add_scenario_options",
+    "file_name",
+    "mpc_overrides",
+    "pose",
+    "positive",
+    "progress_enabled",
+    "q_range",
+    "refuse_same_files",
+    "seed",
+]
+
+#: Exit code of a bad value or option.
 EXIT_USAGE = 2
+#: Exit code after Ctrl-C (128 + SIGINT).
 EXIT_INTERRUPTED = 130
+#: Exit code after SIGTERM (128 + SIGTERM).
+EXIT_TERMINATED = 143
 
 
 class Parser(argparse.ArgumentParser):
@@ -58,6 +78,40 @@ def pose(text: str) -> tuple[float, float, float]:
     if not all(math.isfinite(v) for v in (x, y, phi)):
         raise argparse.ArgumentTypeError(f"initial pose must be finite, got {text!r}")
     return x, y, phi
+
+
+def seed(text: str) -> int:
+    """An argparse type: a seed, an integer >= 0 (what ``numpy.random.default_rng`` and Gymnasium accept)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"seed must be an integer >= 0, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"seed must be an integer >= 0, got {text!r}")
+    return value
+
+
+def file_name(text: str) -> str:
+    """An argparse type: a file or folder name, not empty (an empty name would silently mean 'none')."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError(f"must be a file name, got {text!r}")
+    return text
+
+
+def refuse_same_files(outputs: dict[str, object]) -> None:
+    """Raise :class:`ConfigError` if two outputs name one file (the later write would destroy the earlier).
+
+    Args:
+        outputs: Option (e.g. ``"--out"``) -> the file it names, or None when unused;
+            ``-`` (stdout) never collides.
+    """
+    from mecanum_sim.files import same_file
+
+    named = [(option, file) for option, file in outputs.items() if file is not None and str(file) != "-"]
+    for i, (option_a, file_a) in enumerate(named):
+        for option_b, file_b in named[i + 1 :]:
+            if same_file(file_a, file_b):
+                raise ConfigError(f"{option_a} {str(file_a)!r} and {option_b} {str(file_b)!r} are the same file; give each output its own file")
 
 
 def add_scenario_options(p: argparse.ArgumentParser, *, single: bool) -> None:

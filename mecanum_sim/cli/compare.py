@@ -7,7 +7,8 @@ import math
 import os
 from pathlib import Path as FilePath
 
-from mecanum_sim.cli.args import add_scenario_options, mpc_overrides, progress_enabled
+from mecanum_sim.cli.args import add_scenario_options, file_name, mpc_overrides, progress_enabled, refuse_same_files
+from mecanum_sim.cli.limits import check_scenario_size
 from mecanum_sim.cli.report import finite_or_none, write_json, write_text
 from mecanum_sim.errors import ConfigError
 from mecanum_sim.files import check_output_file, probe_folder
@@ -29,9 +30,9 @@ def add_parser(sub) -> None:
     c.add_argument("--sweep", type=int, default=8, metavar="N", help="fixed-q values per path swept over the path's q range to find the best fixed q, 0 for none (default: 8)")
     c.add_argument("--anfis-tag", default=None, metavar="TAG", help="ANFIS-MPC uses models/anfis_<path>_<TAG>.json, e.g. 'mujoco' for the files of `train-anfis --backend mujoco` (default: models/anfis_<path>.json)")
     c.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1), help="worker processes for the rollouts (default: 2, or 1 on a 1-core machine)")
-    c.add_argument("--figures", default=None, metavar="DIR", help="write the paper-style figures (trajectory, dl(t), dphi(t); its Figs. 9-20) as PNG files into DIR (needs matplotlib: pip install 'mecanum-sim[plot]')")
-    c.add_argument("--json", default=None, metavar="FILE", help="write all metrics as JSON to FILE")
-    c.add_argument("--markdown", default=None, metavar="FILE", help="write the table as Markdown to FILE")
+    c.add_argument("--figures", type=file_name, default=None, metavar="DIR", help="write the paper-style figures (trajectory, dl(t), dphi(t); its Figs. 9-20) as PNG files into DIR (needs matplotlib: pip install 'mecanum-sim[plot]')")
+    c.add_argument("--json", type=file_name, default=None, metavar="FILE", help="write all metrics as JSON to FILE")
+    c.add_argument("--markdown", type=file_name, default=None, metavar="FILE", help="write the table as Markdown to FILE")
     c.set_defaults(run=run)
 
 
@@ -62,6 +63,8 @@ def run(args: argparse.Namespace) -> int:
 
     backends, paths = _names(args.backend), _names(args.paths)
     validate(backends, paths, args.sweep, args.workers, args.duration)
+    check_scenario_size(args, None)
+    refuse_same_files({"--json": args.json, "--markdown": args.markdown})
     for file in (args.json, args.markdown):
         if file:
             check_output_file(file, "output")

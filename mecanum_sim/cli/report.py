@@ -3,11 +3,14 @@
 from __future__ import annotations
 
 import math
+import os
 import sys
+from collections.abc import Iterator
+from contextlib import contextmanager
 
 from mecanum_sim.files import json_text, write_text_atomic
 
-__all__ = ["finite_or_none", "fmt", "metrics_table", "write_json", "write_text"]
+__all__ = ["finite_or_none", "fmt", "metrics_table", "stdout_to_stderr", "write_json", "write_text"]
 
 
 def fmt(value) -> str:
@@ -48,3 +51,17 @@ def write_text(file: str, text: str, what: str) -> None:
 def write_json(file: str, doc, what: str = "JSON") -> None:
     """Write ``doc`` as indented JSON to ``file`` atomically, or to stdout for ``-``."""
     write_text(file, json_text(doc), what)
+
+
+@contextmanager
+def stdout_to_stderr() -> Iterator[None]:
+    """Point file descriptor 1 at stderr for the block (what C libraries print included), then restore it."""
+    sys.stdout.flush()
+    saved = os.dup(1)
+    try:
+        os.dup2(2, 1)
+        yield
+    finally:
+        sys.stdout.flush()
+        os.dup2(saved, 1)
+        os.close(saved)

@@ -7,8 +7,9 @@ import sys
 import time
 from pathlib import Path as FilePath
 
-from mecanum_sim.cli.args import add_scenario_options, mpc_overrides, pose, positive, progress_enabled, q_range
-from mecanum_sim.cli.report import finite_or_none, metrics_table, write_json
+from mecanum_sim.cli.args import add_scenario_options, file_name, mpc_overrides, pose, positive, progress_enabled, q_range, refuse_same_files, seed
+from mecanum_sim.cli.limits import check_scenario_size
+from mecanum_sim.cli.report import finite_or_none, metrics_table, stdout_to_stderr, write_json
 from mecanum_sim.errors import ConfigError
 from mecanum_sim.files import check_output_file
 
@@ -21,14 +22,14 @@ def add_parser(sub) -> None:
     add_scenario_options(r, single=True)
     r.add_argument("--controller", default="anfis-mpc", choices=["anfis-mpc", "mpc", "feedforward"], help="'anfis-mpc' (q picked by the ANFIS), 'mpc' (fixed q), 'feedforward' (open loop, no feedback) (default: anfis-mpc)")
     r.add_argument("--q", type=positive("q"), default=None, help="fixed weight ratio q = q_x/q_phi = q_y/q_phi for --controller mpc [-] (default: the path's, 25 on circle, 15 on infinity)")
-    r.add_argument("--anfis", default=None, metavar="FILE", help="trained ANFIS JSON for anfis-mpc (default: models/anfis_<path>.json; the circle's for a CSV path)")
+    r.add_argument("--anfis", type=file_name, default=None, metavar="FILE", help="trained ANFIS JSON for anfis-mpc (default: models/anfis_<path>.json; the circle's for a CSV path)")
     r.add_argument("--q-range", type=q_range, default=None, metavar="LOW,HIGH", help="range the ANFIS output q is clipped to (default: the path's, 13,50 on circle, 9,15 on infinity, 13,50 for a CSV path)")
     r.add_argument("--initial-pose", type=pose, default=None, metavar="X,Y,PHI", help="start pose [m, m, rad] (default: the path's, [0,0,0] on circle, [1.1,0.6,0] on infinity, the first CSV row otherwise)")
-    r.add_argument("--seed", type=int, default=0, help="seed passed to env.reset (the dynamics are deterministic) (default: 0)")
-    r.add_argument("--out", default=None, metavar="FILE.rrd", help="recording file (default: out/rollout_<path>_<controller>_<backend>[_<variant>][_nopush].rrd, folder created)")
+    r.add_argument("--seed", type=seed, default=0, help="seed passed to env.reset, an integer >= 0 (the dynamics are deterministic) (default: 0)")
+    r.add_argument("--out", type=file_name, default=None, metavar="FILE.rrd", help="recording file (default: out/rollout_<path>_<controller>_<backend>[_<variant>][_mu<friction>][_nopush or _push<m>m-at<t>s] plus a tag per other option that differs from its default, e.g. _q30_dur12s .rrd; folder created)")
     r.add_argument("--no-record", action="store_true", help="do not write a recording")
     r.add_argument("--frame-rate", type=positive("frame rate"), default=30.0, help="rate the chassis and roller poses are recorded at [Hz], rounded to a multiple of the 2 ms physics step (default: 30)")
-    r.add_argument("--metrics-json", default=None, metavar="FILE", help="also write the metrics (plus termination_reason, end_time_s) as JSON to FILE; '-' = stdout, the table then goes to stderr")
+    r.add_argument("--metrics-json", type=file_name, default=None, metavar="FILE", help="also write the metrics (plus termination_reason, end_time_s) as JSON to FILE; '-' = stdout, the table then goes to stderr")
     r.set_defaults(run=run)
 
 
@@ -37,8 +38,6 @@ def _spec(args: argparse.Namespace):
     from mecanum_sim.experiments import RolloutSpec
 
     disturbance = "paper" if args.disturbance.strip().lower() == "paper" else parse_disturbance(args.disturbance)
-    if disturbance not in ("paper", None) and disturbance.time_s >= args.duration:
-        raise ConfigError(f"the push at t = {disturbance.time_s:g} s is not within the {args.duration:g} s run; give a time < --duration")
     return RolloutSpec(
         path=args.path,
         controller=args.controller,
@@ -59,31 +58,70 @@ def _spec(args: argparse.Namespace):
 
 
 def _default_recording(args: argparse.Namespace, env) -> FilePath:
-    """``out/rollout_<path>_<controller>_<backend>[_<variant>][_mu<friction>][_nopush].rrd``, folder created."""
+    """``out/rollout_<path>_<controller>_<backend>`` plus a tag for everything that makes this scenario differ.
+
+    Two runs that differ in any option but the frame rate get different names
+    (a CSV path and an ANFIS file count by their file names), so a default
+    recording is not overwritten by another scenario's.
+    """
+    from mecanum_sim.experiments import RolloutSpec
+
     stem = FilePath(args.path).stem if args.path.lower().endswith(".csv") else args.path
     parts = [stem, args.controller, args.backend]
     if args.variant != "default":
         parts.append(args.variant)
     if args.floor_friction is not None:
         parts.append(f"mu{args.floor_friction:g}")
-    if env.disturbance is None:
-        parts.append("nopush")
-    out = FilePath("out") / ("rollout_" + "_".join(parts) + ".rrd")
-    out.parent.mkdir(parents=True, exist_ok=True)
-    return out
+    parts += _push_tags(env)
+    tags = (
+        ("q", args.q, lambda q: f"{q:g}"),
+        ("qrange", args.q_range, lambda r: f"{r[0]:g}-{r[1]:g}"),
+        ("anfis-", args.anfis, lambda f: FilePath(f).stem),
+        ("start", args.initial_pose, lambda p: ",".join(f"{v:g}" for v in p)),
+        ("dur", None if args.duration == RolloutSpec.duration else args.duration, lambda d: f"{d:g}s"),
+        ("T", None if args.control_period == RolloutSpec.control_period else args.control_period, lambda t: f"{t:g}s"),
+        ("Np", args.horizon, str),
+        ("Nc", args.control_horizon, str),
+        ("seed", None if args.seed == RolloutSpec.seed else args.seed, str),
+    )
+    parts += [f"{tag}{show(value)}" for tag, value, show in tags if value is not None]
+    return FilePath("out") / ("rollout_" + "_".join(parts) + ".rrd")
 
 
-def _recorder(args: argparse.Namespace, env):
+def _push_tags(env) -> list[str]:
+    """``[]`` for the path's paper push, ``["nopush"]`` without one, else the push's size, time and direction."""
+    from mecanum_sim.disturbance import Disturbance
+
+    d = env.disturbance
+    if d is None:
+        return ["nopush"]
+    paper_m = env.path.default_disturbance_m
+    if paper_m and d == Disturbance(paper_m):
+        return []
+    dx, dy = d.direction
+    direction = "" if (dx, dy) == (1.0, 0.0) else f"-dir{dx:.3g},{dy:.3g}"
+    return [f"push{d.displacement_m:g}m-at{d.time_s:g}s{direction}"]
+
+
+def _recording_target(args: argparse.Namespace, env) -> FilePath | None:
+    """The recording file (checked, not yet created), or None with ``--no-record``."""
     if args.no_record:
         return None
-    from mecanum_sim.recording import Recorder
-
     if args.out is None:
-        return Recorder(_default_recording(args, env))
+        return _default_recording(args, env)
     out = check_output_file(args.out, "recording")
     if out.suffix != ".rrd":
         raise ConfigError(f"recording file must end in .rrd, got {args.out!r}")
-    return Recorder(out)
+    return out
+
+
+def _recorder(target: FilePath | None):
+    if target is None:
+        return None
+    from mecanum_sim.recording import Recorder
+
+    target.parent.mkdir(parents=True, exist_ok=True)
+    return Recorder(target)
 
 
 def _notes(args: argparse.Namespace, env, say) -> None:
@@ -100,20 +138,35 @@ def _notes(args: argparse.Namespace, env, say) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run the ``rollout`` command; returns the exit code."""
-    from mecanum_sim.experiments import make_controller, make_env
-    from mecanum_sim.runner import run_episode
-
     spec = _spec(args)
+    check_scenario_size(args, spec.frame_rate)
     json_to_stdout = args.metrics_json == "-"
     if args.metrics_json and not json_to_stdout:
         check_output_file(args.metrics_json, "metrics JSON")
-    # With the JSON on stdout, everything for people goes to stderr, so stdout parses.
-    say = (lambda *a, **k: print(*a, file=sys.stderr, **k)) if json_to_stdout else print
+    if not json_to_stdout:
+        metrics, result = _run(args, spec, print)
+    else:
+        # Everything for people goes to stderr, and so does whatever a library writes to
+        # file descriptor 1 meanwhile (OSQP's C code does on a bad QP): stdout is the JSON only.
+        with stdout_to_stderr():
+            metrics, result = _run(args, spec, lambda *a, **k: print(*a, file=sys.stderr, **k))
+    if args.metrics_json:
+        write_json(args.metrics_json, {**metrics, "termination_reason": result.termination_reason, "end_time_s": float(result.t[-1])}, "metrics JSON")
+    return 0
+
+
+def _run(args: argparse.Namespace, spec, say) -> tuple[dict, object]:
+    """Build, check and run the rollout of ``spec``; ``say`` prints for people. Returns (metrics, result)."""
+    from mecanum_sim.experiments import make_controller, make_env
+    from mecanum_sim.runner import run_episode
+
     env = make_env(spec)
     controller = make_controller(spec, env)
+    target = _recording_target(args, env)
+    refuse_same_files({"--out" if args.out else "the default recording": target, "--metrics-json": args.metrics_json})
+    recorder = _recorder(target)
     _notes(args, env, say)
-    recorder = _recorder(args, env)
-    if progress_enabled(args) and not json_to_stdout:
+    if progress_enabled(args) and args.metrics_json != "-":
         print(f"rollout: {env.path.name}, {spec.label()}, {env.backend} backend, {spec.duration:g} s ...", flush=True)
     t0 = time.perf_counter()
     meta = {"spec": {k: v for k, v in vars(spec).items()}, "controller_label": spec.label(), "command": "mecanum-sim " + " ".join(sys.argv[1:])}
@@ -129,6 +182,4 @@ def run(args: argparse.Namespace) -> int:
     say(metrics_table(metrics))
     if recorder is not None:
         say(f"recording: {recorder.path}  (open with: rerun {recorder.path})")
-    if args.metrics_json:
-        write_json(args.metrics_json, {**metrics, "termination_reason": result.termination_reason, "end_time_s": float(result.t[-1])}, "metrics JSON")
-    return 0
+    return metrics, result

@@ -7,7 +7,7 @@ import os
 import time
 from pathlib import Path as FilePath
 
-from mecanum_sim.cli.args import progress_enabled
+from mecanum_sim.cli.args import file_name, progress_enabled, seed
 from mecanum_sim.cli.report import fmt
 from mecanum_sim.errors import ConfigError
 from mecanum_sim.files import probe_folder
@@ -19,13 +19,13 @@ def add_parser(sub) -> None:
     """Add the ``train-anfis`` command to the subparsers ``sub``."""
     t = sub.add_parser("train-anfis", help="collect labelled data, train the ANFIS, write models/anfis_<path>.json", description="Collect (dl, dphi) -> q training data with the automatic labelling rule on the kinematic backend, train the 64-rule ANFIS and write it (see mecanum_sim/training.py).")
     t.add_argument("--path", default="all", help="'circle', 'infinity' or 'all' (default: all)")
-    t.add_argument("--seed", type=int, default=0, help="seed of the run variations; same seed, same file (default: 0)")
+    t.add_argument("--seed", type=seed, default=0, help="seed of the run variations, an integer >= 0; same seed, same file (default: 0)")
     t.add_argument("--runs", type=int, default=None, help="labelled episodes per path (default: 20)")
     t.add_argument("--backend", default="kinematic", choices=["kinematic", "mujoco"], help="plant of the runs and of the labelling lookahead; 'mujoco' labels under slip at ~100x the cost and writes anfis_<path>_mujoco.json (default: kinematic)")
     t.add_argument("--candidates", type=int, default=None, help="candidate q per labelled step, log-spaced over the path's q range (default: 12)")
     t.add_argument("--lookahead", type=int, default=None, help="control periods each candidate is run for [periods] (default: 6)")
     t.add_argument("--epochs", type=int, default=None, help="training epochs (default: 150, the paper's Table 2)")
-    t.add_argument("--out-dir", default=None, metavar="DIR", help="where anfis_<path>.json is written (default: the package's models/ folder)")
+    t.add_argument("--out-dir", type=file_name, default=None, metavar="DIR", help="where anfis_<path>.json is written (default: the package's models/ folder)")
     t.add_argument("--data-csv", action="store_true", help="also write the labelled data as anfis_<path>_data.csv next to it")
     t.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1), help="worker processes (default: 2)")
     t.add_argument("--quiet", action="store_true", help="no progress output")
