@@ -1,0 +1,301 @@
+"""The rollout engines: job order, bit-identical results on every engine, worker set-up, cancellation, the model cache."""
+
+from __future__ import annotations
+
+import copy
+import json
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mecanum_sim import model_cache
+from mecanum_sim.engine import ENGINES, LocalEngine, SerialEngine, make_engine, rollout_metrics
+from mecanum_sim.engine.jobs import WALL_CLOCK_METRICS, reproducible
+from mecanum_sim.engine.progress import progress_bar, progress_enabled
+from mecanum_sim.engine.ray_engine import check_address
+from mecanum_sim.errors import ConfigError, ModelError
+from mecanum_sim.experiments import RolloutSpec
+from mecanum_sim.model import kinematics_from_model, load_model, model_dir
+from mecanum_sim.store import ResultStore, load
+
+
+# ------------------------------------------------------------ job functions (module level: picklable)
+def sleep_then_return(job: tuple[int, float]) -> int:
+    index, seconds = job
+    time.sleep(seconds)
+    return index
+
+
+def worker_report(_job) -> dict:
+    return {
+        "pid": os.getpid(),
+        "blas": os.environ.get("OPENBLAS_NUM_THREADS"),
+        "mkl": os.environ.get("MKL_NUM_THREADS"),
+        "sigint_ignored": signal.getsignal(signal.SIGINT) == signal.SIG_IGN,
+    }
+
+
+def fail_on_three(job: int) -> int:
+    if job == 3:
+        raise ConfigError("job three is bad")
+    return job
+
+
+def chassis_cache_misses(_job) -> int:
+    model_cache.load_chassis("default")
+    return model_cache.cache_info().misses
+
+
+def scenario_specs() -> list[RolloutSpec]:
+    """Short rollouts on both backends and both paths, starts moved by a few mm: distinct, chaotic on MuJoCo."""
+    specs = []
+    for i in range(6):
+        backend = "mujoco" if i % 2 else "kinematic"
+        path = "infinity" if i % 3 == 2 else "circle"
+        start = (0.0, 0.0, 0.0) if path == "circle" else (1.1, 0.6, 0.0)
+        pose = (start[0] + 0.002 * i, start[1] - 0.001 * i, 0.002 * i)
+        controller = "anfis-mpc" if i % 4 < 2 else "mpc"
+        specs.append(RolloutSpec(path=path, backend=backend, controller=controller, duration=3.0, disturbance=None, initial_pose=pose))
+    return specs
+
+
+def canonical(results: list[dict]) -> str:
+    """Reproducible metrics as exact text (JSON writes floats round-trip exact, NaN included), for bit-identity checks."""
+    assert all(set(WALL_CLOCK_METRICS) <= set(r) for r in results)
+    return json.dumps([reproducible(r) for r in results], sort_keys=True)
+
+
+@pytest.fixture(scope="module")
+def reference_metrics():
+    with SerialEngine() as engine:
+        return engine.map(rollout_metrics, scenario_specs(), progress=False)
+
+
+@pytest.fixture(scope="module")
+def pool():
+    with LocalEngine(workers=2) as engine:
+        engine.start()
+        yield engine
+
+
+# ------------------------------------------------------------ registry and arguments
+def test_registry_names_and_errors():
+    assert {"local", "ray", "serial"} <= set(ENGINES)
+    with pytest.raises(ConfigError, match="unknown engine 'cluster'; available: local, ray, serial"):
+        make_engine("cluster")
+    with pytest.raises(ConfigError, match="ray engine only"):
+        make_engine("local", address="auto")
+    for bad in (0, -1, 1.5, True):
+        with pytest.raises(ConfigError, match="workers must be an integer >= 1"):
+            make_engine("local", workers=bad)
+    with pytest.raises(ConfigError, match="one job at a time"):
+        make_engine("serial", workers=2)
+    assert isinstance(make_engine("local", workers=3), LocalEngine) and make_engine("local", workers=3).workers == 3
+
+
+@pytest.mark.parametrize("address", ["auto", "10.0.0.5:6379", "ray://head.example.org:10001", "[::1]:6379"])
+def test_ray_address_accepted(address):
+    assert check_address(address) == address
+
+
+@pytest.mark.parametrize("address", ["", "head", "10.0.0.5", "http://x:1", "host:port"])
+def test_ray_address_rejected(address):
+    with pytest.raises(ConfigError, match="'auto'.*HOST:PORT"):
+        check_address(address)
+
+
+# ------------------------------------------------------------ order, results, failures
+def test_map_returns_job_order_while_completion_order_differs(pool):
+    jobs = [(0, 0.6), (1, 0.0), (2, 0.3), (3, 0.0)]
+    completed = list(pool.imap_unordered(sleep_then_return, jobs, progress=False))
+    assert sorted(c.index for c in completed) == [0, 1, 2, 3]
+    assert completed[0].index != 0  # job 0 sleeps longest: it cannot finish first on 2 workers
+    assert all(c.result == c.index and not c.from_store for c in completed)
+    assert pool.map(sleep_then_return, jobs, progress=False) == [0, 1, 2, 3]
+
+
+def test_same_jobs_bit_identical_serial_and_local(pool, reference_metrics):
+    local = pool.map(rollout_metrics, scenario_specs(), progress=False)
+    assert canonical(local) == canonical(reference_metrics)
+    assert len({m["dl_peak"] for m in reference_metrics}) == len(reference_metrics)  # the scenarios differ
+
+
+def test_workers_one_blas_thread_sigint_ignored_parent_env_untouched(pool):
+    before = {k: os.environ.get(k) for k in ("MKL_NUM_THREADS", "OMP_NUM_THREADS")}
+    reports = pool.map(worker_report, range(8), progress=False)
+    assert {r["blas"] for r in reports} == {"1"} and {r["mkl"] for r in reports} == {"1"}
+    assert all(r["sigint_ignored"] for r in reports)
+    assert {r["pid"] for r in reports} <= set(pool.worker_pids) and len(pool.worker_pids) == 2
+    assert {k: os.environ.get(k) for k in before} == before
+
+
+def test_workers_persist_across_maps_and_cache_models(pool):
+    pids = pool.worker_pids
+    misses = pool.map(chassis_cache_misses, range(8), progress=False)
+    assert pool.worker_pids == pids
+    assert set(misses) == {1}  # each worker compiled the model once, whatever number of jobs it ran
+
+
+def test_failed_job_raises_its_error_naming_the_job_and_keeps_finished_in_store(tmp_path):
+    with LocalEngine(workers=2) as engine, ResultStore(tmp_path / "s.jsonl") as store:
+        with pytest.raises(ConfigError, match="job three is bad") as info:
+            engine.map(fail_on_three, [0, 1, 2, 3], progress=False, store=store)
+        assert any("in job 3" in note for note in getattr(info.value, "__notes__", []))
+        assert engine.worker_pids == []  # the pool was stopped, not left running
+        assert engine.map(fail_on_three, [5], progress=False) == [5]  # and starts again
+    assert {r.spec for r in load(tmp_path / "s.jsonl")} <= {0, 1, 2}
+
+
+def test_store_duplicates_run_once(tmp_path):
+    calls = []
+
+    def count(job):
+        calls.append(job)
+        return {"value": job}
+
+    with SerialEngine() as engine, ResultStore(tmp_path / "s.jsonl") as store:
+        out = engine.map(count, [1, 2, 1, 1], progress=False, store=store)
+    assert out == [{"value": 1}, {"value": 2}, {"value": 1}, {"value": 1}]
+    assert calls == [1, 2] and len(load(tmp_path / "s.jsonl")) == 2
+
+
+# ------------------------------------------------------------ cancellation leaves no process behind
+_CANCEL_SCRIPT = """
+import sys, time
+from mecanum_sim.engine import LocalEngine
+sys.path.insert(0, {tests!r})
+from test_engine import sleep_then_return
+print("start", flush=True)
+with LocalEngine(workers=2) as engine:
+    engine.start()
+    print(" ".join(map(str, engine.worker_pids)), flush=True)
+    engine.map(sleep_then_return, [(i, 30.0) for i in range(6)], progress=False)
+"""
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except (FileNotFoundError, ProcessLookupError):
+        return False
+    return state != "Z"
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc to find the workers")
+@pytest.mark.parametrize("how", ["ctrl-c", "sigterm"])
+def test_interrupt_stops_parent_and_workers(how):
+    script = textwrap.dedent(_CANCEL_SCRIPT).format(tests=str(Path(__file__).parent))
+    proc = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    assert proc.stdout.readline().strip() == "start"
+    pids = [int(p) for p in proc.stdout.readline().split()]
+    assert len(pids) == 2 and all(_alive(p) for p in pids)
+    time.sleep(0.5)  # the workers are inside their 30 s jobs
+    t0 = time.monotonic()
+    if how == "ctrl-c":
+        os.killpg(proc.pid, signal.SIGINT)  # a terminal sends Ctrl-C to the whole process group
+    else:
+        os.kill(proc.pid, signal.SIGTERM)  # e.g. a batch scheduler stopping the parent only
+    proc.wait(timeout=20)
+    assert time.monotonic() - t0 < 10.0  # did not wait for the 30 s jobs
+    assert proc.returncode != 0
+    if how == "sigterm":
+        assert proc.returncode == 128 + signal.SIGTERM
+    assert not [p for p in pids if _alive(p)]
+
+
+# ------------------------------------------------------------ Ray, for real
+@pytest.fixture(scope="module")
+def ray_engine():
+    pytest.importorskip("ray", reason="ray is not installed (pip install 'mecanum-sim[ray]')")
+    engine = make_engine("ray", workers=2)  # ray.init(num_cpus=2): a private local instance
+    try:
+        engine.start()
+        yield engine
+    finally:
+        engine.close()
+
+
+def test_ray_bit_identical_to_serial_and_resumes_from_store(ray_engine, reference_metrics, tmp_path):
+    assert ray_engine.start_cost_s > 0.0
+    specs = scenario_specs()
+    with ResultStore(tmp_path / "ray.jsonl") as store:
+        first = ray_engine.map(rollout_metrics, specs[:3], progress=False, store=store)
+    with ResultStore(tmp_path / "ray.jsonl", resume=True) as store:
+        done = list(ray_engine.imap_unordered(rollout_metrics, specs, progress=False, store=store))
+    assert sorted(c.index for c in done if c.from_store) == [0, 1, 2]
+    results = [c.result for c in sorted(done, key=lambda c: c.index)]
+    assert canonical(results) == canonical(reference_metrics)
+    assert canonical(first) == canonical(reference_metrics[:3])
+    assert len(load(tmp_path / "ray.jsonl")) == len(specs)
+
+
+# ------------------------------------------------------------ progress
+class _Terminal:
+    def __init__(self):
+        self.text = ""
+
+    def isatty(self):
+        return True
+
+    def write(self, s):
+        self.text += s
+
+    def flush(self):
+        pass
+
+
+def test_progress_drawn_on_terminal_only():
+    import io
+
+    assert progress_enabled(stream=_Terminal()) and not progress_enabled(quiet=True, stream=_Terminal())
+    assert not progress_enabled(stream=io.StringIO())
+    term = _Terminal()
+    with progress_bar(3, desc="rollouts", resumed=2, stream=term) as bar:
+        for _ in range(3):
+            bar.update(1)
+    assert "3/3" in term.text and "rollouts (2 from store)" in term.text and "job/s" in term.text
+    piped = io.StringIO()
+    with progress_bar(3, stream=piped) as bar:
+        bar.update(3)
+    assert piped.getvalue() == ""
+
+
+# ------------------------------------------------------------ model cache
+def test_model_cache_compiles_once_and_returns_private_copies():
+    model_cache.cache_clear()
+    a = model_cache.load_chassis("default")
+    b = model_cache.load_chassis("default")
+    info = model_cache.cache_info()
+    assert (info.misses, info.hits) == (1, 1)
+    assert a.model is not b.model and a.kinematics.J1 is not b.kinematics.J1
+    a.model.geom_friction[:] = 9.0
+    a.kinematics.J1[:] = 0.0
+    c = model_cache.load_chassis("default")
+    fresh = load_model("default")
+    kin, geometry = kinematics_from_model(fresh)
+    np.testing.assert_array_equal(c.model.geom_friction, fresh.geom_friction)
+    np.testing.assert_array_equal(c.kinematics.J1, kin.J1)
+    np.testing.assert_array_equal(c.kinematics.J2, kin.J2)
+    np.testing.assert_array_equal(c.geometry.rolling_radius, geometry.rolling_radius)
+
+
+def test_model_cache_keys_friction_file_and_does_not_cache_errors():
+    model_cache.cache_clear()
+    low = model_cache.load_chassis("default", floor_friction=0.3)
+    floor = low.model.geom("floor").id
+    assert low.model.geom_friction[floor, 0] == 0.3
+    assert model_cache.load_chassis("default").model.geom_friction[floor, 0] != 0.3
+    by_file = model_cache.load_chassis(xml_path=model_dir() / "scene.xml")
+    assert model_cache.cache_info().misses == 3
+    np.testing.assert_array_equal(by_file.kinematics.J1, model_cache.load_chassis("default").kinematics.J1)
+    for _ in range(2):
+        with pytest.raises(ModelError, match="Unknown model variant 'nope'"):
+            model_cache.load_chassis("nope")
+    copy.deepcopy(low)  # a Chassis is an ordinary, copyable value
