@@ -1,0 +1,157 @@
+"""Rollout-engine throughput, measured in one run on the same scenarios.
+
+1. Local pool, 2 workers over 1 worker (wall of the same rollouts). Target: >= 1.8x.
+2. Ray (a local instance, ``ray.init(num_cpus=2)``) over the 2-worker pool's wall.
+   Target: <= 1.15x. Ray's fixed start cost (``ray.init`` plus one warm-up task
+   per CPU) is reported separately, as is the pool's.
+3. Rollouts/s with and without the per-process model cache
+   (:mod:`mecanum_sim.model_cache`), 2 workers, and each backend's mean
+   rollout time in the workers.
+4. Whether every run gave bit-identical metrics (wall-clock metrics aside).
+
+The scenarios: half kinematic, half MuJoCo; circle and infinity; fixed-q MPC
+and ANFIS-MPC; with and without the paper's push; each start moved by
+N(0, 2 mm) in x and y and N(0, 2 mrad) in heading, drawn from the scenario's index.
+
+Run: python benchmarks/bench_engine.py [--quick] [--scenarios N] [--duration S] [--no-ray]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+
+import numpy as np
+
+from mecanum_sim.engine import LocalEngine, make_engine
+from mecanum_sim.engine.jobs import reproducible, rollout_metrics
+from mecanum_sim.experiments import RolloutSpec
+from mecanum_sim.paths import get_path
+
+
+def scenarios(n: int, duration: float) -> list[RolloutSpec]:
+    """``n`` distinct rollouts that cover the backends, paths, controllers and push (see the module docstring)."""
+    specs = []
+    for i in range(n):
+        path = ("circle", "infinity")[(i // 2) % 2]
+        start = np.asarray(get_path(path).start_pose, dtype=float)
+        offset = np.random.default_rng(i).normal(0.0, [0.002, 0.002, 0.002])
+        specs.append(
+            RolloutSpec(
+                path=path,
+                backend=("kinematic", "mujoco")[i % 2],
+                controller=("mpc", "anfis-mpc")[(i // 4) % 2],
+                disturbance="paper" if (i // 8) % 2 else None,
+                duration=duration,
+                seed=i,
+                initial_pose=tuple(float(v) for v in start + offset),
+            )
+        )
+    return specs
+
+
+def _route_env_through_cache(cached: bool) -> None:
+    """Make ``MecanumTrackEnv`` take its model and kinematics from the cache, or compile as it does today.
+
+    env.py does not call :func:`mecanum_sim.model_cache.load_chassis` yet; this
+    routes its two calls (``load_model`` then ``kinematics_from_model`` of that
+    model) through it, in the worker process that runs the rollout.
+    """
+    import mecanum_sim.env as env_module
+    from mecanum_sim import model, model_cache
+
+    if not cached:
+        env_module.load_model, env_module.kinematics_from_model = model.load_model, model.kinematics_from_model
+        return
+    loaded: dict[int, model_cache.Chassis] = {}
+
+    def load_model(variant="default", **kwargs):
+        chassis = model_cache.load_chassis(variant, **kwargs)
+        loaded[id(chassis.model)] = chassis
+        return chassis.model
+
+    def kinematics_from_model(m):
+        chassis = loaded.pop(id(m), None)
+        return model.kinematics_from_model(m) if chassis is None else (chassis.kinematics, chassis.geometry)
+
+    env_module.load_model, env_module.kinematics_from_model = load_model, kinematics_from_model
+
+
+def bench_job(job: tuple[RolloutSpec, bool]) -> dict:
+    """One rollout's metrics, with (True) or without the model cache."""
+    spec, cached = job
+    _route_env_through_cache(cached)
+    return rollout_metrics(spec)
+
+
+def timed(engine, jobs: list) -> tuple[float, list[dict], np.ndarray]:
+    """Wall time of the jobs on a started engine [s], their results in job order, and each job's own wall time [s]."""
+    engine.start()
+    results, job_wall = [None] * len(jobs), np.zeros(len(jobs))
+    t0 = time.perf_counter()
+    for done in engine.imap_unordered(bench_job, jobs, progress=True, desc=f"{engine.name} x{engine.workers}"):
+        results[done.index], job_wall[done.index] = done.result, done.wall_time_s
+    return time.perf_counter() - t0, results, job_wall
+
+
+def run(specs: list[RolloutSpec], use_ray: bool) -> None:
+    cached = [(s, True) for s in specs]
+    uncached = [(s, False) for s in specs]
+    n = len(specs)
+    runs = {}
+    for label, workers, jobs in (("pool2", 2, cached), ("pool1", 1, cached), ("pool2_nocache", 2, uncached)):
+        with LocalEngine(workers=workers) as engine:
+            wall, results, job_wall = timed(engine, jobs)
+            runs[label] = (wall, results, job_wall, engine.start_cost_s)
+    if use_ray:
+        with make_engine("ray", workers=2) as engine:
+            wall, results, job_wall = timed(engine, cached)
+            runs["ray2"] = (wall, results, job_wall, engine.start_cost_s)
+
+    def line(label: str, name: str) -> None:
+        wall, _, _, start = runs[label]
+        print(f"  {name:<28} wall {wall:6.1f} s   {n / wall:5.2f} rollouts/s   (start cost {start:.2f} s, not in the wall)")
+
+    print(f"rollouts: {n}")
+    line("pool1", "local pool, 1 worker")
+    line("pool2", "local pool, 2 workers")
+    print(f"  -> 2 workers over 1: {runs['pool1'][0] / runs['pool2'][0]:.2f}x   (target >= 1.8)")
+    if use_ray:
+        line("ray2", "ray, num_cpus=2")
+        print(f"  -> ray wall / pool wall: {runs['ray2'][0] / runs['pool2'][0]:.2f}x   (target <= 1.15); ray start cost {runs['ray2'][3]:.2f} s")
+    line("pool2_nocache", "local pool, 2, no cache")
+    print(f"  -> model cache: {runs['pool2_nocache'][0] / runs['pool2'][0]:.2f}x rollouts/s ({n / runs['pool2_nocache'][0]:.2f} -> {n / runs['pool2'][0]:.2f})")
+    kinematic = np.array([s.backend == "kinematic" for s in specs])
+    for backend, mask in (("kinematic", kinematic), ("mujoco", ~kinematic)):
+        before, after = runs["pool2_nocache"][2][mask].mean(), runs["pool2"][2][mask].mean()
+        print(f"     {backend:<9} rollout in a worker: {before * 1e3:6.0f} -> {after * 1e3:6.0f} ms  ({before / after:.2f}x)")
+    reference = [reproducible(r) for r in runs["pool2"][1]]
+    same = {label: [reproducible(r) for r in res] == reference for label, (_, res, _, _) in runs.items()}
+    print(f"bit-identical metrics (wall-clock metrics aside) across {', '.join(same)}: {'yes' if all(same.values()) else same}")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="16 scenarios of 12 s (the push at 10 s included)")
+    parser.add_argument("--scenarios", type=int, default=None, help="number of scenarios (default 64, --quick 16)")
+    parser.add_argument("--duration", type=float, default=None, help="episode length [s] (default 30, --quick 12)")
+    parser.add_argument("--no-ray", action="store_true", help="skip the Ray run")
+    args = parser.parse_args()
+    n = args.scenarios or (16 if args.quick else 64)
+    duration = args.duration or (12.0 if args.quick else 30.0)
+    use_ray = not args.no_ray
+    if use_ray:
+        try:
+            import ray  # noqa: F401
+        except ImportError:
+            print("ray is not installed (pip install 'mecanum-sim[ray]'): skipping the Ray run", file=sys.stderr)
+            use_ray = False
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    print(f"bench_engine: {n} scenarios of {duration:g} s, {os.cpu_count()} cores, 1-min load average before: {load:.2f}")
+    run(scenarios(n, duration), use_ray)
+
+
+if __name__ == "__main__":
+    main()
