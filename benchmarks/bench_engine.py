@@ -87,13 +87,13 @@ def bench_job(job: tuple[RolloutSpec, bool]) -> dict:
 
 
 def timed(engine, jobs: list) -> tuple[float, list[dict], np.ndarray]:
-    """Wall time of the jobs on a started engine [s], their results in job order, and each job's own wall time [s]."""
+    """Wall time of the jobs on a started engine [s], their results in job order, and each job's CPU time in its worker [s]."""
     engine.start()
-    results, job_wall = [None] * len(jobs), np.zeros(len(jobs))
+    results, job_cpu = [None] * len(jobs), np.zeros(len(jobs))
     t0 = time.perf_counter()
     for done in engine.imap_unordered(bench_job, jobs, progress=True, desc=f"{engine.name} x{engine.workers}"):
-        results[done.index], job_wall[done.index] = done.result, done.wall_time_s
-    return time.perf_counter() - t0, results, job_wall
+        results[done.index], job_cpu[done.index] = done.result, done.cpu_time_s
+    return time.perf_counter() - t0, results, job_cpu
 
 
 def run(specs: list[RolloutSpec], use_ray: bool) -> None:
@@ -123,10 +123,11 @@ def run(specs: list[RolloutSpec], use_ray: bool) -> None:
         print(f"  -> ray wall / pool wall: {runs['ray2'][0] / runs['pool2'][0]:.2f}x   (target <= 1.15); ray start cost {runs['ray2'][3]:.2f} s")
     line("pool2_nocache", "local pool, 2, no cache")
     print(f"  -> model cache: {runs['pool2_nocache'][0] / runs['pool2'][0]:.2f}x rollouts/s ({n / runs['pool2_nocache'][0]:.2f} -> {n / runs['pool2'][0]:.2f})")
+    print("     CPU time per rollout in the workers, no cache -> cache (independent of other load):")
     kinematic = np.array([s.backend == "kinematic" for s in specs])
-    for backend, mask in (("kinematic", kinematic), ("mujoco", ~kinematic)):
+    for backend, mask in (("all", np.ones(n, bool)), ("kinematic", kinematic), ("mujoco", ~kinematic)):
         before, after = runs["pool2_nocache"][2][mask].mean(), runs["pool2"][2][mask].mean()
-        print(f"     {backend:<9} rollout in a worker: {before * 1e3:6.0f} -> {after * 1e3:6.0f} ms  ({before / after:.2f}x)")
+        print(f"     {backend:<9} {before * 1e3:6.0f} -> {after * 1e3:6.0f} ms  ({before / after:.2f}x)")
     reference = [reproducible(r) for r in runs["pool2"][1]]
     same = {label: [reproducible(r) for r in res] == reference for label, (_, res, _, _) in runs.items()}
     print(f"bit-identical metrics (wall-clock metrics aside) across {', '.join(same)}: {'yes' if all(same.values()) else same}")
@@ -151,6 +152,8 @@ def main() -> None:
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     print(f"bench_engine: {n} scenarios of {duration:g} s, {os.cpu_count()} cores, 1-min load average before: {load:.2f}")
     run(scenarios(n, duration), use_ray)
+    if hasattr(os, "getloadavg"):
+        print(f"1-min load average after: {os.getloadavg()[0]:.2f} (ratios of wall times need a machine without other load)")
 
 
 if __name__ == "__main__":

@@ -9,13 +9,15 @@ number of seeds, and :func:`split_half_select` to pick a best configuration
 was picked on.
 
 Confidence intervals are bootstrap BCa intervals (``scipy.stats.bootstrap``,
-``method="BCa"``): tracking metrics are peaks of error series, right-skewed
-and bounded below, and at the 10-30 seeds a cell can afford the
-percentile interval's coverage error shrinks only like 1/sqrt(N) while BCa's
-bias and skewness correction makes it shrink like 1/N; its extra cost (a
-jackknife of N evaluations) is negligible here. rliable's stratified
-bootstrap targets many tasks pooled into one score; a cell here is one task,
-so the plain bootstrap is the same thing. Every resampling is seeded
+``method="BCa"``), not percentile intervals: tracking metrics are peaks of
+error series, right-skewed and bounded below, and each end of a percentile
+interval is only first-order accurate (its one-sided coverage error shrinks
+like 1/sqrt(N)) while BCa's correction for the bias and skewness of the
+statistic makes it second-order accurate (like 1/N; Efron & Tibshirani 1993,
+ch. 14), which matters at the 10-30 seeds a cell can afford; the extra cost,
+a jackknife of N evaluations, is negligible here. rliable's stratified
+bootstrap pools many tasks into one score; a cell here is one task, where it
+is the plain bootstrap. Every resampling is seeded
 (``seed`` arguments), so a table computed twice from the same store is the same.
 """
 

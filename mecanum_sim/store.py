@@ -3,7 +3,8 @@
 Every record holds what is needed to trust and re-render a result without
 re-running it: the job's spec (plain values) and its stable hash, the seed,
 the versions of the worker that ran it (mecanum_sim, mujoco, numpy, osqp,
-gymnasium, python, platform), the metrics the job returned and its wall time.
+gymnasium, a digest of the project's source, python, platform), the metrics
+the job returned and its wall and CPU time.
 Each record is flushed and fsynced before the next one is written, so killing
 a sweep loses at most the jobs that were running. A record counts once its
 newline is on disk: a torn last line (killed mid-write) is reported with a
@@ -27,9 +28,12 @@ import platform
 import warnings
 from collections.abc import Callable, Mapping
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from mecanum_sim.errors import ConfigError
+
+if TYPE_CHECKING:
+    from mecanum_sim.engine.worker import Outcome
 
 try:
     import fcntl
@@ -39,7 +43,7 @@ except ImportError:  # Windows: no advisory lock, one writer is then the user's 
 __all__ = ["StoreError", "StoreWarning", "StoreRecord", "ResultStore", "load", "plain", "spec_hash", "task_name", "versions"]
 
 SCHEMA = 1
-_FIELDS = ("task", "spec_hash", "spec", "seed", "versions", "metrics", "wall_time_s", "finished_at")
+_FIELDS = ("task", "spec_hash", "spec", "seed", "versions", "metrics", "wall_time_s", "cpu_time_s", "finished_at")
 _DISTRIBUTIONS = {"mecanum_sim": "mecanum-sim", "mujoco": "mujoco", "numpy": "numpy", "osqp": "osqp", "gymnasium": "gymnasium"}
 
 
@@ -63,6 +67,7 @@ class StoreRecord:
         versions: Versions of the process that ran it (:func:`versions`).
         metrics: What the job function returned (JSON values).
         wall_time_s: Wall time of the job [s].
+        cpu_time_s: CPU time of the job in its worker [s].
         finished_at: UTC time the record was written (ISO 8601).
     """
 
@@ -73,6 +78,7 @@ class StoreRecord:
     versions: dict[str, str]
     metrics: Any
     wall_time_s: float
+    cpu_time_s: float
     finished_at: str
 
     @property
@@ -269,11 +275,17 @@ class ResultStore:
         """The record of job ``hash_`` of ``task``, or None if it has not finished."""
         return self._records.get((task, hash_))
 
-    def append(self, task: str, spec: Any, metrics: Any, *, wall_time_s: float, versions: dict[str, str]) -> StoreRecord:
+    def append(self, task: str, spec: Any, outcome: Outcome) -> StoreRecord:
         """Write one finished job (flushed and fsynced) and return its record as :func:`load` will read it.
 
+        Args:
+            task: :func:`task_name` of the job function.
+            spec: The job.
+            outcome: What the worker reported: the job function's result
+                (JSON values, e.g. a dict of metrics), times and versions.
+
         Raises:
-            TypeError: ``metrics`` is not JSON (say what is).
+            TypeError: The result is not JSON (say what is).
         """
         spec_plain = plain(spec)
         obj = {
@@ -282,9 +294,10 @@ class ResultStore:
             "spec_hash": spec_hash(spec_plain),
             "spec": spec_plain,
             "seed": spec_plain.get("seed") if isinstance(spec_plain, dict) else None,
-            "versions": versions,
-            "metrics": plain(metrics),
-            "wall_time_s": float(wall_time_s),
+            "versions": outcome.versions or {},
+            "metrics": plain(outcome.result),
+            "wall_time_s": float(outcome.wall_time_s),
+            "cpu_time_s": float(outcome.cpu_time_s),
             "finished_at": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="milliseconds"),
         }
         line = json.dumps(obj, separators=(",", ":")) + "\n"

@@ -41,12 +41,14 @@ class Completed(NamedTuple, Generic[R]):
         index: Position of the job in the ``jobs`` given [-].
         result: The job function's return value (with a store: as the store holds it).
         wall_time_s: Wall time of the job where it ran [s].
+        cpu_time_s: CPU time of the job where it ran [s].
         from_store: True when taken from the store instead of run.
     """
 
     index: int
     result: R
     wall_time_s: float
+    cpu_time_s: float
     from_store: bool
 
 
@@ -156,7 +158,7 @@ class Engine(abc.ABC):
         jobs = list(jobs)
         task, stored, to_run, same = _plan(fn, jobs, store)
         for i, record in stored:
-            yield Completed(i, record.metrics, record.wall_time_s, True)
+            yield Completed(i, record.metrics, record.wall_time_s, record.cpu_time_s, True)
         bar = progress_bar(len(to_run), desc=desc, quiet=not progress, resumed=len(stored))
         with bar, _sigterm_raises():
             runner = self._run(fn, [jobs[i] for i in to_run], store is not None)
@@ -165,10 +167,10 @@ class Engine(abc.ABC):
                     i = to_run[position]
                     result = outcome.result
                     if store is not None:
-                        result = store.append(task, jobs[i], result, wall_time_s=outcome.wall_time_s, versions=outcome.versions or {}).metrics
+                        result = store.append(task, jobs[i], outcome).metrics
                     bar.update(1)
                     for j in same[i]:
-                        yield Completed(j, result, outcome.wall_time_s, False)
+                        yield Completed(j, result, outcome.wall_time_s, outcome.cpu_time_s, False)
             except Exception as exc:
                 position = getattr(exc, "job_position", None)
                 if position is not None:

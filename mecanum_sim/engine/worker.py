@@ -31,12 +31,15 @@ class Outcome(NamedTuple):
     Attributes:
         result: What the job function returned.
         wall_time_s: Wall time of the job function in the worker [s].
+        cpu_time_s: CPU time the worker process spent on it [s] (unlike the
+            wall time, independent of other load on the machine).
         versions: Package and platform versions of the worker
             (:func:`mecanum_sim.store.versions`), or None when not asked for.
     """
 
     result: Any
     wall_time_s: float
+    cpu_time_s: float
     versions: dict[str, str] | None
 
 
@@ -46,14 +49,14 @@ def execute(fn: Callable[[Any], Any], job: Any, want_versions: bool) -> Outcome:
     The versions come from the worker, not the parent, because on a Ray
     cluster the job may run on another machine with other packages.
     """
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     result = fn(job)
-    wall = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     if want_versions:
         from mecanum_sim.store import versions
 
-        return Outcome(result, wall, versions())
-    return Outcome(result, wall, None)
+        return Outcome(result, wall, cpu, versions())
+    return Outcome(result, wall, cpu, None)
 
 
 def init_worker() -> None:
