@@ -121,6 +121,12 @@ def test_map_returns_job_order_while_completion_order_differs(pool):
     assert pool.map(sleep_then_return, jobs, progress=False) == [0, 1, 2, 3]
 
 
+def test_nothing_to_run_starts_no_workers():
+    with LocalEngine(workers=2) as engine:
+        assert engine.map(sleep_then_return, [], progress=False) == []
+        assert engine.worker_pids == [] and engine.start_cost_s is None
+
+
 def test_same_jobs_bit_identical_serial_and_local(pool, reference_metrics):
     local = pool.map(rollout_metrics, scenario_specs(), progress=False)
     assert canonical(local) == canonical(reference_metrics)
@@ -234,6 +240,29 @@ def test_ray_bit_identical_to_serial_and_resumes_from_store(ray_engine, referenc
     assert canonical(results) == canonical(reference_metrics)
     assert canonical(first) == canonical(reference_metrics[:3])
     assert len(load(tmp_path / "ray.jsonl")) == len(specs)
+
+
+_JOIN_SCRIPT = """
+import json, sys
+sys.path.insert(0, {tests!r})
+from mecanum_sim.engine import make_engine, rollout_metrics
+from test_engine import scenario_specs
+with make_engine("ray", address={address!r}) as engine:
+    print(json.dumps({{"workers": engine.workers, "metrics": engine.map(rollout_metrics, scenario_specs()[:2], progress=False)}}))
+"""
+
+
+def test_ray_joins_a_running_cluster_by_address(ray_engine, reference_metrics):
+    import ray
+
+    address = ray.get_runtime_context().gcs_address  # HOST:PORT of the instance the fixture started
+    script = textwrap.dedent(_JOIN_SCRIPT).format(tests=str(Path(__file__).parent), address=address)
+    out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr[-2000:]
+    doc = json.loads(out.stdout.strip().splitlines()[-1])
+    assert doc["workers"] == 2  # the cluster's CPUs, not this machine's default
+    assert canonical(doc["metrics"]) == canonical(reference_metrics[:2])
+    assert ray.is_initialized() and ray.cluster_resources().get("CPU") == 2  # the joiner left the cluster running
 
 
 # ------------------------------------------------------------ progress

@@ -159,6 +159,8 @@ class Engine(abc.ABC):
         task, stored, to_run, same = _plan(fn, jobs, store)
         for i, record in stored:
             yield Completed(i, record.metrics, record.wall_time_s, record.cpu_time_s, True)
+        if not to_run:
+            return  # nothing to do: do not start workers for it
         bar = progress_bar(len(to_run), desc=desc, quiet=not progress, resumed=len(stored))
         with bar, _sigterm_raises():
             runner = self._run(fn, [jobs[i] for i in to_run], store is not None)

@@ -61,7 +61,7 @@ class RayEngine(Engine):
         super().__init__(workers)
         self.address = check_address(address)
         self._ray = _import_ray()
-        self._owns_ray = False
+        self._connected = False  # this engine called ray.init (and so calls ray.shutdown)
         self._execute = None
 
     def _start(self) -> None:
@@ -73,7 +73,7 @@ class RayEngine(Engine):
                 ray.init(address="local", num_cpus=self.workers, include_dashboard=False, **common)
             else:
                 ray.init(address=self.address, **common)
-            self._owns_ray = True
+            self._connected = True
         if self.address is not None:
             self.workers = max(1, int(ray.cluster_resources().get("CPU", 1)))
         self._execute = ray.remote(num_cpus=1, max_retries=0)(execute)
@@ -100,8 +100,8 @@ class RayEngine(Engine):
                 ray.cancel(ref, force=True)
 
     def close(self) -> None:
-        """Disconnect; a local instance this engine started is shut down."""
-        if self._owns_ray and self._ray.is_initialized():
+        """Disconnect if this engine connected: a local instance it started stops, a joined cluster keeps running."""
+        if self._connected and self._ray.is_initialized():
             self._ray.shutdown()
-        self._owns_ray = False
+        self._connected = False
         super().close()
