@@ -17,6 +17,7 @@ import numpy as np
 from mecanum_sim.disturbance import PushReport
 from mecanum_sim.errors import ConfigError
 from mecanum_sim.env import Frames, MecanumTrackEnv
+from mecanum_sim.versions import versions
 from mecanum_sim.metrics import Metrics, SettleRule, compute_metrics
 
 __all__ = ["Controller", "RolloutResult", "run_episode", "REFERENCE_MARGIN_STEPS"]
@@ -82,22 +83,6 @@ class RolloutResult:
     termination_reason: str
     metrics: Metrics
     metadata: dict = field(default_factory=dict)
-
-
-def _versions() -> dict[str, str]:
-    import gymnasium
-    import mujoco
-    import osqp
-
-    import mecanum_sim
-
-    return {
-        "mecanum_sim": mecanum_sim.__version__,
-        "mujoco": mujoco.__version__,
-        "osqp": getattr(osqp, "__version__", "unknown"),
-        "numpy": np.__version__,
-        "gymnasium": gymnasium.__version__,
-    }
 
 
 def _config_dict(controller) -> dict:
@@ -198,7 +183,7 @@ def run_episode(
         "initial_pose": infos[0]["pose"].tolist(),
         "seed": seed,
         "scenario": infos[0].get("scenario"),
-        "versions": _versions(),
+        "versions": versions(),
     }
     meta.update(metadata or {})
     result = RolloutResult(

@@ -19,18 +19,17 @@ from __future__ import annotations
 
 import dataclasses
 import datetime
-import functools
 import hashlib
 import json
 import math
 import os
-import platform
 import warnings
 from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from mecanum_sim.errors import ConfigError
+from mecanum_sim.versions import versions
 
 if TYPE_CHECKING:
     from mecanum_sim.engine.worker import Outcome
@@ -44,7 +43,6 @@ __all__ = ["StoreError", "StoreWarning", "StoreRecord", "ResultStore", "load", "
 
 SCHEMA = 1
 _FIELDS = ("task", "spec_hash", "spec", "seed", "versions", "metrics", "wall_time_s", "cpu_time_s", "finished_at")
-_DISTRIBUTIONS = {"mecanum_sim": "mecanum-sim", "mujoco": "mujoco", "numpy": "numpy", "osqp": "osqp", "gymnasium": "gymnasium"}
 
 
 class StoreError(ConfigError):
@@ -135,46 +133,6 @@ def spec_hash(spec: Any) -> str:
 def task_name(fn: Callable) -> str:
     """``module.qualname`` of a job function: records of different functions never stand in for each other."""
     return f"{getattr(fn, '__module__', '?')}.{getattr(fn, '__qualname__', type(fn).__name__)}"
-
-
-def _source_digest() -> str:
-    """sha256 (first 16 hex digits) of this project's code and model files, as installed.
-
-    The package version does not change with every commit; this does, also
-    for uncommitted edits, so a resumed sweep can tell records made by other code.
-    """
-    from importlib.util import find_spec
-
-    def folder(package: str) -> Path:  # without importing it (controllers imports osqp, the model module mujoco)
-        spec = find_spec(package)
-        return Path(next(iter(spec.submodule_search_locations)))
-
-    models = folder("mecanum_sim.models")
-    roots = [(Path(__file__).parent, "*.py"), (folder("controllers"), "*.py"), (models, "*.xml"), (models, "*.json")]
-    digest = hashlib.sha256()
-    for root, pattern in roots:
-        for file in sorted(root.rglob(pattern)):
-            digest.update(f"{root.name}/{file.relative_to(root).as_posix()}\0".encode())
-            digest.update(file.read_bytes())
-    return digest.hexdigest()[:16]
-
-
-@functools.lru_cache(maxsize=1)
-def versions() -> dict[str, str]:
-    """Versions that can change a result: the packages (from their installed metadata), a digest of this project's source, python and the platform."""
-    from importlib import metadata
-
-    found = {}
-    for key, dist in _DISTRIBUTIONS.items():
-        try:
-            found[key] = metadata.version(dist)
-        except metadata.PackageNotFoundError:
-            found[key] = "not installed"
-    found["source"] = _source_digest()
-    found["python"] = platform.python_version()
-    found["platform"] = platform.platform()
-    found["machine"] = platform.machine()
-    return found
 
 
 def _parse(data: bytes, path: Path) -> tuple[list[StoreRecord], int]:

@@ -65,7 +65,7 @@ def test_record_fields_round_trip_and_fsync_per_record(tmp_path, monkeypatch):
     assert [r.metrics for r in records] == out and [r.seed for r in records] == [100, 101, 102]
     assert records[1].spec == {"x": 1, "seed": 101} and records[1].spec_hash == spec_hash({"x": 1, "seed": 101})
     assert records[0].task == task_name(square) == "test_store.square"
-    assert set(records[0].versions) == {"mecanum_sim", "mujoco", "numpy", "osqp", "gymnasium", "source", "python", "platform", "machine"}
+    assert set(records[0].versions) == {"mecanum_sim", "mujoco", "numpy", "osqp", "scipy", "gymnasium", "source", "python", "platform", "machine"}
     assert records[0].versions == versions() and 0.0 <= records[0].cpu_time_s and 0.0 <= records[0].wall_time_s
     assert all(json.loads(line)["schema"] == 1 for line in path.read_text().splitlines())
 

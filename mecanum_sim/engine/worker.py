@@ -53,7 +53,7 @@ def execute(fn: Callable[[Any], Any], job: Any, want_versions: bool) -> Outcome:
     result = fn(job)
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     if want_versions:
-        from mecanum_sim.store import versions
+        from mecanum_sim.versions import versions
 
         return Outcome(result, wall, cpu, versions())
     return Outcome(result, wall, cpu, None)
