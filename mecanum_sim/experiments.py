@@ -65,6 +65,8 @@ class RolloutSpec:
         seed: Passed to ``env.reset``.
         frame_rate: Body-pose sampling rate for recordings [Hz], or None.
         initial_pose: Start pose [m, m, rad] (default: the path's).
+        randomization: What the seed draws (``mecanum_sim.scenario``): ``"default"``
+            (start noise), ``"none"`` (the paper's exact start) or a dict of ranges.
         mpc: Overrides of :class:`controllers.MPCConfig` fields.
     """
 
@@ -83,6 +85,7 @@ class RolloutSpec:
     frame_rate: float | None = None
     initial_pose: tuple[float, float, float] | None = None
     mpc: dict = field(default_factory=dict)
+    randomization: Any = "default"
 
     def __post_init__(self) -> None:
         if self.controller not in CONTROLLERS:
@@ -104,7 +107,7 @@ class RolloutSpec:
 
 
 def make_env(spec: RolloutSpec):
-    """The ``MecanumTrack-v0`` env of ``spec`` (unwrapped; the runner needs no wrappers).
+    """The ``MecanumTrackEnv`` of ``spec`` (unwrapped; the runner needs no wrappers).
 
     Raises:
         ConfigError: A bad value, or a push that cannot complete within the
@@ -122,6 +125,7 @@ def make_env(spec: RolloutSpec):
         floor_friction=spec.floor_friction,
         frame_rate=spec.frame_rate,
         initial_pose=None if spec.initial_pose is None else np.asarray(spec.initial_pose, dtype=float),
+        randomization=spec.randomization,
     )
     check_push_completes(env)
     return env

@@ -200,7 +200,7 @@ def test_a_signal_during_a_rollout_leaves_no_file(sig, code, word, tmp_path):
 
 
 def test_sigterm_stops_compare_and_its_workers(tmp_path):
-    proc = _cli(["compare", "--backend", "mujoco", "--paths", "circle", "--sweep", "2", "--workers", "2", "--json", "c.json"], tmp_path)
+    proc = _cli(["compare", "--backend", "mujoco", "--paths", "circle", "--seeds", "4", "--workers", "2", "--json", "c.json"], tmp_path)
 
     def workers() -> set[int]:
         return {c for c in _children(proc.pid) if "spawn_main" in Path(f"/proc/{c}/cmdline").read_text(errors="replace")}

@@ -1,36 +1,58 @@
-"""``mecanum-sim compare``: the paper's Tables 4-11, formatted from :func:`mecanum_sim.compare.compare`."""
+"""``mecanum-sim compare``: the paper's Tables 4-11 as paired-seed ensembles (:mod:`mecanum_sim.ensemble`), formatted."""
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
-import os
+import time
+from dataclasses import replace
 from pathlib import Path as FilePath
 
 from mecanum_sim.cli.args import add_scenario_options, file_name, mpc_overrides, progress_enabled, refuse_same_files
 from mecanum_sim.cli.limits import check_scenario_size
 from mecanum_sim.cli.report import finite_or_none, write_json, write_text
+from mecanum_sim.engine import ENGINES
 from mecanum_sim.errors import ConfigError
 from mecanum_sim.files import check_output_file, probe_folder
 
-__all__ = ["add_parser", "json_document", "markdown_table", "run"]
+__all__ = ["DEFAULT_SEEDS", "add_parser", "json_document", "markdown_table", "run"]
+
+ENGINE_CHOICES = tuple(ENGINES)
 
 _HEADER = [
-    "| backend | path | push | controller | dl peak | dphi peak | dl max-min | dphi max-min | settle [s] | solver fails |",
-    "|---|---|---|---|---|---|---|---|---|---|",
+    "| backend | path | push | arm | N | dl peak | dphi peak | dl max-min | dphi max-min |",
+    "|---|---|---|---|---|---|---|---|---|",
 ]
+#: Default seeds per arm and cell (see the README: the CI half-width of the mean dl peak
+#: is within +-10 % of the mean in every MuJoCo cell at this N).
+DEFAULT_SEEDS = 16
 
 
 def add_parser(sub) -> None:
     """Add the ``compare`` command to the subparsers ``sub``."""
-    c = sub.add_parser("compare", help="the paper's Tables 4-11: fixed MPC vs ANFIS-MPC, both paths, with and without push", description="Reproduce the paper's Tables 4-11 (fixed-weight MPC vs ANFIS-MPC on both paths, with and without the push) on the chosen backends, with the paper's values and P_or per cell, plus the best fixed q of a sweep.")
+    c = sub.add_parser(
+        "compare",
+        help="the paper's Tables 4-11 as ensembles: ANFIS-MPC vs fixed MPC over N paired seeds, with CIs and tests",
+        description=(
+            "Every cell (backend x paper path x push) runs ANFIS-MPC, the fixed MPC at the paper's q, a fixed-q sweep "
+            "(5-200) and a retuned sweep (rho = 1000) on the same N seeds (paired). Prints mean, sd and 95 %% BCa "
+            "bootstrap CI of each metric over a common window t >= 15 s, and ANFIS-MPC against the paper's q, the best "
+            "fixed q and the best retuned MPC (each chosen on one half of the seeds, reported on the other): paired P_or "
+            "with its CI, win rate and Wilcoxon / sign test (* = p < 0.05)."
+        ),
+    )
     add_scenario_options(c, single=False)
     c.add_argument("--backend", default="mujoco,kinematic", help="comma-separated backends: mujoco, kinematic (default: mujoco,kinematic)")
     c.add_argument("--paths", default="circle,infinity", help="comma-separated paper paths (default: circle,infinity)")
-    c.add_argument("--sweep", type=int, default=8, metavar="N", help="fixed-q values per path swept over the path's q range to find the best fixed q, 0 for none (default: 8)")
+    c.add_argument("--seeds", type=_seed_count, default=DEFAULT_SEEDS, metavar="N", help=f"seeds per arm and cell, paired across arms (default: {DEFAULT_SEEDS}: the mean dl peak's CI half-width is within +-10 %% of the mean in the MuJoCo cells)")
     c.add_argument("--anfis-tag", default=None, metavar="TAG", help="ANFIS-MPC uses models/anfis_<path>_<TAG>.json, e.g. 'mujoco' for the files of `train-anfis --backend mujoco` (default: models/anfis_<path>.json)")
-    c.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1), help="worker processes for the rollouts (default: 2, or 1 on a 1-core machine)")
-    c.add_argument("--figures", type=file_name, default=None, metavar="DIR", help="write the paper-style figures (trajectory, dl(t), dphi(t); its Figs. 9-20) as PNG files into DIR (needs matplotlib: pip install 'mecanum-sim[plot]')")
+    c.add_argument("--engine", choices=ENGINE_CHOICES, default="local", help="where the rollouts run: 'local' process pool (default), 'ray' (pip install 'mecanum-sim[ray]'), 'serial'")
+    c.add_argument("--ray-address", default=None, metavar="auto|HOST:PORT", help="join this Ray cluster (--engine ray; default: start Ray locally)")
+    c.add_argument("--workers", type=int, default=None, help="parallel rollouts (default: one per core)")
+    c.add_argument("--store", type=file_name, default=None, metavar="FILE.jsonl", help="append every finished rollout to this JSON Lines result store (spec hash, seed, versions, metrics)")
+    c.add_argument("--resume", action="store_true", help="continue the sweep in --store: stored rollouts are not run again")
+    c.add_argument("--figures", type=file_name, default=None, metavar="DIR", help="also write the paper-style figures (trajectory, dl(t), dphi(t); its Figs. 9-20) of seed 0 as PNG files into DIR (needs matplotlib: pip install 'mecanum-sim[plot]')")
     c.add_argument("--json", type=file_name, default=None, metavar="FILE", help="write all metrics as JSON to FILE")
     c.add_argument("--markdown", type=file_name, default=None, metavar="FILE", help="write the table as Markdown to FILE")
     c.set_defaults(run=run)
@@ -52,99 +74,149 @@ def _prepare_figures(folder: str) -> None:
     probe_folder(folder, f"figures into {folder!r}")
 
 
-def _progress(done: int, total: int, spec, result, wall: float) -> None:
-    push = "push" if spec.disturbance else "no push"
-    print(f"[{done}/{total}] {spec.backend} {spec.path} {push} {spec.label()}: dl peak {result.metrics.dl_peak:.3g} cm, dphi peak {result.metrics.dphi_peak:.3g} ({wall:.1f} s)", flush=True)
+def _seed_count(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        n = 0
+    if not 4 <= n <= 1000:  # the split-half selection needs >= 2 seeds per half
+        raise argparse.ArgumentTypeError(f"--seeds must be an integer in [4, 1000], got {text!r}")
+    return n
+
+
+def _jobs(args: argparse.Namespace):
+    from mecanum_sim.compare import validate
+    from mecanum_sim.ensemble import Cell, ensemble_jobs
+    from mecanum_sim.experiments import make_env
+
+    backends, paths = _names(args.backend), _names(args.paths)
+    validate(backends, paths, 0, 1, args.duration)
+    cells = [Cell(b, p, pushed) for b in backends for p in paths for pushed in (False, True)]
+    jobs = ensemble_jobs(cells, list(range(args.seeds)), args.duration, _anfis_files(paths, args.anfis_tag))
+    extra = dict(variant=args.variant, floor_friction=args.floor_friction, control_period=args.control_period)
+    overrides = mpc_overrides(args)
+    jobs = [(c, a, s, replace(spec, **extra, mpc={**overrides, **spec.mpc})) for c, a, s, spec in jobs]
+    seen = set()
+    for cell, _, _, spec in jobs:  # every cell's scenario is checked before anything runs
+        if cell not in seen:
+            seen.add(cell)
+            make_env(spec)
+    return jobs
+
+
+def _anfis_files(paths: list[str], tag: str | None) -> dict[str, str]:
+    from mecanum_sim.training import anfis_file
+
+    if tag is None:
+        return {}
+    files = {p: str(anfis_file(f"{p}_{tag}")) for p in paths}
+    for file in files.values():
+        if not FilePath(file).is_file():
+            raise ConfigError(f"ANFIS file {file!r} does not exist; write it with `mecanum-sim train-anfis --backend {tag}` or choose another --anfis-tag")
+    return files
 
 
 def run(args: argparse.Namespace) -> int:
     """Run the ``compare`` command; returns the exit code."""
-    from mecanum_sim.compare import compare, validate
+    from mecanum_sim.engine import make_engine
+    from mecanum_sim.ensemble import analyse, window_metrics
+    from mecanum_sim.store import ResultStore
 
-    backends, paths = _names(args.backend), _names(args.paths)
-    validate(backends, paths, args.sweep, args.workers, args.duration)
     check_scenario_size(args, None)
-    refuse_same_files({"--json": args.json, "--markdown": args.markdown})
+    refuse_same_files({"--json": args.json, "--markdown": args.markdown, "--store": args.store})
+    if args.resume and not args.store:
+        raise ConfigError("--resume continues the sweep in --store FILE; give --store")
     for file in (args.json, args.markdown):
         if file:
             check_output_file(file, "output")
     if args.figures:
         _prepare_figures(args.figures)
-    overrides = dict(variant=args.variant, floor_friction=args.floor_friction, duration=args.duration, control_period=args.control_period, mpc=mpc_overrides(args))
-    result = compare(
-        backends,
-        paths,
-        sweep=args.sweep,
-        anfis_tag=args.anfis_tag,
-        workers=args.workers,
-        on_result=_progress if progress_enabled(args) else None,
-        **overrides,
-    )
-    table = markdown_table(result)
-    print("dl in cm, dphi in 0.01 rad (the paper's Eq. 29 units), measured from the scenario's common settling time")
-    print("(the later of fixed MPC and ANFIS-MPC, column 'settle'); P_or = (fixed - anfis) / fixed (Eq. 32); 'best fixed q' = lowest dl peak of the sweep")
+    jobs = _jobs(args)
+    start = time.perf_counter()
+    store = ResultStore(args.store, resume=args.resume) if args.store else contextlib.nullcontext()
+    with make_engine(args.engine, workers=args.workers, address=args.ray_address) as engine, store as opened:
+        metrics = engine.map(window_metrics, [spec for *_, spec in jobs], progress=progress_enabled(args), desc="rollouts", store=opened)
+        workers = engine.workers
+    report = analyse(jobs, metrics, list(range(args.seeds)))
+    wall = time.perf_counter() - start
+    table = markdown_table(report)
+    print(f"dl in cm, dphi in 0.01 rad (the paper's Eq. 29 units) over t >= {report.window_start_s:g} s; mean [95 % BCa CI] over N paired seeds")
+    print("P_or = (baseline - anfis) / baseline of the means (Eq. 32) with a paired bootstrap CI; win = share of seeds ANFIS-MPC is better; * = paired test p < 0.05")
     print(table)
-    print(f"{result.rollouts} rollouts in {result.wall_time_s:.1f} s wall on {result.workers} worker(s)")
+    print(f"{len(jobs)} rollouts in {wall:.1f} s wall on {workers} worker(s) ({args.engine} engine)")
     if args.markdown:
         write_text(args.markdown, table + "\n", "Markdown table")
     if args.json:
-        write_json(args.json, json_document(result))
+        write_json(args.json, json_document(report, wall, workers, args.engine))
     if args.figures:
-        from mecanum_sim.figures import write_comparison_figures
-
-        files = write_comparison_figures(result, FilePath(args.figures))
-        print(f"figures: {len(files)} PNG files in {args.figures}")
+        _write_figures(args)
     return 0
 
 
-def _cell(value: float | None) -> str:
-    return "-" if value is None else f"{value:.3g}"
+def _write_figures(args: argparse.Namespace) -> None:
+    from mecanum_sim.compare import compare
+    from mecanum_sim.figures import write_comparison_figures
+
+    single = compare(_names(args.backend), _names(args.paths), sweep=0, workers=2, duration=args.duration, variant=args.variant, floor_friction=args.floor_friction, control_period=args.control_period, mpc=mpc_overrides(args))
+    files = write_comparison_figures(single, FilePath(args.figures))
+    print(f"figures (seed 0): {len(files)} PNG files in {args.figures}")
 
 
-def _ratios(ratios: dict[str, float]) -> str:
-    return " | ".join(f"{r:+.0%}" if math.isfinite(r) else "-" for r in ratios.values())
+def _summary(s) -> str:
+    return f"{s.mean:.3g} [{s.ci.low:.3g}, {s.ci.high:.3g}]" if math.isfinite(s.mean) else "-"
 
 
-def markdown_table(comparison) -> str:
-    """The comparison as the Markdown table the CLI prints: our rows, P_or, the paper's rows per scenario."""
-    from mecanum_sim.compare import TABLE_METRICS
+def _versus(c) -> str:
+    if not math.isfinite(c.p_or):
+        return "-"
+    mark = "*" if c.significant else ""
+    return f"{c.p_or:+.0%} [{c.p_or_ci.low:+.0%}, {c.p_or_ci.high:+.0%}] win {c.win_rate:.0%}{mark}"
 
+
+_METRIC_COLUMNS = ("dl_peak", "dphi_peak", "dl_peak_to_peak", "dphi_peak_to_peak")
+
+
+def markdown_table(report) -> str:
+    """The ensemble report as the Markdown table the CLI prints: each arm's means with CIs, then ANFIS-MPC's paired verdicts."""
     lines = list(_HEADER)
-    for case in comparison.scenarios:
-        backend, path, disturbed = case.scenario
-        push = "yes" if disturbed else "no"
-        rows = [(f"mpc q={case.fixed_q:g}", case.fixed), ("anfis-mpc", case.anfis)]
-        if case.best is not None:
-            rows.append((f"best fixed q={case.best.q:.3g}", case.best.metrics))
-        for name, m in rows:
-            cells = " | ".join(_cell(getattr(m, n)) for n in TABLE_METRICS)
-            lines.append(f"| {backend} | {path} | {push} | {name} | {cells} | {m.settling_time_s:.1f} | {m.solver_failures} |")
-        lines.append(f"| {backend} | {path} | {push} | P_or (ours) | {_ratios(case.p_or)} | | |")
-        for controller in ("mpc", "anfis-mpc"):
-            cells = " | ".join(_cell(case.paper[controller][n]) for n in TABLE_METRICS)
-            lines.append(f"| paper | {path} | {push} | {controller} | {cells} | | |")
-        lines.append(f"| paper | {path} | {push} | P_or (paper) | {_ratios(case.paper_p_or)} | | |")
+    for cell in report.cells:
+        c = cell.cell
+        push = "yes" if c.pushed else "no"
+        names = {"anfis-mpc": "anfis-mpc", "mpc": "mpc (paper q)", cell.best_q: f"best fixed {cell.best_q}", cell.best_retuned: f"best retuned {cell.best_retuned}"}
+        for label, summaries in cell.summaries.items():
+            cols = " | ".join(_summary(summaries[m]) for m in _METRIC_COLUMNS)
+            lines.append(f"| {c.backend} | {c.path} | {push} | {names[label]} | {cell.n} | {cols} |")
+        for baseline, verdicts in cell.versus.items():
+            cols = " | ".join(_versus(verdicts[m]) for m in _METRIC_COLUMNS)
+            lines.append(f"| {c.backend} | {c.path} | {push} | anfis-mpc vs {baseline} | {verdicts['dl_peak'].n} | {cols} |")
     return "\n".join(lines)
 
 
-def json_document(comparison) -> dict:
-    """The comparison as the JSON document of ``--json``: every metric of every run, NaN as null."""
-    cases = []
-    for case in comparison.scenarios:
-        backend, path, disturbed = case.scenario
-        best = case.best
-        cases.append(
-            {
-                "backend": backend,
-                "path": path,
-                "disturbance": disturbed,
-                "mpc": finite_or_none(case.fixed.to_dict()),
-                "anfis_mpc": finite_or_none(case.anfis.to_dict()),
-                "best_fixed_q": None if best is None else {"q": best.q, **finite_or_none(best.metrics.to_dict())},
-                "sweep": {f"{p.q:.6g}": finite_or_none(p.metrics.to_dict()) for p in case.sweep},
-                "window_start_s": case.window_start_s,
-                "p_or": {n: (r if math.isfinite(r) else None) for n, r in case.p_or.items()},
-                "paper": case.paper,
-            }
-        )
-    return {"wall_time_s": comparison.wall_time_s, "workers": comparison.workers, "cases": cases}
+def _plain(value):
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, tuple) and hasattr(value, "_asdict"):
+        return {k: _plain(v) for k, v in value._asdict().items()}
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    return value
+
+
+def json_document(report, wall_time_s: float, workers: int, engine: str) -> dict:
+    """The ensemble report as the JSON document of ``--json`` (NaN as null), with the versions it ran under."""
+    from mecanum_sim.versions import versions
+
+    cells = []
+    for cell in report.cells:
+        c = cell.cell
+        cells.append({
+            "backend": c.backend, "path": c.path, "push": c.pushed, "n": cell.n,
+            "best_fixed_q": cell.best_q, "best_retuned": cell.best_retuned,
+            "summaries": _plain(cell.summaries), "anfis_versus": _plain(cell.versus), "failures": cell.failures,
+        })
+    return {
+        "seeds": list(report.seeds), "window_start_s": report.window_start_s, "wall_time_s": wall_time_s,
+        "workers": workers, "engine": engine, "versions": versions(), "cells": cells,
+    }

@@ -220,8 +220,8 @@ def _sigterm_raises() -> Iterator[None]:
 
     Only the main thread can install signal handlers; elsewhere this does nothing.
     """
-    if threading.current_thread() is not threading.main_thread():
-        yield
+    if threading.current_thread() is not threading.main_thread() or callable(signal.getsignal(signal.SIGTERM)):
+        yield  # not allowed here, or the caller (the CLI) already turns SIGTERM into an exception
         return
 
     def handler(signum, frame):
