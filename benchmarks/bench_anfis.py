@@ -1,6 +1,6 @@
 """ANFIS training time and error, and the per-control-step evaluation cost, measured in one run.
 
-Cases (issue 5, "Speed"), all with the library's default settings:
+Cases, all with the library's default settings:
 
 * Jang's sinc example: z = sin(x)/x * sin(y)/y on an 11 x 11 grid over
   [-10, 10]^2, 4 MFs per input (16 rules), hybrid, 250 epochs.

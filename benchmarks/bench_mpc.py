@@ -15,10 +15,10 @@ machine load; a warm-up round is dropped. Printed: the medians over rounds of
 the per-round median times, the median (and quartiles) of the per-round
 ratios step / bare, which pairs the two sides measured moments apart and is
 the headline, and for comparison the ratios of the medians of medians and of
-the pooled medians. Also timed, for reference: the earlier baseline, a bare
-solve without the ``warm_start`` call, which starts from OSQP's own last
-iterate (a different z, so a different number of iterations). Targets
-(issue 3): step <= 2x bare, step < 1 ms at the default horizons.
+the pooled medians. Also timed, for reference: a bare solve without the
+``warm_start`` call, which starts from OSQP's own last iterate (a different
+z, so a different number of iterations). Targets: step <= 2x bare, step
+< 1 ms at the default horizons.
 
 Run: ``python benchmarks/bench_mpc.py [--rounds 50] [--np 10 --nc 4]``
 """
@@ -115,7 +115,7 @@ def bare_solver(M, cfg, ref):
 
 
 def own_solver(cfg, qps):
-    """A fresh OSQP object set up with the first QP (the benchmark's original baseline)."""
+    """A fresh OSQP object set up with the first QP (the baseline without the controller's warm start)."""
     solver = osqp.OSQP()
     first = qps[0]
     # Copies: OSQP's wrapper keeps the matrices it was set up with and later assigns every
@@ -137,7 +137,7 @@ def main(argv=None) -> None:
     M = ChassisKinematics.from_table(default_chassis_table()).body_from_wheel
     print(f"N_p={cfg.prediction_horizon} N_c={cfg.control_horizon} rounds={args.rounds}, {STEPS} steps per path")
     recorded = {path: record(M, cfg, path) for path in PATHS}
-    sides = ("step", "bare", "bare_own")  # bare_own: no warm_start call, OSQP's own last iterate (the old baseline)
+    sides = ("step", "bare", "bare_own")  # bare_own: no warm_start call, OSQP's own last iterate
     times = {path: {side: [] for side in sides} for path in PATHS}
     iters = {}
     for rnd in range(1 + args.rounds):  # round 0 warms up (caches, lazy imports) and is not counted
@@ -179,7 +179,7 @@ def main(argv=None) -> None:
             f"{pooled['step'] / pooled['bare']:.2f} (step {pooled['step'] * 1e3:.3f} / bare {pooled['bare'] * 1e3:.3f} ms) | "
             f"per-round ratio quartiles {q25:.2f} / {q75:.2f}\n"
             f"{'':9s} ADMM iterations per solve: step {it['step'].mean():.1f}, bare {it['bare'].mean():.1f} ({same_iters}) | "
-            f"without warm_start (OSQP's own iterate, the earlier baseline): {mm['bare_own'] * 1e3:.3f} ms, "
+            f"without warm_start (OSQP's own iterate): {mm['bare_own'] * 1e3:.3f} ms, "
             f"{it['bare_own'].mean():.1f} iterations | reset {np.median(resets) * 1e3:.2f} ms"
         )
 

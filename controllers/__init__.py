@@ -1,15 +1,23 @@
-"""Path-tracking controllers for a Mecanum chassis: pure numpy + OSQP.
+"""Path-tracking controllers for a Mecanum (or any omni-directional) chassis: pure numpy + OSQP.
 
 This package never imports ``mecanum_sim``: a controller is handed plain
-arrays (the 3x4 wheel-to-body matrix, the pose, the reference sampled at the
-control period) so it can be tested without MuJoCo and used on a real robot.
+arrays and values (the 3 x n wheel-to-body matrix, the wheel-speed limit, the
+control period, the pose, the reference sampled at the control period) so it
+can be tested without MuJoCo and used on a real robot.
+
+Modules: :mod:`~controllers.mpc` (the paper's MPC), :mod:`~controllers.anfis`
+(the ANFIS network and its training), :mod:`~controllers.anfis_mpc` (the MPC
+with q chosen by the ANFIS), :mod:`~controllers.feedforward` (open-loop
+baseline), :mod:`~controllers.se2` (angles, errors, chords),
+:mod:`~controllers.paper` (the paper's constants), :mod:`~controllers.types`
+(errors, step report, controller protocol).
 """
 
 from controllers.anfis import ANFIS, ANFISFormatError
 from controllers.anfis_mpc import ANFISMPCController, ANFISMPCStep
-from controllers.feedforward import FeedForwardController
+from controllers.feedforward import FeedForwardController, FeedForwardStep
 from controllers.mpc import REFERENCE_SELECTIONS, MPCConfig, MPCController, MPCStep
-from controllers.types import ControllerConfigError, ControllerError
+from controllers.types import Controller, ControllerConfigError, ControllerError, StepReport
 
 __all__ = [
     "ANFIS",
@@ -17,10 +25,13 @@ __all__ = [
     "ANFISMPCController",
     "ANFISMPCStep",
     "FeedForwardController",
+    "FeedForwardStep",
+    "Controller",
     "ControllerConfigError",
     "ControllerError",
     "MPCConfig",
     "MPCController",
     "MPCStep",
     "REFERENCE_SELECTIONS",
+    "StepReport",
 ]

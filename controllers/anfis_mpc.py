@@ -19,27 +19,35 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, replace
-from typing import Any
 
 import numpy as np
 
 from controllers.anfis import ANFIS
-from controllers.mpc import MPCConfig, MPCController
+from controllers.mpc import MPCConfig, MPCController, MPCStep
+from controllers.se2 import tracking_errors
 from controllers.types import ControllerConfigError, ControllerError
 
 __all__ = ["ANFISMPCController", "ANFISMPCStep", "paper_errors"]
 
 
 def paper_errors(pose: np.ndarray, reference: np.ndarray) -> tuple[float, float]:
-    """The paper's Eq. 29: ``(dl, dphi)`` = (100 x distance [m], 100 x wrapped heading error ref - real [rad])."""
-    dl = 100.0 * math.hypot(reference[0] - pose[0], reference[1] - pose[1])
-    dphi = 100.0 * ((reference[2] - pose[2] + math.pi) % (2 * math.pi) - math.pi)
-    return dl, dphi
+    """The paper's Eq. 29, the ANFIS inputs.
+
+    Args:
+        pose: Measured pose [x, y, phi] [m, m, rad], (3,).
+        reference: Reference pose [x, y, phi] [m, m, rad], (3,).
+
+    Returns:
+        ``(dl, dphi)``: 100 x the distance error [m] and 100 x the wrapped
+        heading error ref - real [rad] (:func:`controllers.se2.tracking_errors`).
+    """
+    distance, heading = tracking_errors(pose, reference)
+    return 100.0 * distance, 100.0 * heading
 
 
 @dataclass(frozen=True)
 class ANFISMPCStep:
-    """One ANFIS-MPC step: the MPC's report plus what the ANFIS saw and said.
+    """One ANFIS-MPC step (a :class:`~controllers.types.StepReport`): the MPC's report plus what the ANFIS saw and said.
 
     Attributes:
         u, ok, status, iterations, solve_time_s, predicted_poses: As the MPC's step.
@@ -61,14 +69,14 @@ class ANFISMPCStep:
     solve_time_s: float
     predicted_poses: np.ndarray
     anfis_time_s: float
-    mpc: Any
+    mpc: MPCStep
 
 
 class ANFISMPCController:
     """MPC whose weight ratio q is picked every step by a trained ANFIS from (dl, dphi).
 
     Args:
-        wheel_to_body: The 3x4 wheel-to-body matrix M (from the chassis kinematics).
+        wheel_to_body: The 3 x n wheel-to-body matrix M (from the chassis kinematics).
         anfis: A trained 2-input :class:`~controllers.anfis.ANFIS` (inputs dl, dphi), or
             a path to its JSON file.
         q_range: (low, high) the ANFIS output is clipped to; 0 < low <= high.
@@ -100,7 +108,13 @@ class ANFISMPCController:
         self.mpc = MPCController(wheel_to_body, self.config)
         self._ref: np.ndarray | None = None
 
+    @property
+    def control_period_s(self) -> float:
+        """Control period T the controller was built for [s]."""
+        return self.config.control_period_s
+
     def reset(self, reference_poses) -> None:
+        """Start along a reference sampled at the control period (see :meth:`MPCController.reset`)."""
         self.mpc.reset(reference_poses)
         self._ref = np.asarray(reference_poses, dtype=float)
 
@@ -123,14 +137,20 @@ class ANFISMPCController:
         return float(np.clip(q_raw, *self.q_range)), q_raw, dl, dphi
 
     def step(self, k: int, pose) -> ANFISMPCStep:
+        """One control period: q from the ANFIS at the measured errors, then the MPC's step with it."""
         t0 = time.perf_counter()
         q, q_raw, dl, dphi = self.weight_for(pose, k)
         t_anfis = time.perf_counter() - t0
         s = self.mpc.step(k, pose, q=q)
-        return ANFISMPCStep(s.u, q, q_raw, dl, dphi, s.ok, s.status, s.iterations, s.solve_time_s, s.predicted_poses, t_anfis, s)
+        return ANFISMPCStep(
+            u=s.u, q=q, q_raw=q_raw, dl=dl, dphi=dphi, ok=s.ok, status=s.status, iterations=s.iterations,
+            solve_time_s=s.solve_time_s, predicted_poses=s.predicted_poses, anfis_time_s=t_anfis, mpc=s,
+        )
 
     def snapshot(self):
+        """The MPC's state (see :meth:`MPCController.snapshot`)."""
         return self.mpc.snapshot()
 
     def restore(self, state) -> None:
+        """Return to a state taken by :meth:`snapshot` (see :meth:`MPCController.restore`)."""
         self.mpc.restore(state)

@@ -23,6 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from controllers.se2 import wrap_angle
 from mecanum_sim.errors import MecanumSimError
 
 __all__ = [
@@ -35,11 +36,6 @@ __all__ = [
     "twist_between",
     "wrap_angle",
 ]
-
-
-def wrap_angle(angle):
-    """Wrap an angle or array of angles [rad] to [-pi, pi)."""
-    return (np.asarray(angle) + np.pi) % (2.0 * np.pi) - np.pi
 
 
 def rotation(phi: float) -> np.ndarray:

@@ -101,7 +101,7 @@ def test_gradient_direction_restores_matlab_behaviour():
 
 
 def test_trust_region_step_is_gradient_for_small_and_gauss_newton_for_large_radius():
-    from controllers.anfis import _trust_region_step
+    from controllers.anfis.fit import _trust_region_step
 
     rng = np.random.default_rng(2)
     J = rng.normal(size=(50, 6)) * np.array([0.1, 0.3, 1, 3, 10, 30])
@@ -121,13 +121,13 @@ def test_trust_region_step_is_gradient_for_small_and_gauss_newton_for_large_radi
 
 @pytest.mark.parametrize("n_mfs", [[5], [3, 4], [2, 3, 2]])
 def test_structured_gram_equals_regressor_gram(n_mfs):
-    from controllers.anfis import _ConsequentSolver
+    from controllers.anfis.lstsq import ConsequentSolver
 
     rng = np.random.default_rng(4)
     X = rng.uniform(-2, 3, (200, len(n_mfs)))
     model = ANFIS.from_data(X, n_mfs)
     wbar, terms = model._normalised_strengths(X)
-    solver = _ConsequentSolver(X, model.n_rules, 1e-10, model.n_mfs)
+    solver = ConsequentSolver(X, model.n_rules, 1e-10, model.n_mfs)
     solver.solve(wbar, X[:, 0] ** 2, terms["mu"])
     a = solver._build_regressor()
     np.testing.assert_allclose(solver._kron_gram(terms["mu"]), a.T @ a, rtol=1e-12, atol=1e-13 * np.abs(a.T @ a).max())
@@ -251,14 +251,14 @@ def test_input_far_outside_the_training_range_gives_a_finite_output(mf_type):
 
 
 def test_least_squares_fast_path_matches_qr():
-    from controllers.anfis import _ConsequentSolver
+    from controllers.anfis.lstsq import ConsequentSolver
 
     rng = np.random.default_rng(5)
     X = np.column_stack([rng.uniform(0, 50, 500), rng.uniform(-50, 50, 500)])
     y = 30 + 12 * np.sin(X[:, 0] / 12) * np.cos(X[:, 1] / 18)
     model = ANFIS.from_data(X, 6)
     wbar, terms = model._normalised_strengths(X)
-    solver = _ConsequentSolver(X, model.n_rules, 1e-10, model.n_mfs)
+    solver = ConsequentSolver(X, model.n_rules, 1e-10, model.n_mfs)
     fast = solver.solve(wbar, y, terms["mu"])
     assert solver.used_qr == 0
     a = solver._build_regressor()
@@ -272,17 +272,17 @@ def test_least_squares_fast_path_matches_qr():
 
 @pytest.mark.parametrize("force_qr", [False, True])
 def test_projected_gram_matches_the_regularised_normal_equations(monkeypatch, force_qr):
-    import controllers.anfis as anfis_module
-    from controllers.anfis import _ConsequentSolver
+    import controllers.anfis.lstsq as lstsq_module
+    from controllers.anfis.lstsq import ConsequentSolver
 
     if force_qr:
-        monkeypatch.setattr(anfis_module, "_GRAM_MIN_RCOND", 2.0)  # rcond <= 1: always QR
+        monkeypatch.setattr(lstsq_module, "_GRAM_MIN_RCOND", 2.0)  # rcond <= 1: always QR
     rng = np.random.default_rng(6)
     X = rng.uniform(-1, 1, (300, 2))
     model = ANFIS.from_data(X, [3, 4])
     wbar, terms = model._normalised_strengths(X)
     ridge = 1e-3
-    solver = _ConsequentSolver(X, model.n_rules, ridge, model.n_mfs)
+    solver = ConsequentSolver(X, model.n_rules, ridge, model.n_mfs)
     solver.solve(wbar, np.sin(3 * X[:, 0]) + X[:, 1], terms["mu"])
     assert solver.used_qr == int(force_qr)
     a = solver._build_regressor()
@@ -293,8 +293,8 @@ def test_projected_gram_matches_the_regularised_normal_equations(monkeypatch, fo
     np.testing.assert_allclose(solver.projected_gram(B), expected, rtol=1e-9, atol=1e-12 * np.abs(expected).max())
 
 
-def test_64_rule_case_reaches_the_issue_target():
-    # The benchmark's 64-rule case (issue 5, Speed): 2 inputs x 8 bell MFs, 2000
+def test_64_rule_case_reaches_its_target():
+    # The 64-rule case of benchmarks/bench_anfis.py: 2 inputs x 8 bell MFs, 2000
     # samples, 150 epochs, defaults. Measured 1.5e-5 (MATLAB's direction: 6e-4).
     rng = np.random.default_rng(0)
     X = np.column_stack([rng.uniform(0.0, 50.0, 2000), rng.uniform(-50.0, 50.0, 2000)])

@@ -327,7 +327,7 @@ def test_bad_input_raises(M):
         ctrl.reset(bad)
     with pytest.raises(ControllerConfigError, match="initial_input"):
         ctrl.reset(ref, initial_input=[8.0, 0, 0, 0])
-    with pytest.raises(ControllerConfigError, match="3x4"):
+    with pytest.raises(ControllerConfigError, match="3 x n matrix"):
         MPCController(np.zeros((4, 3)))
     with pytest.raises(ControllerConfigError, match="rank 3"):
         MPCController(np.zeros((3, 4)))

@@ -1,0 +1,249 @@
+"""Least squares of the rule consequents for a fixed premise (Jang's forward pass), guarded for ill-conditioning.
+
+The consequents of a first-order Sugeno ANFIS enter its output linearly
+(paper Eq. 28), so for fixed membership functions they are the solution of a
+ridge-regularised linear least-squares problem; :class:`ConsequentSolver`
+solves it with LAPACK, through the normal equations when that is accurate and
+through QR otherwise.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+import scipy.linalg
+import scipy.linalg.lapack
+
+__all__ = ["ConsequentSolver"]
+
+# Block size of LAPACK dgeqrt: measured ~3x faster than dgeqrf on the
+# 2000 x 193 tall-skinny regressor of the 64-rule case.
+_QR_BLOCK = 32
+# The least-squares step uses the (scaled, regularised) normal equations only
+# when LAPACK's reciprocal condition estimate of the scaled Gram matrix is at
+# least this (cond(A) <~ 3e6) and one refinement step changed the solution by
+# at most _GRAM_MAX_CORRECTION relative; otherwise it falls back to QR. Measured
+# over whole training runs (sinc, 64 rules, Gaussian and bell; rcond down to
+# 2e-12): fitted values equal the QR solution's to 2e-14 relative.
+_GRAM_MIN_RCOND = 1e-13
+_GRAM_MAX_CORRECTION = 1e-3
+
+
+class ConsequentSolver:
+    """Consequents minimising the squared error for a fixed premise (Jang's forward pass).
+
+    Solves min ||A theta - y||^2 + lambda ||theta||^2 for the regressor
+    A = [wbar_r * (x~, 1)] with inputs rescaled to [-1, 1] (x~) and
+    lambda = ridge * mean squared column norm. Rule matrices are often
+    ill-conditioned (rules that hardly fire in the data), so the solve is guarded:
+
+    1. Fast path: Cholesky of the Jacobi-scaled Gram matrix A^T A + lambda I,
+       accepted only if LAPACK's reciprocal condition estimate of the scaled
+       Gram matrix is >= ``_GRAM_MIN_RCOND`` (i.e. cond(A) <~ 3e6), followed by
+       one step of iterative refinement against the true residual y - A theta
+       that must change theta by less than ``_GRAM_MAX_CORRECTION`` relative.
+    2. Otherwise: Householder QR (LAPACK dgeqrt) of [A, y; sqrt(lambda) I, 0],
+       never the normal equations.
+
+    The Gram matrix costs about half the flops of the QR (measured 2.0 ms vs
+    4.3 ms for the 2000 x 192 regressor of the 64-rule case). Buffers are
+    allocated once per fit.
+
+    Args:
+        X: Training inputs, (n, d) [input units].
+        n_rules: Number of rules R.
+        ridge: Relative ridge (lambda = ridge * mean squared column norm), >= 0.
+        n_mfs: MFs per input of the grid partition; with it the Gram matrix is
+            built from its Kronecker structure (see :meth:`_kron_gram`).
+    """
+
+    def __init__(self, X: np.ndarray, n_rules: int, ridge: float, n_mfs: Sequence[int] | None = None) -> None:
+        n, d = X.shape
+        low, high = X.min(axis=0), X.max(axis=0)
+        self._mid = (low + high) / 2.0
+        self._half = np.where(high > low, (high - low) / 2.0, 1.0)
+        self._z = np.empty((n, d + 1))
+        self._z[:, :d] = (X - self._mid) / self._half
+        self._z[:, d] = 1.0
+        self._shape = (n, d, n_rules)
+        self._ridge = ridge
+        p = n_rules * (d + 1)
+        self._a = np.empty((n, p))
+        self._a_valid = False
+        self._wbar = np.empty((n, n_rules))
+        self._gram_index = None if n_mfs is None else _kron_gram_index((d + 1,) + tuple(n_mfs))
+        self._qr_buf: np.ndarray | None = None
+        # Factor of the last solve: (upper R, column scale) with
+        # R^T R = S (A^T A + lambda I) S, S = diag(scale) (S = I after QR).
+        self._factor: tuple[np.ndarray, np.ndarray | None] | None = None
+        self.used_qr = 0
+        """How many solves fell back to the QR path (for tests and diagnostics)."""
+
+    def _build_regressor(self) -> np.ndarray:
+        if not self._a_valid:
+            n, d, n_rules = self._shape
+            # Column order (input term k, rule r): each block a[:, k, :] = wbar * z_k is contiguous.
+            np.multiply(self._z[:, :, None], self._wbar[:, None, :], out=self._a.reshape(n, d + 1, n_rules))
+            self._a_valid = True
+        return self._a
+
+    def regressor_t_dot(self, v: np.ndarray) -> np.ndarray:
+        """A^T v for the last :meth:`solve`'s regressor A, v of shape (n,) or (n, k).
+
+        Without forming A (n x R (d + 1)): A^T v = [wbar^T (z_k v)]_k, the same flops.
+        """
+        if self._a_valid:
+            return self._a.T @ v
+        n, d, n_rules = self._shape
+        if v.ndim == 1:
+            return (self._wbar.T @ (self._z * v[:, None])).T.ravel()
+        k = v.shape[1]
+        total = None
+        for rows in _row_blocks(n):  # keeps the (rows, (d + 1) k) temporary in cache
+            zv = (self._z[rows, :, None] * v[rows, None, :]).reshape(-1, (d + 1) * k)
+            block = self._wbar[rows].T @ zv
+            total = block if total is None else total.__iadd__(block)
+        return total.reshape(n_rules, d + 1, k).transpose(1, 0, 2).reshape(-1, k)
+
+    def _regressor_dot(self, theta: np.ndarray) -> np.ndarray:
+        """A theta without forming A."""
+        if self._a_valid:
+            return self._a @ theta
+        n, d, n_rules = self._shape
+        return np.einsum("nr,nr->n", self._wbar, self._z @ theta.reshape(d + 1, n_rules))
+
+    def projected_gram(self, b: np.ndarray) -> np.ndarray:
+        """B^T (A^T A + lambda I)^-1 B for the last solve's factor, B = A^T J of shape (p, k).
+
+        J^T J minus this is J^T (I - A (A^T A + lambda I)^-1 A^T) J, the
+        Gauss-Newton matrix of the residual after the consequents are re-solved
+        (positive semi-definite: the middle factor's eigenvalues are lambda / (s^2 + lambda)).
+        """
+        r, col_scale = self._factor
+        rhs = b if col_scale is None else b * col_scale[:, None]
+        w = scipy.linalg.solve_triangular(r, rhs, trans="T", lower=False, check_finite=False)
+        return w.T @ w
+
+    def solve(self, wbar: np.ndarray, y: np.ndarray, mu: np.ndarray | None = None) -> np.ndarray:
+        """Consequents for normalised strengths ``wbar`` (n, R); ``mu`` (n, M), the
+        per-input normalised memberships wbar is the grid product of, speeds up the Gram matrix."""
+        n, d, n_rules = self._shape
+        p = n_rules * (d + 1)
+        self._wbar = wbar
+        self._a_valid = False
+        if mu is None or self._gram_index is None:
+            a = self._build_regressor()
+            gram = a.T @ a
+        else:
+            gram = self._kron_gram(mu)
+        diag = gram.diagonal().copy()
+        lam = max(self._ridge * float(diag.sum()) / p, np.finfo(float).tiny)
+        theta = self._solve_gram(gram, diag, lam, y)
+        if theta is None:
+            self.used_qr += 1
+            theta = self._solve_qr(self._build_regressor(), lam, y)
+        theta = theta.reshape(d + 1, n_rules).T
+        # Back to raw inputs: p~ . (x - mid)/half + s~ = (p~/half) . x + (s~ - p~ . mid/half)
+        linear = theta[:, :d] / self._half
+        return np.concatenate((linear, (theta[:, d] - linear @ self._mid)[:, None]), axis=1)
+
+    def _kron_gram(self, mu: np.ndarray) -> np.ndarray:
+        """A^T A from the row-wise Kronecker structure A_n = z_n (x) mu_1n (x) ... (x) mu_dn.
+
+        Entry ((k, i_1..i_d), (l, j_1..j_d)) is sum_n z_k z_l prod_f mu_f,i_f mu_f,j_f, so
+        only the products of unordered index pairs per factor are needed: one
+        (n, P_0 ... P_{d-1}) x (n, P_d) product (P_f = m_f (m_f + 1) / 2), 4.8x
+        fewer flops than A^T A for 2 inputs x 8 MFs, then a gather.
+        """
+        index, pairs, bounds = self._gram_index
+        total = None
+        # Row blocks keep the (rows, P_0 ... P_{d-1}) temporary in L2 cache (measured
+        # 1.5x faster than one pass over all rows on a busy 2-core machine).
+        for rows in _row_blocks(mu.shape[0]):
+            factors = [self._z[rows]] + [mu[rows, lo:hi] for lo, hi in bounds]
+            sym = [f[:, ia] * f[:, ib] for f, (ia, ib) in zip(factors, pairs)]
+            left = sym[0]
+            for part in sym[1:-1]:
+                left = (left[:, :, None] * part[:, None, :]).reshape(left.shape[0], -1)
+            block = sym[-1].T @ left
+            total = block if total is None else total.__iadd__(block)
+        return total.ravel()[index]
+
+    def _solve_gram(self, gram: np.ndarray, diag: np.ndarray, lam: float, y: np.ndarray) -> np.ndarray | None:
+        p = gram.shape[0]
+        scale = 1.0 / np.sqrt(diag + lam)
+        gram *= scale[:, None]
+        gram *= scale[None, :]
+        gram.flat[:: p + 1] = (diag + lam) * scale * scale  # = 1
+        anorm = float(np.abs(gram).sum(axis=0).max())
+        chol, info = scipy.linalg.lapack.dpotrf(gram, lower=0, clean=0, overwrite_a=1)
+        if info != 0:
+            return None
+        rcond, info = scipy.linalg.lapack.dpocon(chol, anorm, uplo="U")
+        if info != 0 or not rcond >= _GRAM_MIN_RCOND:
+            return None
+
+        def gram_solve(rhs: np.ndarray) -> np.ndarray:
+            u, _ = scipy.linalg.lapack.dpotrs(chol, rhs * scale, lower=0)
+            return u * scale
+
+        theta = gram_solve(self.regressor_t_dot(y))
+        # One refinement step on the regularised normal equations, residual from A
+        # itself. Its size estimates the first solve's error, which it contracts by
+        # about cond(A)^2 eps (<~ 1e-3 here); a large correction means the estimate
+        # was optimistic, so QR decides.
+        correction = gram_solve(self.regressor_t_dot(y - self._regressor_dot(theta)) - lam * theta)
+        theta += correction
+        if not np.all(np.isfinite(theta)):
+            return None
+        if np.linalg.norm(correction) > _GRAM_MAX_CORRECTION * np.linalg.norm(theta):
+            return None
+        self._factor = (chol, scale)
+        return theta
+
+    def _solve_qr(self, a: np.ndarray, lam: float, y: np.ndarray) -> np.ndarray:
+        n, p = a.shape
+        if self._qr_buf is None:
+            # Stored transposed in C order so that buf.T is the Fortran-ordered
+            # matrix LAPACK factorises in place.
+            self._qr_buf = np.empty((p + 1, n + p))
+        buf = self._qr_buf
+        buf[:p, :n] = a.T
+        buf[p, :n] = y
+        buf[:, n:] = 0.0
+        buf[np.arange(p), n + np.arange(p)] = math.sqrt(lam)
+        qr, _, info = scipy.linalg.lapack.dgeqrt(min(_QR_BLOCK, p + 1), buf.T, overwrite_a=1)
+        if info != 0:
+            raise RuntimeError(f"LAPACK dgeqrt failed with info={info}")
+        self._factor = (qr[:p, :p], None)
+        return scipy.linalg.solve_triangular(qr[:p, :p], qr[:p, p], check_finite=False)
+
+
+_ROW_BLOCK = 512
+
+
+def _row_blocks(n: int) -> list[slice]:
+    return [slice(lo, min(lo + _ROW_BLOCK, n)) for lo in range(0, n, _ROW_BLOCK)]
+
+
+def _kron_gram_index(sizes: tuple[int, ...]) -> tuple[np.ndarray, list, list]:
+    """Gather index of :meth:`ConsequentSolver._kron_gram` for factor sizes (d + 1, m_1, .., m_d)."""
+    pairs, pair_ids = [], []
+    for m in sizes:
+        ia, ib = np.triu_indices(m)
+        ids = np.empty((m, m), dtype=np.intp)
+        ids[ia, ib] = ids[ib, ia] = np.arange(ia.size)
+        pairs.append((ia, ib))
+        pair_ids.append(ids)
+    cols = np.indices(sizes).reshape(len(sizes), -1)  # multi-index of each regressor column
+    flat = np.zeros((cols.shape[1], cols.shape[1]), dtype=np.intp)
+    for f, ids in enumerate(pair_ids[:-1]):
+        flat = flat * pairs[f][0].size + ids[cols[f][:, None], cols[f][None, :]]
+    # The product is computed as (last factor's pairs) x (the others'): entry (v, u).
+    n_u = math.prod(p[0].size for p in pairs[:-1])
+    flat = pair_ids[-1][cols[-1][:, None], cols[-1][None, :]] * n_u + flat
+    ends = np.cumsum(sizes[1:])
+    bounds = list(zip(ends - np.asarray(sizes[1:]), ends))
+    return flat, pairs, bounds

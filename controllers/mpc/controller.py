@@ -1,0 +1,319 @@
+"""The MPC controller: reset along a reference, one QP solve per control period, snapshot and replay.
+
+See :mod:`controllers.mpc` for the model and the QP, equation by equation.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import osqp
+
+from controllers.chassis import wheel_to_body_matrix
+from controllers.mpc.config import MPCConfig
+from controllers.mpc.layout import QPLayout
+from controllers.mpc.solver import STATUS_OK, admm_step_size, setup_solver
+from controllers.mpc.step_qp import QPValues, StepQP
+from controllers.mpc.tables import ReferenceTables
+from controllers.types import ControllerConfigError, ControllerError
+
+__all__ = ["MPCController", "MPCStep"]
+
+
+@dataclass(frozen=True)
+class MPCStep:
+    """What one :meth:`MPCController.step` decided and why (a :class:`~controllers.types.StepReport`).
+
+    Attributes:
+        u: Applied wheel speeds u(k) [rad/s], (n,), always within the limits.
+        du: Applied increment u(k) - u(k-1) [rad/s], (n,).
+        q: Weight ratio q used in Q_i = diag(q, q, 1).
+        ok: True if OSQP solved the QP and its solution was used.
+        status: OSQP's status text, or why the step fell back to u(k-1).
+        iterations: ADMM iterations of the solve.
+        solve_time_s: OSQP's own update + solve time [s].
+        step_time_s: Wall time of the whole step (QP values + solve) [s].
+        predicted_poses: Predicted poses at k+1..k+N_p under the plan (under
+            the held input if the solve failed) [m, m, rad], (N_p, 3).
+        planned_inputs: Planned applied inputs u(k..k+N_c-1) [rad/s], (N_c, n).
+        increments: The QP's optimal delta-u_hat(k..k+N_c-1) [rad/s], (N_c, n)
+            (zeros if the solve failed).
+        slack: Optimal eps [m] (NaN if the solve failed).
+        reference_index: Reference sample the model was linearised at.
+    """
+
+    u: np.ndarray
+    du: np.ndarray
+    q: float
+    ok: bool
+    status: str
+    iterations: int
+    solve_time_s: float
+    step_time_s: float
+    predicted_poses: np.ndarray
+    planned_inputs: np.ndarray
+    increments: np.ndarray
+    slack: float
+    reference_index: int
+
+
+@dataclass(frozen=True)
+class _Snapshot:
+    u_prev: np.ndarray
+    x: np.ndarray
+    y: np.ndarray
+    admm_rho: float
+    reference_id: int
+
+
+class MPCController:
+    """The paper's linearised MPC (Sec. 3.1) on OSQP; see :mod:`controllers.mpc`.
+
+    Args:
+        wheel_to_body: The 3 x n matrix M with body twist = M u for the n
+            wheel speeds u [rad/s -> m/s, m/s, rad/s]; rank 3.
+        config: Horizons, weights, limits and solver settings.
+
+    Use: :meth:`reset` with the reference sampled at the control period, then
+    :meth:`step` once per period.
+    """
+
+    name = "mpc"
+
+    def __init__(self, wheel_to_body, config: MPCConfig = MPCConfig()) -> None:
+        if not isinstance(config, MPCConfig):
+            raise ControllerConfigError(f"config must be an MPCConfig, got {type(config).__name__}")
+        M = wheel_to_body_matrix(wheel_to_body)
+        self.config = config
+        self._M = M
+        self._M_pinv = np.linalg.pinv(M)
+        self._nw = M.shape[1]
+        self._np = config.prediction_horizon
+        self._nc = config.control_horizon
+        self._layout = QPLayout(self._nw, config)
+        self._qp = StepQP(self._layout, self._np, config.slack_max)
+        self._osqp_settings = config.osqp_settings()
+        self._solver = setup_solver(self._layout, self._osqp_settings)
+        self._q_default = float(config.weight_ratio_q)
+        self._select_time = config.reference_selection == "time"
+        self._tables: ReferenceTables | None = None
+        self._reference_id = 0
+        self._x = np.zeros(self._layout.n)
+        self._y = np.zeros(self._layout.m)
+        self._admm_rho = config.admm_rho
+        self._u_prev = np.zeros(self._nw)
+
+    # ------------------------------------------------------------------ public API
+    @property
+    def control_period_s(self) -> float:
+        """Control period T the controller was built for [s]."""
+        return self.config.control_period_s
+
+    @property
+    def n_wheels(self) -> int:
+        """Number of wheel-speed inputs n (columns of the wheel-to-body matrix)."""
+        return self._nw
+
+    @property
+    def solver(self) -> osqp.OSQP:
+        """The OSQP object, set up once in the constructor and only updated afterwards."""
+        return self._solver
+
+    @property
+    def osqp_settings(self) -> dict:
+        """The settings OSQP was set up with (a copy)."""
+        return dict(self._osqp_settings)
+
+    def reset(self, reference_poses, initial_input=None) -> None:
+        """Tabulate the prediction model along a reference and clear the solver state.
+
+        Args:
+            reference_poses: Row k is the reference pose [x, y, phi] at t = k T
+                [m, m, rad], (K, 3) with K >= 2; supply rows beyond the episode
+                for the horizon (past the last row the last sample is held).
+            initial_input: u(-1) [rad/s], (n,), within +-u_max; default zeros.
+        """
+        ref = np.asarray(reference_poses, dtype=float)
+        if ref.ndim != 2 or ref.shape[1] != 3 or ref.shape[0] < 2:
+            raise ControllerConfigError(f"reference_poses must be a (K >= 2, 3) array of [x, y, phi], got shape {ref.shape}")
+        bad = np.flatnonzero(~np.all(np.isfinite(ref), axis=1))
+        if bad.size:
+            raise ControllerConfigError(f"reference_poses has non-finite values in row {bad[0]}")
+        u0 = np.zeros(self._nw) if initial_input is None else np.asarray(initial_input, dtype=float)
+        if u0.shape != (self._nw,) or not np.all(np.isfinite(u0)) or np.any(np.abs(u0) > self.config.u_max):
+            raise ControllerConfigError(
+                f"initial_input must be {self._nw} finite wheel speeds within +-{self.config.u_max} rad/s, "
+                f"got {initial_input!r}"
+            )
+        self._tables = ReferenceTables(ref.copy(), self._M, self._M_pinv, self.config, self._layout)
+        self._reference_id += 1
+        self._u_prev = u0.copy()
+        self._x = np.zeros(self._layout.n)
+        self._y = np.zeros(self._layout.m)
+        if self.config.adaptive_rho:
+            self._set_admm_rho(self.config.admm_rho)
+
+    def snapshot(self) -> _Snapshot:
+        """Opaque copy of the controller's state (previous input, warm start, ADMM step size)."""
+        if self._tables is None:
+            raise ControllerError("snapshot() called before reset(reference_poses)")
+        return _Snapshot(self._u_prev.copy(), self._x.copy(), self._y.copy(), self._admm_rho, self._reference_id)
+
+    def restore(self, state: _Snapshot) -> None:
+        """Return to a state taken by :meth:`snapshot` after the same :meth:`reset`."""
+        if not isinstance(state, _Snapshot):
+            raise ControllerError(f"restore() needs a value returned by snapshot(), got {type(state).__name__}")
+        if state.reference_id != self._reference_id:
+            raise ControllerError("restore(): the snapshot was taken before the last reset()")
+        self._u_prev = state.u_prev.copy()
+        self._x = state.x.copy()
+        self._y = state.y.copy()
+        if state.admm_rho != self._admm_rho:
+            self._set_admm_rho(state.admm_rho)
+
+    @property
+    def previous_input(self) -> np.ndarray:
+        """u(k-1) [rad/s], the input the next step's rate limits refer to."""
+        return self._u_prev.copy()
+
+    def step(self, k: int, pose, q: float | None = None) -> MPCStep:
+        """One control period: solve the QP at step k from the measured pose, apply the first increment.
+
+        Args:
+            k: Step index, the reference row of the current time, 0 <= k < K.
+            pose: Measured pose [x, y, phi] [m, m, rad], (3,).
+            q: Weight ratio of Q_i = diag(q, q, 1); None -> config.weight_ratio_q.
+
+        Returns:
+            The applied input and the solve report. Solver failures never
+            raise: they return u(k-1) with ``ok=False``.
+
+        Raises:
+            ControllerError: step before reset, k out of range, pose not 3
+                finite numbers, q not a positive finite number.
+        """
+        t_start = time.perf_counter()
+        qp = self._assemble(k, pose, q)
+        if qp.px.size != self._layout.p_nnz or qp.ax.size != self._layout.a_nnz:  # OSQP would ignore it silently
+            return self._fallback(t_start, qp, "internal: QP update of the wrong length", 0, 0.0)
+        solver = self._solver
+        try:
+            # One call: OSQP recomputes its scaling (cost factor included, which depends on q)
+            # from the new values; only rounding of the re-scaled vectors remembers the last step.
+            solver.update(q=qp.qvec, l=qp.lo, u=qp.hi, Px=qp.px, Ax=qp.ax)
+            solver.warm_start(x=self._x, y=self._y)
+            res = solver.solve(raise_error=False)
+        except Exception as exc:  # noqa: BLE001 - a solver error must not end a rollout
+            return self._fallback(t_start, qp, f"OSQP raised {type(exc).__name__}: {exc}", 0, 0.0)
+        info = res.info
+        solve_time = float(info.solve_time + info.update_time)
+        if self.config.adaptive_rho and info.rho_updates:
+            self._admm_rho = admm_step_size(solver)
+        x = res.x
+        status_ok = info.status_val in STATUS_OK
+        # The sum is non-finite if any entry is (or if it overflows: then check every entry).
+        if not status_ok or (not math.isfinite(x.sum()) and not np.all(np.isfinite(x))):
+            why = f"OSQP: {info.status}" if not status_ok else "OSQP returned a non-finite solution"
+            self._x = np.zeros(self._layout.n)
+            self._y = np.zeros(self._layout.m)
+            return self._fallback(t_start, qp, why, int(info.iter), solve_time)
+        # OSQP's wrapper returns fresh arrays every solve, and these are never written to.
+        self._x = x
+        self._y = res.y
+        return self._apply(t_start, qp, x, str(info.status), int(info.iter), solve_time)
+
+    def qp_matrices(self, k: int, pose, q: float | None = None) -> dict:
+        """The QP that :meth:`step` would solve now, as OSQP data (for inspection, tests, benchmarks).
+
+        Returns:
+            ``P`` (upper triangle, CSC), ``q``, ``A`` (CSC), ``l``, ``u`` with
+            decision variables ``[dU (n N_c); eps]``; no state changes.
+        """
+        qp = self._assemble(k, pose, q)
+        return {"P": self._layout.hessian(qp.px.copy()), "q": qp.qvec.copy(), "A": self._layout.constraints(qp.ax.copy()),
+                "l": qp.lo.copy(), "u": qp.hi.copy()}
+
+    # ------------------------------------------------------------------ helpers
+    def _assemble(self, k, pose, q) -> QPValues:
+        """Validate the step's inputs, select the linearisation sample and compute the QP values."""
+        tab = self._tables
+        if tab is None:
+            raise ControllerError("step() called before reset(reference_poses)")
+        K = tab.ref.shape[0]
+        if type(k) is not int and (isinstance(k, bool) or not isinstance(k, (int, np.integer))):
+            raise ControllerError(f"step index k={k!r} outside the reference (valid: integers 0..{K - 1})")
+        if not 0 <= k < K:
+            raise ControllerError(f"step index k={k!r} outside the reference (valid: integers 0..{K - 1})")
+        # Fast paths for the common types (float64 pose array, float or None q), full checks otherwise.
+        if type(pose) is not np.ndarray or pose.dtype != np.float64:
+            pose = np.asarray(pose, dtype=float)
+        if pose.shape != (3,):
+            raise ControllerError(f"pose must be 3 finite numbers [x, y, phi], got {pose!r}")
+        p0, p1, p2 = pose.tolist()
+        if not math.isfinite(p0 + p1 + p2) and not np.all(np.isfinite(pose)):  # the sum can overflow
+            raise ControllerError(f"pose must be 3 finite numbers [x, y, phi], got {pose!r}")
+        if q is None:
+            q = self._q_default
+        elif type(q) is not float or not (q > 0.0 and math.isfinite(q)):
+            if isinstance(q, bool) or not isinstance(q, (int, float, np.floating, np.integer)) or not (math.isfinite(q) and q > 0):
+                raise ControllerError(f"weight ratio q must be a positive finite number, got {q!r}")
+            q = float(q)
+        if self._select_time:
+            j = int(k)
+            target = tab.target_time[j] if tab.has_target else None
+        else:
+            # The paper's Sec. 3.1.1, searched within k +- N_p: a closed path revisits its points.
+            lo, hi = max(0, k - self._np), min(K, k + self._np + 1)
+            dist = np.sum((tab.ref[lo:hi, :2] - pose[:2]) ** 2, axis=1)
+            j = lo + int(np.argmin(dist))
+            target = tab.target(k, j)
+        return self._qp.assemble(tab, j, target, pose, self._u_prev, q)
+
+    def _apply(self, t_start: float, qp: QPValues, x: np.ndarray, status: str, iterations: int, solve_time: float) -> MPCStep:
+        """Apply the first increment of the QP's solution (Eqs. 22-23) and report the plan."""
+        cfg, tab, nw = self.config, self._tables, self._nw
+        j = qp.j
+        dU = x[:-1]
+        # Eqs. 22-23 on the applied input, projected onto the rate and wheel-speed limits
+        # (minimum(maximum()) is np.clip for finite values, without its Python-level dispatch).
+        du_max, u_max = cfg.du_max, cfg.u_max
+        du = dU[:nw] + tab.dur[j, :nw]
+        np.minimum(np.maximum(du, -du_max, out=du), du_max, out=du)
+        u = self._u_prev + du
+        np.minimum(np.maximum(u, -u_max, out=u), u_max, out=u)
+        du = u - self._u_prev
+        self._u_prev = u
+        # Predicted poses lin + (e_lin + Theta dU), in one new array.
+        pred = np.dot(tab.theta[j], dU)
+        pred += qp.e_lin
+        pred = pred.reshape(self._np, 3)
+        pred += tab.lin[j]
+        inc = dU.reshape(self._nc, nw)
+        planned = np.cumsum(inc, axis=0)
+        planned += qp.uhat_prev
+        planned += tab.ur_in[j].reshape(self._nc, nw)
+        return MPCStep(
+            u=u.copy(), du=du, q=qp.q, ok=True, status=status, iterations=iterations, solve_time_s=solve_time,
+            step_time_s=time.perf_counter() - t_start, predicted_poses=pred, planned_inputs=planned,
+            increments=inc.copy(), slack=float(x[-1]), reference_index=j,
+        )
+
+    def _fallback(self, t_start: float, qp: QPValues, why: str, iterations: int, solve_time: float) -> MPCStep:
+        """Hold u(k-1) (within limits by construction) and say why."""
+        tab = self._tables
+        e_hold = qp.e_lin + tab.hold[qp.j]
+        return MPCStep(
+            u=self._u_prev.copy(), du=np.zeros(self._nw), q=qp.q, ok=False, status=why, iterations=iterations,
+            solve_time_s=solve_time, step_time_s=time.perf_counter() - t_start,
+            predicted_poses=tab.lin[qp.j] + e_hold.reshape(self._np, 3),
+            planned_inputs=np.repeat(self._u_prev[None, :], self._nc, axis=0),
+            increments=np.zeros((self._nc, self._nw)), slack=float("nan"), reference_index=qp.j,
+        )
+
+    def _set_admm_rho(self, rho: float) -> None:
+        self._solver.update_settings(rho=rho)
+        self._admm_rho = rho
+
