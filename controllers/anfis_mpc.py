@@ -23,7 +23,9 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from controllers.anfis import ANFIS
+from controllers.anfis.parameters import check_input_range
 from controllers.mpc import MPCConfig, MPCController, MPCStep
+from controllers.mpc.config import WEIGHT_RATIO_Q_RANGE
 from controllers.se2 import tracking_errors
 from controllers.types import ControllerConfigError, ControllerError
 
@@ -79,7 +81,8 @@ class ANFISMPCController:
         wheel_to_body: The 3 x n wheel-to-body matrix M (from the chassis kinematics).
         anfis: A trained 2-input :class:`~controllers.anfis.ANFIS` (inputs dl, dphi), or
             a path to its JSON file.
-        q_range: (low, high) the ANFIS output is clipped to; 0 < low <= high.
+        q_range: (low, high) the ANFIS output is clipped to, within
+            :data:`~controllers.mpc.config.WEIGHT_RATIO_Q_RANGE`, low <= high.
         config: The MPC's configuration; its ``weight_ratio_q`` is unused.
     """
 
@@ -90,18 +93,21 @@ class ANFISMPCController:
             anfis = ANFIS.load(anfis)
         if anfis.n_inputs != 2:
             raise ControllerConfigError(f"ANFIS-MPC needs a 2-input ANFIS (dl, dphi); this one has {anfis.n_inputs} inputs")
+        q_min, q_max = WEIGHT_RATIO_Q_RANGE
+        valid = f"q_range must be a pair (low, high) with {q_min:g} <= low <= high <= {q_max:g}, got {q_range!r}"
         try:
             lo, hi = (float(v) for v in q_range)
         except (TypeError, ValueError):
-            raise ControllerConfigError(f"q_range must be a pair (low, high) with 0 < low <= high, got {q_range!r}") from None
-        if not (math.isfinite(lo) and math.isfinite(hi) and 0 < lo <= hi):
-            raise ControllerConfigError(f"q_range must be a pair (low, high) with 0 < low <= high, got {q_range!r}")
+            raise ControllerConfigError(valid) from None
+        if not (math.isfinite(lo) and math.isfinite(hi) and q_min <= lo <= hi <= q_max):
+            raise ControllerConfigError(valid)
         self.anfis = anfis
         self.q_range = (lo, hi)
         bounds = anfis.metadata.get("input_range")
-        self.input_range = None if bounds is None else np.asarray(bounds, dtype=float)
-        if self.input_range is not None and self.input_range.shape != (2, 2):
-            raise ControllerConfigError(f"ANFIS metadata 'input_range' must be [[dl_lo, dl_hi], [dphi_lo, dphi_hi]], got {bounds!r}")
+        try:
+            self.input_range = None if bounds is None else check_input_range(bounds, 2)
+        except ControllerConfigError as exc:
+            raise ControllerConfigError(f"ANFIS metadata {exc} ([[dl_lo, dl_hi], [dphi_lo, dphi_hi]])") from None
         base = config if config is not None else MPCConfig()
         # Start the MPC at the middle of the range; every step overrides it.
         self.config = replace(base, weight_ratio_q=0.5 * (lo + hi))

@@ -1,14 +1,16 @@
-"""ANFIS (controllers/anfis.py): gradients, training, checking data, files, argument checks."""
+"""ANFIS (controllers.anfis): gradients, training, checking data, files, the bad-file corpus, argument checks."""
 
 from __future__ import annotations
 
 import json
 import re
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from controllers.anfis import ANFIS, ANFISFormatError
+from controllers.types import ControllerConfigError
 
 
 def sinc_data() -> tuple[np.ndarray, np.ndarray]:
@@ -301,3 +303,33 @@ def test_64_rule_case_reaches_its_target():
     y = 13.0 + 37.0 / (1.0 + np.exp(-(X[:, 0] - 20.0) / 8.0)) * (0.6 + 0.4 * np.cos(X[:, 1] / 30.0))
     history = ANFIS.from_data(X, 8).fit(X, y, epochs=150)
     assert history.best_rmse <= 5e-5
+
+
+BAD_ANFIS = Path(__file__).parent / "data" / "bad_anfis"
+BAD_ANFIS_CASES = json.loads((BAD_ANFIS / "MANIFEST.json").read_text(encoding="utf-8"))
+
+
+def test_bad_anfis_corpus_is_complete():
+    files = {p.name for p in BAD_ANFIS.glob("*.json")} - {"MANIFEST.json"}
+    assert files == set(BAD_ANFIS_CASES), "every file of the corpus needs its expected message in MANIFEST.json"
+
+
+@pytest.mark.parametrize("name", sorted(BAD_ANFIS_CASES))
+def test_bad_anfis_file_gives_one_line_naming_the_field(name):
+    """Each file of tests/data/bad_anfis is refused at load with an ANFISFormatError naming file and field."""
+    path = BAD_ANFIS / name
+    with pytest.raises(ANFISFormatError, match=BAD_ANFIS_CASES[name]) as info:
+        ANFIS.load(path)
+    message = str(info.value)
+    assert message.startswith(f"{path}: ") and "\n" not in message and len(message) < 300
+
+
+@pytest.mark.filterwarnings("ignore:overflow encountered:RuntimeWarning")
+def test_an_overflowing_output_says_so_and_not_that_the_input_is_not_finite():
+    model = ANFIS.from_ranges([(0, 1), (0, 1)], 2)
+    cons = np.full((model.n_rules, 3), 1e100)
+    model = ANFIS(model.centers, model.widths, cons, slopes=model.slopes)
+    with pytest.raises(ControllerConfigError, match=r"ANFIS output overflowed at x = \[1e\+300, 0\.0\]"):
+        model.predict(np.array([1e300, 0.0]))
+    with pytest.raises(ControllerConfigError, match=r"x must be finite numbers \(no NaN or inf\)"):
+        model.predict(np.array([np.nan, 0.0]))

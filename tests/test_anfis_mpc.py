@@ -64,6 +64,21 @@ def test_bad_anfis_and_range_are_rejected():
         ANFISMPCController(M, _constant_anfis(20), (50, 13))
 
 
+@pytest.mark.parametrize(
+    "bounds", [[[np.nan, 10.0], [-5.0, 5.0]], [[0.0, np.inf], [-5.0, 5.0]], [[10.0, 0.0], [-5.0, 5.0]], [[0.0, 10.0]], "wide"]
+)
+def test_bad_input_range_in_code_is_refused(bounds):
+    """The universe of discourse must be finite, ordered pairs, one per input (a file is checked at load)."""
+    with pytest.raises(ControllerConfigError, match=r"input_range must be one \[low, high\] pair per input"):
+        ANFISMPCController(M, _constant_anfis(20, input_range=bounds), (13.0, 50.0))
+
+
+@pytest.mark.parametrize("q_range", [(0.0, 50.0), (13.0, 1e7), (1e-9, 1.0)])
+def test_q_range_must_lie_in_the_mpc_weight_range(q_range):
+    with pytest.raises(ControllerConfigError, match=r"q_range must be a pair \(low, high\) with 1e-06 <= low <= high <= 1e\+06"):
+        ANFISMPCController(M, _constant_anfis(20), q_range)
+
+
 def test_labelling_leaves_the_controller_state_alone():
     mpc = MPCController(M, MPCConfig())
     mpc.reset(REF)

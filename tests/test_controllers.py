@@ -158,7 +158,7 @@ def test_one_root_error():
 @pytest.mark.parametrize(
     "call, match",
     [
-        (lambda: ANFIS([[0, 1]], [[1, -1]]), r"widths\[0\] must be > 0"),
+        (lambda: ANFIS([[0, 1]], [[1, -1]]), r"widths\[0\] must be >= 1e-100"),
         (lambda: ANFIS([[0, 1]], [[1]]), "one width per centre"),
         (lambda: ANFIS([[0, 1]], [[1, 1]], mf_type="gaussian", slopes=[[2, 2]]), "only 'bell' MFs have slopes"),
         (lambda: ANFIS([[0, 1]], [[1, 1]], mf_type="triangle"), "Available: gaussian, bell"),

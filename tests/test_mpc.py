@@ -341,15 +341,107 @@ def test_bad_input_raises(M):
         (dict(reference_selection="closest"), "Available: time, nearest"),
         (dict(u_max=0.0), "u_max must be a positive"),
         (dict(du_max=-1.0), "du_max"),
-        (dict(slack_weight_rho=-1.0), ">= 0"),
+        (dict(slack_weight_rho=-1.0), r"slack_weight_rho must be a finite number in \[0, 1e\+06\]"),
         (dict(control_period_s=float("nan")), "control_period_s"),
         (dict(time_varying="yes"), "True or False"),
         (dict(max_iter=0), "max_iter"),
+        # An absurd QP is refused up front (today's failures: MemoryError at 1e5, OSQPException at 1e6).
+        (dict(prediction_horizon=100_000), r"prediction_horizon must be an integer in \[2, 200\] \(memory of the dense"),
+        (dict(prediction_horizon=1_000_000), r"prediction_horizon must be an integer in \[2, 200\]"),
+        (dict(prediction_horizon=300, control_horizon=60), r"control_horizon must be an integer in \[1, 50\]"),
+        # Cost weights outside the range where OSQP's factorisation is sound (q = 1e300 broke it and printed).
+        (dict(weight_ratio_q=1e300), r"weight_ratio_q must be a finite number in \[1e-06, 1e\+06\], got 1e\+300"),
+        (dict(weight_ratio_q=1e-9), r"weight_ratio_q must be a finite number in \[1e-06, 1e\+06\]"),
+        (dict(input_rate_weight=1e7), r"input_rate_weight must be a finite number in \[0, 1e\+06\]"),
+        (dict(slack_weight_rho=float("inf")), r"slack_weight_rho must be a finite number in \[0, 1e\+06\]"),
+        (dict(admm_rho=1e9), r"admm_rho must be a finite number in \[1e-06, 1e\+06\]"),
     ],
 )
 def test_config_validation(kwargs, match):
     with pytest.raises(ControllerConfigError, match=match):
         MPCConfig(**kwargs)
+
+
+@pytest.mark.parametrize("q", [1e300, 1e7, 1e-7])
+def test_step_refuses_q_outside_the_weight_range(M, q):
+    ctrl = MPCController(M)
+    ctrl.reset(reference("circle"))
+    with pytest.raises(ControllerError, match=r"weight ratio q must be a finite number in \[1e-06, 1e\+06\]"):
+        ctrl.step(0, [0.0, 0.0, 0.0], q)
+
+
+def test_reference_needing_too_much_table_memory_is_refused(M):
+    ctrl = MPCController(M, MPCConfig(prediction_horizon=200, control_horizon=50))
+    with pytest.raises(ControllerConfigError, match=r"needs ~\d+ MiB of MPC tables .* at most 1024 MiB"):
+        ctrl.reset(reference("circle", extra=200))
+
+
+def test_table_memory_estimate_bounds_the_tables(M):
+    from controllers.mpc.tables import table_bytes
+
+    for cfg in (MPCConfig(), MPCConfig(prediction_horizon=40, control_horizon=6), MPCConfig(time_varying=False)):
+        ctrl = MPCController(M, cfg)
+        ref = reference("infinity")
+        ctrl.reset(ref)
+        kept = sum(v.nbytes for v in vars(ctrl._tables).values() if isinstance(v, np.ndarray))
+        assert kept <= table_bytes(ref.shape[0], ctrl._layout, cfg.prediction_horizon) <= 2 * kept
+
+
+@pytest.mark.parametrize(
+    "cfg, q",
+    [
+        (MPCConfig(polish=True), 1e6),  # polishing with no active constraint: OSQP prints "Polishing not needed"
+        (MPCConfig(input_rate_weight=0.0, slack_weight_rho=1e6), 1e-6),
+        (MPCConfig(input_rate_weight=1e6, slack_weight_rho=1e6, polish=True), 1e6),
+    ],
+)
+def test_osqp_never_writes_to_stdout(M, capfd, cfg, q):
+    """Extreme-but-valid weights and polishing: not one byte on fd 1 or sys.stdout, from any OSQP call."""
+    ctrl = MPCController(M, cfg)
+    ctrl.reset(reference("circle"))
+    pose = np.array(PATHS["circle"][1])
+    for k in range(12):
+        snap = ctrl.snapshot()
+        r = ctrl.step(k, pose, q)
+        ctrl.restore(snap)
+        r = ctrl.step(k, pose, q)
+        pose = integrate_pose(pose, M @ r.u, T)
+    ctrl.reset(reference("circle"))
+    out, _ = capfd.readouterr()
+    assert out == ""
+
+
+def test_a_failed_step_reports_what_osqp_printed(M):
+    ctrl = MPCController(M)
+    ctrl.reset(reference("circle"))
+    real_solve = ctrl.solver.solve
+
+    def noisy_failure(**kw):
+        print("ERROR in osqp_update_data_mat: new KKT matrix is not quasidefinite")
+        res = real_solve(**kw)
+        return SimpleNamespace(x=res.x, y=res.y, info=SimpleNamespace(**{**vars(res.info), "status_val": osqp.SolverStatus.OSQP_MAX_ITER_REACHED, "status": "maximum iterations reached"}))
+
+    ctrl.solver.solve = noisy_failure
+    r = ctrl.step(0, [0.0, 0.0, 0.0])
+    assert not r.ok and r.status == (
+        "OSQP: maximum iterations reached (OSQP printed: ERROR in osqp_update_data_mat: new KKT matrix is not quasidefinite)"
+    )
+
+
+def test_ctrl_c_during_a_solve_is_not_swallowed(M):
+    """OSQP catches SIGINT, prints "Solver interrupted" and returns: the step raises KeyboardInterrupt instead."""
+    ctrl = MPCController(M)
+    ctrl.reset(reference("circle"))
+    real_solve = ctrl.solver.solve
+
+    def interrupted(**kw):
+        print("Solver interrupted")
+        res = real_solve(**kw)
+        return SimpleNamespace(x=res.x, y=res.y, info=SimpleNamespace(**{**vars(res.info), "status_val": osqp.SolverStatus.OSQP_SIGINT}))
+
+    ctrl.solver.solve = interrupted
+    with pytest.raises(KeyboardInterrupt):
+        ctrl.step(0, [0.0, 0.0, 0.0])
 
 
 def test_step_accepts_any_numeric_pose_and_q(M):

@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from controllers.anfis.parameters import MF_TYPES, check_input_range, short_repr
 from controllers.types import ControllerError
 
 __all__ = ["ANFISFormatError", "FORMAT_NAME", "FORMAT_VERSION", "to_dict", "save", "from_dict", "load"]
@@ -57,42 +58,26 @@ def save(model: Any, path: str | Path, metadata: Mapping[str, Any] | None = None
 
 
 def from_dict(cls: type, doc: Any, source: str = "<dict>") -> Any:
-    """Rebuild a model of class ``cls`` from :func:`to_dict` output; errors name ``source``."""
+    """Rebuild a model of class ``cls`` from :func:`to_dict` output.
 
-    def fail(what: str) -> ANFISFormatError:
-        return ANFISFormatError(f"{source}: {what}")
+    Every field is checked for its JSON type before the model checks the
+    values, so a wrong file fails with one line naming the field and what it
+    must be.
 
-    if not isinstance(doc, dict):
-        raise fail(f"expected a JSON object, got {type(doc).__name__}")
-    if doc.get("format") != FORMAT_NAME:
-        raise fail(f"'format' must be {FORMAT_NAME!r}, got {doc.get('format')!r}")
-    if doc.get("format_version") != FORMAT_VERSION:
-        raise fail(f"unsupported format_version {doc.get('format_version')!r}; this reader supports {FORMAT_VERSION}")
-    for key in ("mf_type", "inputs", "consequents"):
-        if key not in doc:
-            raise fail(f"missing field {key!r}")
-    inputs = doc["inputs"]
-    if not isinstance(inputs, list) or not inputs or not all(isinstance(e, dict) for e in inputs):
-        raise fail("'inputs' must be a non-empty list of objects with 'centers' and 'widths'")
-    metadata = doc.get("metadata", {})
-    if not isinstance(metadata, dict):
-        raise fail("'metadata' must be an object")
-    output = doc.get("output", {})
+    Raises:
+        ANFISFormatError: ``"<source>: <field> ..."``.
+    """
+    fields = _Reader(source).document(doc)
     try:
-        return cls(
-            [e["centers"] for e in inputs],
-            [e["widths"] for e in inputs],
-            doc["consequents"],
-            mf_type=doc["mf_type"],
-            slopes=[e["slopes"] for e in inputs] if doc["mf_type"] == "bell" else None,
-            input_names=[e.get("name", f"x{i}") for i, e in enumerate(inputs)],
-            output_name=output.get("name", "y") if isinstance(output, dict) else "y",
-            metadata=metadata,
-        )
-    except KeyError as exc:
-        raise fail(f"an input is missing field {exc.args[0]!r}") from None
+        model = cls(**fields)
     except (ValueError, TypeError) as exc:
-        raise fail(str(exc)) from None
+        raise ANFISFormatError(f"{source}: {exc}") from None
+    if "input_range" in model.metadata:
+        try:
+            check_input_range(model.metadata["input_range"], model.n_inputs)
+        except ValueError as exc:
+            raise ANFISFormatError(f"{source}: metadata.{exc}") from None
+    return model
 
 
 def load(cls: type, path: str | Path) -> Any:
@@ -100,17 +85,100 @@ def load(cls: type, path: str | Path) -> Any:
 
     Raises:
         ANFISFormatError: If ``path`` does not exist or cannot be read, is not
-            valid JSON, of another format or version, or has inconsistent
-            shapes or values.
+            valid JSON (or nested deeper than the JSON reader allows), of
+            another format or version, or has a field of the wrong type, shape
+            or value.
     """
     path = Path(path)
     try:
         doc = json.loads(path.read_text(encoding="utf-8"))
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise ANFISFormatError(f"{path}: not a JSON file ({exc})") from None
+    except RecursionError:
+        raise ANFISFormatError(f"{path}: not a readable JSON file (nested deeper than the JSON reader allows)") from None
     except OSError as exc:
         raise ANFISFormatError(f"{path}: cannot read the ANFIS file ({exc.strerror or exc})") from None
     return from_dict(cls, doc, source=str(path))
+
+
+class _Reader:
+    """Checks the JSON types of a document's fields; each failure names the source and the field."""
+
+    def __init__(self, source: str) -> None:
+        self.source = source
+
+    def fail(self, field: str, what: str) -> ANFISFormatError:
+        return ANFISFormatError(f"{self.source}: {field} {what}")
+
+    def document(self, doc: Any) -> dict[str, Any]:
+        """The constructor's keyword arguments from a format-1 document."""
+        if not isinstance(doc, dict):
+            raise ANFISFormatError(f"{self.source}: expected a JSON object, got {type(doc).__name__}")
+        if doc.get("format") != FORMAT_NAME:
+            raise self.fail("'format'", f"must be {FORMAT_NAME!r}, got {short_repr(doc.get('format'))}")
+        if doc.get("format_version") != FORMAT_VERSION or isinstance(doc.get("format_version"), bool):
+            raise ANFISFormatError(
+                f"{self.source}: unsupported format_version {short_repr(doc.get('format_version'))}; "
+                f"this reader supports {FORMAT_VERSION}"
+            )
+        for key in ("mf_type", "inputs", "consequents"):
+            if key not in doc:
+                raise ANFISFormatError(f"{self.source}: missing field {key!r}")
+        mf_type = doc["mf_type"]
+        if not isinstance(mf_type, str):
+            raise self.fail("mf_type", f"must be a string (one of {', '.join(MF_TYPES)}), got {short_repr(mf_type)}")
+        inputs = doc["inputs"]
+        if not isinstance(inputs, list) or not inputs or not all(isinstance(e, dict) for e in inputs):
+            raise self.fail("'inputs'", "must be a non-empty list of objects with 'centers' and 'widths'")
+        metadata = doc.get("metadata", {})
+        if not isinstance(metadata, dict):
+            raise self.fail("'metadata'", "must be an object")
+        output = doc.get("output", {})
+        if not isinstance(output, dict) or not isinstance(output.get("name", "y"), str):
+            raise self.fail("'output'", f"must be an object with a string 'name', got {short_repr(output)}")
+        keys = ("centers", "widths", "slopes") if mf_type == "bell" else ("centers", "widths")
+        per_input = [[self.numbers(entry, key, f"inputs[{i}].{key}") for key in keys] for i, entry in enumerate(inputs)]
+        names = [entry.get("name", f"x{i}") for i, entry in enumerate(inputs)]
+        for i, name in enumerate(names):
+            if not isinstance(name, str):
+                raise self.fail(f"inputs[{i}].name", f"must be a string, got {short_repr(name)}")
+        return dict(
+            centers=[p[0] for p in per_input],
+            widths=[p[1] for p in per_input],
+            consequents=self.rows(doc["consequents"], "consequents"),
+            mf_type=mf_type,
+            slopes=[p[2] for p in per_input] if mf_type == "bell" else None,
+            input_names=names,
+            output_name=output.get("name", "y"),
+            metadata=metadata,
+        )
+
+    def numbers(self, entry: dict, key: str, field: str) -> list:
+        """``entry[key]``, a non-empty list of JSON numbers."""
+        if key not in entry:
+            raise ANFISFormatError(f"{self.source}: an input is missing field {key!r} ({field})")
+        values = entry[key]
+        if not isinstance(values, list) or not values:
+            raise self.fail(field, f"must be a non-empty list of numbers, got {short_repr(values)}")
+        for j, v in enumerate(values):
+            if not _is_number(v):
+                raise self.fail(f"{field}[{j}]", f"must be a number, got {short_repr(v)}")
+        return values
+
+    def rows(self, values: Any, field: str) -> list:
+        """A non-empty list of equally long lists of JSON numbers (one row per rule)."""
+        if not isinstance(values, list) or not values or not all(isinstance(r, list) for r in values):
+            raise self.fail(field, f"must be a list of rows [p_1 .. p_d, s], one per rule, got {short_repr(values)}")
+        for i, row in enumerate(values):
+            for j, v in enumerate(row):
+                if not _is_number(v):
+                    raise self.fail(f"{field}[{i}][{j}]", f"must be a number, got {short_repr(v)}")
+        return values
+
+
+def _is_number(value: Any) -> bool:
+    """A JSON number (bool is an int subtype in Python, but true/false are not numbers)."""
+    return type(value) is int or type(value) is float
 
 
 def _json_default(value: Any) -> Any:

@@ -26,7 +26,7 @@ from controllers.anfis.parameters import (
 from controllers.anfis.fit import FitHistory, FitSettings, fit
 from controllers.anfis.gradient import sse_gradient
 from controllers.anfis.lstsq import ConsequentSolver
-from controllers.types import ControllerConfigError, ControllerError
+from controllers.types import ControllerConfigError
 
 __all__ = ["ANFIS"]
 
@@ -242,7 +242,12 @@ class ANFIS:
         # sum_r w_r (p_r . x + s_r) / sum_r w_r (Eq. 28)
         y = float((strength @ self._cons_linear @ x + strength @ self._cons_offset) / total)
         if not math.isfinite(y):
-            raise ControllerError(f"input must be finite, got {x.tolist()}")
+            if not np.all(np.isfinite(x)):
+                raise ControllerConfigError(f"x must be finite numbers (no NaN or inf), got {x.tolist()}")
+            raise ControllerConfigError(
+                f"ANFIS output overflowed at x = {x.tolist()}: the rules' linear consequents times an input this large "
+                "exceed the float range; evaluate within (or near) the training range"
+            )
         return y
 
     def _normalised_strengths(self, X: np.ndarray) -> tuple[np.ndarray, dict[str, np.ndarray]]:

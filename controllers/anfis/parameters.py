@@ -27,7 +27,24 @@ __all__ = [
     "check_inputs",
     "check_targets",
     "check_number",
+    "check_input_range",
+    "PARAMETER_LIMIT",
+    "MIN_WIDTH",
+    "MAX_RULES",
+    "short_repr",
 ]
+
+#: Largest magnitude of any centre, width, slope or consequent. Far beyond any
+#: trained model; it keeps (x - c) / width, 2 b log|t| and p . x + s finite for
+#: inputs up to 1e200, where a 1e308 consequent overflows at the first input.
+PARAMETER_LIMIT = 1e100
+
+#: Smallest MF width: 1 / width must stay finite (a subnormal width gives inf and then NaN memberships).
+MIN_WIDTH = 1e-100
+
+#: Most rules of a grid: the MF-rule incidence matrix and the firing strengths
+#: of a batch are dense (M x R and n x R), 8 bytes each.
+MAX_RULES = 100_000
 
 MF_TYPES = ("gaussian", "bell")
 """Membership-function types: ``gaussian`` exp(-(x-c)^2 / (2 sigma^2)) with
@@ -42,12 +59,17 @@ def check_mf_type(mf_type: str) -> str:
 
 
 def as_finite_vector(values: Any, what: str) -> np.ndarray:
-    """``values`` as a non-empty 1-D float array of finite numbers."""
-    arr = np.asarray(values, dtype=float)
+    """``values`` as a non-empty 1-D float array of finite numbers within +-:data:`PARAMETER_LIMIT`."""
+    try:
+        arr = np.asarray(values, dtype=float)
+    except (TypeError, ValueError):
+        raise ControllerConfigError(f"{what} must be a non-empty 1-D sequence of numbers, got {short_repr(values)}") from None
     if arr.ndim != 1 or arr.size == 0:
         raise ControllerConfigError(f"{what} must be a non-empty 1-D sequence of numbers, got shape {arr.shape}")
     if not np.all(np.isfinite(arr)):
-        raise ControllerConfigError(f"{what} must be finite numbers (no NaN or inf), got {arr.tolist()}")
+        raise ControllerConfigError(f"{what} must be finite numbers (no NaN or inf), got {short_repr(arr.tolist())}")
+    if np.any(np.abs(arr) > PARAMETER_LIMIT):
+        raise ControllerConfigError(f"{what} must be within +-{PARAMETER_LIMIT:g}, got {short_repr(arr.tolist())}")
     return arr
 
 
@@ -104,8 +126,8 @@ def centres_and_widths(centers: Any, widths: Any) -> tuple[list[np.ndarray], lis
     for i, (c, w) in enumerate(zip(c_list, w_list)):
         if w.shape != c.shape:
             raise ControllerConfigError(f"widths[{i}] has {w.size} values but centers[{i}] has {c.size} (one width per centre)")
-        if np.any(w <= 0):
-            raise ControllerConfigError(f"widths[{i}] must be > 0, got {w.tolist()}")
+        if np.any(w < MIN_WIDTH):
+            raise ControllerConfigError(f"widths[{i}] must be >= {MIN_WIDTH:g} (and > 0), got {short_repr(w.tolist())}")
     return c_list, w_list
 
 
@@ -120,22 +142,61 @@ def bell_slopes(slopes: Any, c_list: list[np.ndarray]) -> list[np.ndarray]:
     s_list = [as_finite_vector(s, f"slopes[{i}]") for i, s in enumerate(slopes)]
     for i, (c, s) in enumerate(zip(c_list, s_list)):
         if s.shape != c.shape or np.any(s <= 0):
-            raise ControllerConfigError(f"slopes[{i}] must be {c.size} values > 0, got {s.tolist()}")
+            raise ControllerConfigError(f"slopes[{i}] must be {c.size} values > 0 (one per centre), got {short_repr(s.tolist())}")
     return s_list
 
 
 def consequent_array(consequents: Any, n_rules: int, d: int) -> np.ndarray:
     """The (n_rules, d + 1) consequent matrix, zeros if None."""
+    if n_rules > MAX_RULES:
+        raise ControllerConfigError(f"the grid has {n_rules} rules (the product of the MF counts); at most {MAX_RULES} are supported")
     if consequents is None:
         return np.zeros((n_rules, d + 1))
-    cons = np.array(consequents, dtype=float)
+    try:
+        cons = np.array(consequents, dtype=float)
+    except (TypeError, ValueError):
+        raise ControllerConfigError(
+            f"consequents must be {n_rules} rows of {d + 1} numbers [p_1 .. p_d, s], got {short_repr(consequents)}"
+        ) from None
     if cons.shape != (n_rules, d + 1):
         raise ControllerConfigError(
             f"consequents must have shape (n_rules, n_inputs + 1) = {(n_rules, d + 1)}, got {cons.shape}"
         )
     if not np.all(np.isfinite(cons)):
         raise ControllerConfigError("consequents must be finite numbers (no NaN or inf)")
+    if np.any(np.abs(cons) > PARAMETER_LIMIT):
+        row = int(np.flatnonzero(np.any(np.abs(cons) > PARAMETER_LIMIT, axis=1))[0])
+        raise ControllerConfigError(f"consequents must be within +-{PARAMETER_LIMIT:g}, got {cons[row].tolist()} in rule {row}")
     return cons
+
+
+def check_input_range(bounds: Any, n_inputs: int) -> np.ndarray:
+    """The range each input was trained on (the ANFIS's universe of discourse) as an (n_inputs, 2) array.
+
+    Args:
+        bounds: One ``[low, high]`` pair per input [input units].
+        n_inputs: Number of inputs of the ANFIS.
+
+    Raises:
+        ControllerConfigError: Unless ``bounds`` is ``n_inputs`` pairs of finite numbers with low <= high.
+    """
+    valid = f"one [low, high] pair per input ({n_inputs} pairs) of finite numbers with low <= high"
+    try:
+        arr = np.asarray(bounds, dtype=float)
+    except (TypeError, ValueError):
+        raise ControllerConfigError(f"input_range must be {valid}, got {short_repr(bounds)}") from None
+    if arr.shape != (n_inputs, 2) or not np.all(np.isfinite(arr)) or np.any(arr[:, 0] > arr[:, 1]):
+        raise ControllerConfigError(f"input_range must be {valid}, got {short_repr(bounds)}")
+    return arr
+
+
+def short_repr(value: Any) -> str:
+    """repr of a value, cut to one readable line (for error messages)."""
+    try:
+        text = repr(value)
+    except RecursionError:
+        return f"<{type(value).__name__} nested too deeply to show>"
+    return text if len(text) <= 80 else text[:77] + "..."
 
 
 def rule_incidence(n_mfs: tuple[int, ...], offsets: np.ndarray) -> np.ndarray:

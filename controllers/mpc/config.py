@@ -16,10 +16,40 @@ import numpy as np
 from controllers import paper
 from controllers.types import ControllerConfigError
 
-__all__ = ["MPCConfig", "REFERENCE_SELECTIONS"]
+__all__ = [
+    "MPCConfig",
+    "REFERENCE_SELECTIONS",
+    "MAX_PREDICTION_HORIZON",
+    "MAX_CONTROL_HORIZON",
+    "WEIGHT_RATIO_Q_RANGE",
+    "MAX_COST_WEIGHT",
+    "ADMM_RHO_RANGE",
+]
 
 #: Valid values of :attr:`MPCConfig.reference_selection`.
 REFERENCE_SELECTIONS = ("time", "nearest")
+
+#: Largest N_p. For every reference sample the MPC keeps the dense condensed
+#: prediction matrices Theta (3 N_p x n N_c, twice) and F (3 N_p x (3 + n)) and
+#: the slack rows of A (4 N_p x n N_c), so memory and step time grow with N_p
+#: (a horizon of 1e5 steps needs tens of GB). 200 steps are 100 s of look-ahead
+#: at T = 0.5 s, more than the paper's 30 s paths; the sweep's best is 15.
+MAX_PREDICTION_HORIZON = 200
+
+#: Largest N_c: the Hessian over the n N_c increments is dense, (n N_c)^2 per
+#: reference sample, and OSQP factorises it every step; the sweep's best is 2.
+MAX_CONTROL_HORIZON = 50
+
+#: Valid weight ratios q of Q_i = diag(q, q, 1). Within it (and R, rho <=
+#: MAX_COST_WEIGHT) OSQP solves or reports max-iter, measured at every corner;
+#: far beyond it (q = 1e300) the KKT factorisation fails.
+WEIGHT_RATIO_Q_RANGE = (1e-6, 1e6)
+
+#: Largest r (R = r I) and rho, for the same reason as WEIGHT_RATIO_Q_RANGE.
+MAX_COST_WEIGHT = 1e6
+
+#: OSQP's own bounds of the ADMM step size (OSQP_RHO_MIN, OSQP_RHO_MAX).
+ADMM_RHO_RANGE = (1e-6, 1e6)
 
 
 @dataclass(frozen=True)
@@ -75,16 +105,16 @@ class MPCConfig:
 
     def __post_init__(self) -> None:
         _positive(self, "control_period_s", " [s]")
-        _integer(self, "control_horizon", 1)
-        _integer(self, "prediction_horizon", 2)
+        _integer(self, "control_horizon", 1, MAX_CONTROL_HORIZON)
+        _integer(self, "prediction_horizon", 2, MAX_PREDICTION_HORIZON)
         if self.prediction_horizon <= self.control_horizon:
             raise ControllerConfigError(
                 f"prediction_horizon (N_p={self.prediction_horizon}) must be greater than control_horizon "
                 f"(N_c={self.control_horizon}), as in the paper's Eq. 16"
             )
-        _positive(self, "weight_ratio_q", "")
-        _non_negative(self, "input_rate_weight", "")
-        _non_negative(self, "slack_weight_rho", "")
+        _in_range(self, "weight_ratio_q", *WEIGHT_RATIO_Q_RANGE)
+        _in_range(self, "input_rate_weight", 0.0, MAX_COST_WEIGHT)
+        _in_range(self, "slack_weight_rho", 0.0, MAX_COST_WEIGHT)
         _positive(self, "u_max", " [rad/s]")
         _positive(self, "du_max", " [rad/s per step]")
         _positive(self, "slack_max", " [m]")
@@ -99,7 +129,7 @@ class MPCConfig:
         _non_negative(self, "eps_rel", "")
         _integer(self, "max_iter", 1)
         _integer(self, "adaptive_rho_interval", 1)
-        _positive(self, "admm_rho", "")
+        _in_range(self, "admm_rho", *ADMM_RHO_RANGE)
 
     def osqp_settings(self) -> dict:
         """The settings handed to ``osqp.OSQP.setup`` (OSQP 1.x names)."""
@@ -132,7 +162,17 @@ def _non_negative(cfg: MPCConfig, name: str, unit: str) -> None:
         raise ControllerConfigError(f"{name} must be a finite number >= 0{unit}, got {value!r}")
 
 
-def _integer(cfg: MPCConfig, name: str, lowest: int) -> None:
+def _in_range(cfg: MPCConfig, name: str, low: float, high: float) -> None:
+    value = getattr(cfg, name)
+    if not _is_number(value) or not (math.isfinite(value) and low <= value <= high):
+        raise ControllerConfigError(f"{name} must be a finite number in [{low:g}, {high:g}], got {value!r}")
+
+
+def _integer(cfg: MPCConfig, name: str, lowest: int, highest: int | None = None) -> None:
     value = getattr(cfg, name)
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < lowest:
         raise ControllerConfigError(f"{name} must be an integer >= {lowest}, got {value!r}")
+    if highest is not None and value > highest:
+        raise ControllerConfigError(
+            f"{name} must be an integer in [{lowest}, {highest}] (memory of the dense condensed QP), got {value!r}"
+        )

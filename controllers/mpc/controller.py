@@ -13,14 +13,16 @@ import numpy as np
 import osqp
 
 from controllers.chassis import wheel_to_body_matrix
-from controllers.mpc.config import MPCConfig
+from controllers.mpc.config import WEIGHT_RATIO_Q_RANGE, MPCConfig
 from controllers.mpc.layout import QPLayout
-from controllers.mpc.solver import STATUS_OK, admm_step_size, setup_solver
+from controllers.mpc.solver import STATUS_INTERRUPTED, STATUS_OK, OSQPOutput, admm_step_size, setup_solver
 from controllers.mpc.step_qp import QPValues, StepQP
-from controllers.mpc.tables import ReferenceTables
+from controllers.mpc.tables import MAX_TABLE_BYTES, ReferenceTables, table_bytes
 from controllers.types import ControllerConfigError, ControllerError
 
 __all__ = ["MPCController", "MPCStep"]
+
+_Q_LOW, _Q_HIGH = WEIGHT_RATIO_Q_RANGE
 
 
 @dataclass(frozen=True)
@@ -96,7 +98,8 @@ class MPCController:
         self._layout = QPLayout(self._nw, config)
         self._qp = StepQP(self._layout, self._np, config.slack_max)
         self._osqp_settings = config.osqp_settings()
-        self._solver = setup_solver(self._layout, self._osqp_settings)
+        self._osqp_output = OSQPOutput()
+        self._solver = setup_solver(self._layout, self._osqp_settings, self._osqp_output)
         self._q_default = float(config.weight_ratio_q)
         self._select_time = config.reference_selection == "time"
         self._tables: ReferenceTables | None = None
@@ -148,6 +151,13 @@ class MPCController:
                 f"initial_input must be {self._nw} finite wheel speeds within +-{self.config.u_max} rad/s, "
                 f"got {initial_input!r}"
             )
+        needed = table_bytes(ref.shape[0], self._layout, self._np)
+        if needed > MAX_TABLE_BYTES:
+            raise ControllerConfigError(
+                f"a reference of {ref.shape[0]} samples needs ~{needed / 2**20:.0f} MiB of MPC tables at "
+                f"N_p={self._np}, N_c={self._nc}, {self._nw} wheels; at most {MAX_TABLE_BYTES / 2**20:.0f} MiB: "
+                "shorten the reference or the horizons"
+            )
         self._tables = ReferenceTables(ref.copy(), self._M, self._M_pinv, self.config, self._layout)
         self._reference_id += 1
         self._u_prev = u0.copy()
@@ -193,7 +203,9 @@ class MPCController:
 
         Raises:
             ControllerError: step before reset, k out of range, pose not 3
-                finite numbers, q not a positive finite number.
+                finite numbers, q not a number in WEIGHT_RATIO_Q_RANGE.
+            KeyboardInterrupt: Ctrl-C arrived during the solve (OSQP catches
+                SIGINT and returns; the step passes it on).
         """
         t_start = time.perf_counter()
         qp = self._assemble(k, pose, q)
@@ -201,14 +213,18 @@ class MPCController:
             return self._fallback(t_start, qp, "internal: QP update of the wrong length", 0, 0.0)
         solver = self._solver
         try:
-            # One call: OSQP recomputes its scaling (cost factor included, which depends on q)
-            # from the new values; only rounding of the re-scaled vectors remembers the last step.
-            solver.update(q=qp.qvec, l=qp.lo, u=qp.hi, Px=qp.px, Ax=qp.ax)
-            solver.warm_start(x=self._x, y=self._y)
-            res = solver.solve(raise_error=False)
+            with self._osqp_output:
+                # One call: OSQP recomputes its scaling (cost factor included, which depends on q)
+                # from the new values; only rounding of the re-scaled vectors remembers the last step.
+                solver.update(q=qp.qvec, l=qp.lo, u=qp.hi, Px=qp.px, Ax=qp.ax)
+                solver.warm_start(x=self._x, y=self._y)
+                res = solver.solve(raise_error=False)
         except Exception as exc:  # noqa: BLE001 - a solver error must not end a rollout
             return self._fallback(t_start, qp, f"OSQP raised {type(exc).__name__}: {exc}", 0, 0.0)
+        printed = self._osqp_output.take()
         info = res.info
+        if info.status_val == STATUS_INTERRUPTED:
+            raise KeyboardInterrupt("OSQP solve interrupted")
         solve_time = float(info.solve_time + info.update_time)
         if self.config.adaptive_rho and info.rho_updates:
             self._admm_rho = admm_step_size(solver)
@@ -217,6 +233,8 @@ class MPCController:
         # The sum is non-finite if any entry is (or if it overflows: then check every entry).
         if not status_ok or (not math.isfinite(x.sum()) and not np.all(np.isfinite(x))):
             why = f"OSQP: {info.status}" if not status_ok else "OSQP returned a non-finite solution"
+            if printed:
+                why += f" (OSQP printed: {printed})"
             self._x = np.zeros(self._layout.n)
             self._y = np.zeros(self._layout.m)
             return self._fallback(t_start, qp, why, int(info.iter), solve_time)
@@ -257,9 +275,11 @@ class MPCController:
             raise ControllerError(f"pose must be 3 finite numbers [x, y, phi], got {pose!r}")
         if q is None:
             q = self._q_default
-        elif type(q) is not float or not (q > 0.0 and math.isfinite(q)):
-            if isinstance(q, bool) or not isinstance(q, (int, float, np.floating, np.integer)) or not (math.isfinite(q) and q > 0):
-                raise ControllerError(f"weight ratio q must be a positive finite number, got {q!r}")
+        elif type(q) is not float or not (_Q_LOW <= q <= _Q_HIGH):
+            if isinstance(q, bool) or not isinstance(q, (int, float, np.floating, np.integer)) or not (
+                math.isfinite(q) and _Q_LOW <= q <= _Q_HIGH
+            ):
+                raise ControllerError(f"weight ratio q must be a finite number in [{_Q_LOW:g}, {_Q_HIGH:g}], got {q!r}")
             q = float(q)
         if self._select_time:
             j = int(k)
@@ -314,6 +334,8 @@ class MPCController:
         )
 
     def _set_admm_rho(self, rho: float) -> None:
-        self._solver.update_settings(rho=rho)
+        with self._osqp_output:
+            self._solver.update_settings(rho=rho)
+        self._osqp_output.take()
         self._admm_rho = rho
 

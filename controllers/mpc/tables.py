@@ -18,7 +18,27 @@ from controllers.mpc.config import MPCConfig
 from controllers.mpc.layout import QPLayout, upper_csc_order
 from controllers.se2 import chord_deltas, chord_twists, wrap_angle
 
-__all__ = ["ReferenceTables"]
+__all__ = ["ReferenceTables", "table_bytes", "MAX_TABLE_BYTES"]
+
+#: Most memory the tables of one reference may take [bytes] (1 GiB): at the
+#: default horizons :func:`table_bytes` counts ~24 kB per sample (16 kB kept),
+#: i.e. ~45 000 samples (6 h at T = 0.5 s); at N_p = 200, N_c = 50 ~5 MB.
+MAX_TABLE_BYTES = 2**30
+
+
+def table_bytes(n_samples: int, layout: QPLayout, prediction_horizon: int) -> int:
+    """Upper estimate of the memory :class:`ReferenceTables` needs for a reference of ``n_samples`` [bytes].
+
+    Counts the float64 tables kept per sample (reference, linearisation
+    trajectory, reference inputs, F, Theta twice, the hold and target errors,
+    both Hessian pieces, A's values, the bounds) and the temporaries of their
+    construction (the sensitivities, the two Hessian products, the bound rows).
+    """
+    Np, nu, nw = prediction_horizon, layout.n_inputs, layout.n_wheels
+    n_chi = 3 + nw
+    kept = 3 + 12 * Np + nw + 2 * nu + 3 * Np * n_chi + 6 * Np * nu + 2 * layout.p_nnz + layout.a_nnz + 2 * layout.m
+    transient = 3 * Np * (n_chi + nu) + 2 * nu * nu + 2 * layout.m
+    return 8 * n_samples * (kept + transient)
 
 
 class ReferenceTables:
