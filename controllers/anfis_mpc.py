@@ -19,13 +19,16 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, replace
+from pathlib import Path
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from controllers.anfis import ANFIS
 from controllers.anfis.parameters import check_input_range
 from controllers.mpc import MPCConfig, MPCController, MPCStep
 from controllers.mpc.config import WEIGHT_RATIO_Q_RANGE
+from controllers.mpc.controller import MPCSnapshot
 from controllers.se2 import tracking_errors
 from controllers.types import ControllerConfigError, ControllerError
 
@@ -88,7 +91,13 @@ class ANFISMPCController:
 
     name = "anfis-mpc"
 
-    def __init__(self, wheel_to_body, anfis: ANFIS | str, q_range: tuple[float, float], config: MPCConfig | None = None) -> None:
+    def __init__(
+        self,
+        wheel_to_body: ArrayLike,
+        anfis: ANFIS | str | Path,
+        q_range: tuple[float, float],
+        config: MPCConfig | None = None,
+    ) -> None:
         if not isinstance(anfis, ANFIS):
             anfis = ANFIS.load(anfis)
         if anfis.n_inputs != 2:
@@ -119,12 +128,12 @@ class ANFISMPCController:
         """Control period T the controller was built for [s]."""
         return self.config.control_period_s
 
-    def reset(self, reference_poses) -> None:
+    def reset(self, reference_poses: ArrayLike) -> None:
         """Start along a reference sampled at the control period (see :meth:`MPCController.reset`)."""
         self.mpc.reset(reference_poses)
         self._ref = np.asarray(reference_poses, dtype=float)
 
-    def weight_for(self, pose, k: int) -> tuple[float, float, float, float]:
+    def weight_for(self, pose: ArrayLike, k: int) -> tuple[float, float, float, float]:
         """``(q, q_raw, dl, dphi)`` the controller would use at step ``k`` from ``pose``."""
         if self._ref is None:
             raise ControllerError("step() called before reset(reference_poses)")
@@ -142,7 +151,7 @@ class ANFISMPCController:
             q_raw = self.config.weight_ratio_q
         return float(np.clip(q_raw, *self.q_range)), q_raw, dl, dphi
 
-    def step(self, k: int, pose) -> ANFISMPCStep:
+    def step(self, k: int, pose: ArrayLike) -> ANFISMPCStep:
         """One control period: q from the ANFIS at the measured errors, then the MPC's step with it."""
         t0 = time.perf_counter()
         q, q_raw, dl, dphi = self.weight_for(pose, k)
@@ -153,10 +162,10 @@ class ANFISMPCController:
             solve_time_s=s.solve_time_s, predicted_poses=s.predicted_poses, anfis_time_s=t_anfis, mpc=s,
         )
 
-    def snapshot(self):
+    def snapshot(self) -> MPCSnapshot:
         """The MPC's state (see :meth:`MPCController.snapshot`)."""
         return self.mpc.snapshot()
 
-    def restore(self, state) -> None:
+    def restore(self, state: MPCSnapshot) -> None:
         """Return to a state taken by :meth:`snapshot` (see :meth:`MPCController.restore`)."""
         self.mpc.restore(state)

@@ -8,13 +8,14 @@ wheels is the number of its columns; nothing else about the robot is assumed.
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from controllers.types import ControllerConfigError
 
 __all__ = ["wheel_to_body_matrix"]
 
 
-def wheel_to_body_matrix(wheel_to_body) -> np.ndarray:
+def wheel_to_body_matrix(wheel_to_body: ArrayLike) -> np.ndarray:
     """The wheel-to-body matrix as a float array, checked.
 
     Args:

@@ -14,6 +14,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from controllers import paper
 from controllers.chassis import wheel_to_body_matrix
@@ -60,7 +61,7 @@ class FeedForwardController:
 
     def __init__(
         self,
-        wheel_to_body,
+        wheel_to_body: ArrayLike,
         control_period_s: float = paper.CONTROL_PERIOD_S,
         u_max: float = paper.WHEEL_SPEED_LIMIT_RAD_S,
     ) -> None:
@@ -80,7 +81,7 @@ class FeedForwardController:
         """The control period T [s] (the same as :attr:`control_period_s`)."""
         return self.control_period_s
 
-    def reset(self, reference_poses) -> None:
+    def reset(self, reference_poses: ArrayLike) -> None:
         """Start along a reference sampled at the control period, (K >= 2, 3) [m, m, rad]."""
         ref = np.asarray(reference_poses, dtype=float)
         if ref.ndim != 2 or ref.shape[1] != 3 or ref.shape[0] < 2 or not np.all(np.isfinite(ref)):
@@ -88,7 +89,7 @@ class FeedForwardController:
         self._ref = ref
         self._twists = chord_twists(ref, self.control_period_s)
 
-    def step(self, k: int, pose=None) -> FeedForwardStep:
+    def step(self, k: int, pose: ArrayLike | None = None) -> FeedForwardStep:
         """The chord input from reference sample k to k+1, 0 <= k < K - 1; ``pose`` is ignored."""
         if self._twists is None:
             raise ControllerError("step() called before reset(reference_poses)")

@@ -411,37 +411,38 @@ def test_osqp_never_writes_to_stdout(M, capfd, cfg, q):
     assert out == ""
 
 
-def test_a_failed_step_reports_what_osqp_printed(M):
-    ctrl = MPCController(M)
-    ctrl.reset(reference("circle"))
+def _solver_that_prints(ctrl, text, **info):
+    """Make the controller's OSQP print ``text`` during the solve and report ``info`` over its real result."""
     real_solve = ctrl.solver.solve
 
-    def noisy_failure(**kw):
-        print("ERROR in osqp_update_data_mat: new KKT matrix is not quasidefinite")
+    def solve(**kw):
+        print(text)
         res = real_solve(**kw)
-        return SimpleNamespace(x=res.x, y=res.y, info=SimpleNamespace(**{**vars(res.info), "status_val": osqp.SolverStatus.OSQP_MAX_ITER_REACHED, "status": "maximum iterations reached"}))
+        return SimpleNamespace(x=res.x, y=res.y, info=SimpleNamespace(**{**vars(res.info), **info}))
 
-    ctrl.solver.solve = noisy_failure
+    ctrl.solver.solve = solve
+
+
+def test_a_failed_step_reports_what_osqp_printed(M, capfd):
+    ctrl = MPCController(M)
+    ctrl.reset(reference("circle"))
+    _solver_that_prints(ctrl, "ERROR in osqp_update_data_mat: new KKT matrix is not quasidefinite",
+                        status_val=osqp.SolverStatus.OSQP_MAX_ITER_REACHED, status="maximum iterations reached")
     r = ctrl.step(0, [0.0, 0.0, 0.0])
     assert not r.ok and r.status == (
         "OSQP: maximum iterations reached (OSQP printed: ERROR in osqp_update_data_mat: new KKT matrix is not quasidefinite)"
     )
+    assert capfd.readouterr().out == ""
 
 
-def test_ctrl_c_during_a_solve_is_not_swallowed(M):
+def test_ctrl_c_during_a_solve_is_not_swallowed(M, capfd):
     """OSQP catches SIGINT, prints "Solver interrupted" and returns: the step raises KeyboardInterrupt instead."""
     ctrl = MPCController(M)
     ctrl.reset(reference("circle"))
-    real_solve = ctrl.solver.solve
-
-    def interrupted(**kw):
-        print("Solver interrupted")
-        res = real_solve(**kw)
-        return SimpleNamespace(x=res.x, y=res.y, info=SimpleNamespace(**{**vars(res.info), "status_val": osqp.SolverStatus.OSQP_SIGINT}))
-
-    ctrl.solver.solve = interrupted
+    _solver_that_prints(ctrl, "Solver interrupted", status_val=osqp.SolverStatus.OSQP_SIGINT)
     with pytest.raises(KeyboardInterrupt):
         ctrl.step(0, [0.0, 0.0, 0.0])
+    assert capfd.readouterr().out == ""
 
 
 def test_step_accepts_any_numeric_pose_and_q(M):

@@ -59,7 +59,7 @@ from controllers.anfis.gradient import premise_jacobian
 from controllers.anfis.lstsq import ConsequentSolver
 from controllers.types import ControllerConfigError
 
-__all__ = ["FIT_METHODS", "DIRECTIONS", "FitHistory", "FitSettings", "fit"]
+__all__ = ["FIT_METHODS", "DIRECTIONS", "FitHistory", "FitSettings", "fit_anfis"]
 
 FIT_METHODS = ("hybrid", "backprop")
 
@@ -148,7 +148,7 @@ class FitSettings:
         }
 
 
-def fit(model: Any, X: Any, y: Any, settings: FitSettings, X_check: Any = None, y_check: Any = None) -> FitHistory:
+def fit_anfis(model: Any, X: Any, y: Any, settings: FitSettings, X_check: Any = None, y_check: Any = None) -> FitHistory:
     """Train ``model`` in place and keep the best epoch's parameters (see the module docstring).
 
     Args:

@@ -23,7 +23,7 @@ from controllers.anfis.parameters import (
     bell_slopes, centres_and_widths, check_inputs, check_mf_type, check_targets, consequent_array, initial_mfs,
     n_mfs_per_input, rule_incidence,
 )
-from controllers.anfis.fit import FitHistory, FitSettings, fit
+from controllers.anfis.fit import FitHistory, FitSettings, fit_anfis
 from controllers.anfis.gradient import sse_gradient
 from controllers.anfis.lstsq import ConsequentSolver
 from controllers.types import ControllerConfigError
@@ -362,7 +362,7 @@ class ANFIS:
             epochs=epochs, method=method, initial_step_size=initial_step_size, step_increase=step_increase,
             step_decrease=step_decrease, error_goal=error_goal, lse_ridge=lse_ridge, direction=direction,
         )
-        return fit(self, X, y, settings, X_check, y_check)
+        return fit_anfis(self, X, y, settings, X_check, y_check)
 
     # ---------------------------------------------------------------- save/load
     def to_dict(self, metadata: Mapping[str, Any] | None = None) -> dict[str, Any]:

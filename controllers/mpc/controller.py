@@ -11,6 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import osqp
+from numpy.typing import ArrayLike
 
 from controllers.chassis import wheel_to_body_matrix
 from controllers.mpc.config import WEIGHT_RATIO_Q_RANGE, MPCConfig
@@ -20,7 +21,7 @@ from controllers.mpc.step_qp import QPValues, StepQP
 from controllers.mpc.tables import MAX_TABLE_BYTES, ReferenceTables, table_bytes
 from controllers.types import ControllerConfigError, ControllerError
 
-__all__ = ["MPCController", "MPCStep"]
+__all__ = ["MPCController", "MPCStep", "MPCSnapshot"]
 
 _Q_LOW, _Q_HIGH = WEIGHT_RATIO_Q_RANGE
 
@@ -63,7 +64,9 @@ class MPCStep:
 
 
 @dataclass(frozen=True)
-class _Snapshot:
+class MPCSnapshot:
+    """The state :meth:`MPCController.snapshot` returns (opaque to callers)."""
+
     u_prev: np.ndarray
     x: np.ndarray
     y: np.ndarray
@@ -85,7 +88,7 @@ class MPCController:
 
     name = "mpc"
 
-    def __init__(self, wheel_to_body, config: MPCConfig = MPCConfig()) -> None:
+    def __init__(self, wheel_to_body: ArrayLike, config: MPCConfig = MPCConfig()) -> None:
         if not isinstance(config, MPCConfig):
             raise ControllerConfigError(f"config must be an MPCConfig, got {type(config).__name__}")
         M = wheel_to_body_matrix(wheel_to_body)
@@ -130,7 +133,7 @@ class MPCController:
         """The settings OSQP was set up with (a copy)."""
         return dict(self._osqp_settings)
 
-    def reset(self, reference_poses, initial_input=None) -> None:
+    def reset(self, reference_poses: ArrayLike, initial_input: ArrayLike | None = None) -> None:
         """Tabulate the prediction model along a reference and clear the solver state.
 
         Args:
@@ -166,15 +169,15 @@ class MPCController:
         if self.config.adaptive_rho:
             self._set_admm_rho(self.config.admm_rho)
 
-    def snapshot(self) -> _Snapshot:
+    def snapshot(self) -> MPCSnapshot:
         """Opaque copy of the controller's state (previous input, warm start, ADMM step size)."""
         if self._tables is None:
             raise ControllerError("snapshot() called before reset(reference_poses)")
-        return _Snapshot(self._u_prev.copy(), self._x.copy(), self._y.copy(), self._admm_rho, self._reference_id)
+        return MPCSnapshot(self._u_prev.copy(), self._x.copy(), self._y.copy(), self._admm_rho, self._reference_id)
 
-    def restore(self, state: _Snapshot) -> None:
+    def restore(self, state: MPCSnapshot) -> None:
         """Return to a state taken by :meth:`snapshot` after the same :meth:`reset`."""
-        if not isinstance(state, _Snapshot):
+        if not isinstance(state, MPCSnapshot):
             raise ControllerError(f"restore() needs a value returned by snapshot(), got {type(state).__name__}")
         if state.reference_id != self._reference_id:
             raise ControllerError("restore(): the snapshot was taken before the last reset()")
@@ -189,7 +192,7 @@ class MPCController:
         """u(k-1) [rad/s], the input the next step's rate limits refer to."""
         return self._u_prev.copy()
 
-    def step(self, k: int, pose, q: float | None = None) -> MPCStep:
+    def step(self, k: int, pose: ArrayLike, q: float | None = None) -> MPCStep:
         """One control period: solve the QP at step k from the measured pose, apply the first increment.
 
         Args:
@@ -220,7 +223,8 @@ class MPCController:
                 solver.warm_start(x=self._x, y=self._y)
                 res = solver.solve(raise_error=False)
         except Exception as exc:  # noqa: BLE001 - a solver error must not end a rollout
-            return self._fallback(t_start, qp, f"OSQP raised {type(exc).__name__}: {exc}", 0, 0.0)
+            why = _with_printed(f"OSQP raised {type(exc).__name__}: {exc}", self._osqp_output.take())
+            return self._fallback(t_start, qp, why, 0, 0.0)
         printed = self._osqp_output.take()
         info = res.info
         if info.status_val == STATUS_INTERRUPTED:
@@ -232,9 +236,7 @@ class MPCController:
         status_ok = info.status_val in STATUS_OK
         # The sum is non-finite if any entry is (or if it overflows: then check every entry).
         if not status_ok or (not math.isfinite(x.sum()) and not np.all(np.isfinite(x))):
-            why = f"OSQP: {info.status}" if not status_ok else "OSQP returned a non-finite solution"
-            if printed:
-                why += f" (OSQP printed: {printed})"
+            why = _with_printed(f"OSQP: {info.status}" if not status_ok else "OSQP returned a non-finite solution", printed)
             self._x = np.zeros(self._layout.n)
             self._y = np.zeros(self._layout.m)
             return self._fallback(t_start, qp, why, int(info.iter), solve_time)
@@ -243,7 +245,7 @@ class MPCController:
         self._y = res.y
         return self._apply(t_start, qp, x, str(info.status), int(info.iter), solve_time)
 
-    def qp_matrices(self, k: int, pose, q: float | None = None) -> dict:
+    def qp_matrices(self, k: int, pose: ArrayLike, q: float | None = None) -> dict:
         """The QP that :meth:`step` would solve now, as OSQP data (for inspection, tests, benchmarks).
 
         Returns:
@@ -339,3 +341,7 @@ class MPCController:
         self._osqp_output.take()
         self._admm_rho = rho
 
+
+def _with_printed(why: str, printed: str) -> str:
+    """A fallback's reason plus what OSQP printed meanwhile, if anything (a step's diagnosis)."""
+    return f"{why} (OSQP printed: {printed})" if printed else why
