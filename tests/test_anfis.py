@@ -1,14 +1,16 @@
-"""ANFIS (controllers/anfis.py): gradients, training, checking data, files, argument checks."""
+"""ANFIS (controllers.anfis): gradients, training, checking data, files, the bad-file corpus, argument checks."""
 
 from __future__ import annotations
 
 import json
 import re
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from controllers.anfis import ANFIS, ANFISFormatError
+from controllers.types import ControllerConfigError
 
 
 def sinc_data() -> tuple[np.ndarray, np.ndarray]:
@@ -101,7 +103,7 @@ def test_gradient_direction_restores_matlab_behaviour():
 
 
 def test_trust_region_step_is_gradient_for_small_and_gauss_newton_for_large_radius():
-    from controllers.anfis import _trust_region_step
+    from controllers.anfis.fit import _trust_region_step
 
     rng = np.random.default_rng(2)
     J = rng.normal(size=(50, 6)) * np.array([0.1, 0.3, 1, 3, 10, 30])
@@ -121,13 +123,13 @@ def test_trust_region_step_is_gradient_for_small_and_gauss_newton_for_large_radi
 
 @pytest.mark.parametrize("n_mfs", [[5], [3, 4], [2, 3, 2]])
 def test_structured_gram_equals_regressor_gram(n_mfs):
-    from controllers.anfis import _ConsequentSolver
+    from controllers.anfis.lstsq import ConsequentSolver
 
     rng = np.random.default_rng(4)
     X = rng.uniform(-2, 3, (200, len(n_mfs)))
     model = ANFIS.from_data(X, n_mfs)
     wbar, terms = model._normalised_strengths(X)
-    solver = _ConsequentSolver(X, model.n_rules, 1e-10, model.n_mfs)
+    solver = ConsequentSolver(X, model.n_rules, 1e-10, model.n_mfs)
     solver.solve(wbar, X[:, 0] ** 2, terms["mu"])
     a = solver._build_regressor()
     np.testing.assert_allclose(solver._kron_gram(terms["mu"]), a.T @ a, rtol=1e-12, atol=1e-13 * np.abs(a.T @ a).max())
@@ -251,14 +253,14 @@ def test_input_far_outside_the_training_range_gives_a_finite_output(mf_type):
 
 
 def test_least_squares_fast_path_matches_qr():
-    from controllers.anfis import _ConsequentSolver
+    from controllers.anfis.lstsq import ConsequentSolver
 
     rng = np.random.default_rng(5)
     X = np.column_stack([rng.uniform(0, 50, 500), rng.uniform(-50, 50, 500)])
     y = 30 + 12 * np.sin(X[:, 0] / 12) * np.cos(X[:, 1] / 18)
     model = ANFIS.from_data(X, 6)
     wbar, terms = model._normalised_strengths(X)
-    solver = _ConsequentSolver(X, model.n_rules, 1e-10, model.n_mfs)
+    solver = ConsequentSolver(X, model.n_rules, 1e-10, model.n_mfs)
     fast = solver.solve(wbar, y, terms["mu"])
     assert solver.used_qr == 0
     a = solver._build_regressor()
@@ -272,17 +274,17 @@ def test_least_squares_fast_path_matches_qr():
 
 @pytest.mark.parametrize("force_qr", [False, True])
 def test_projected_gram_matches_the_regularised_normal_equations(monkeypatch, force_qr):
-    import controllers.anfis as anfis_module
-    from controllers.anfis import _ConsequentSolver
+    import controllers.anfis.lstsq as lstsq_module
+    from controllers.anfis.lstsq import ConsequentSolver
 
     if force_qr:
-        monkeypatch.setattr(anfis_module, "_GRAM_MIN_RCOND", 2.0)  # rcond <= 1: always QR
+        monkeypatch.setattr(lstsq_module, "_GRAM_MIN_RCOND", 2.0)  # rcond <= 1: always QR
     rng = np.random.default_rng(6)
     X = rng.uniform(-1, 1, (300, 2))
     model = ANFIS.from_data(X, [3, 4])
     wbar, terms = model._normalised_strengths(X)
     ridge = 1e-3
-    solver = _ConsequentSolver(X, model.n_rules, ridge, model.n_mfs)
+    solver = ConsequentSolver(X, model.n_rules, ridge, model.n_mfs)
     solver.solve(wbar, np.sin(3 * X[:, 0]) + X[:, 1], terms["mu"])
     assert solver.used_qr == int(force_qr)
     a = solver._build_regressor()
@@ -293,11 +295,41 @@ def test_projected_gram_matches_the_regularised_normal_equations(monkeypatch, fo
     np.testing.assert_allclose(solver.projected_gram(B), expected, rtol=1e-9, atol=1e-12 * np.abs(expected).max())
 
 
-def test_64_rule_case_reaches_the_issue_target():
-    # The benchmark's 64-rule case (issue 5, Speed): 2 inputs x 8 bell MFs, 2000
+def test_64_rule_case_reaches_its_target():
+    # The 64-rule case of benchmarks/bench_anfis.py: 2 inputs x 8 bell MFs, 2000
     # samples, 150 epochs, defaults. Measured 1.5e-5 (MATLAB's direction: 6e-4).
     rng = np.random.default_rng(0)
     X = np.column_stack([rng.uniform(0.0, 50.0, 2000), rng.uniform(-50.0, 50.0, 2000)])
     y = 13.0 + 37.0 / (1.0 + np.exp(-(X[:, 0] - 20.0) / 8.0)) * (0.6 + 0.4 * np.cos(X[:, 1] / 30.0))
     history = ANFIS.from_data(X, 8).fit(X, y, epochs=150)
     assert history.best_rmse <= 5e-5
+
+
+BAD_ANFIS = Path(__file__).parent / "data" / "bad_anfis"
+BAD_ANFIS_CASES = json.loads((BAD_ANFIS / "MANIFEST.json").read_text(encoding="utf-8"))
+
+
+def test_bad_anfis_corpus_is_complete():
+    files = {p.name for p in BAD_ANFIS.glob("*.json")} - {"MANIFEST.json"}
+    assert files == set(BAD_ANFIS_CASES), "every file of the corpus needs its expected message in MANIFEST.json"
+
+
+@pytest.mark.parametrize("name", sorted(BAD_ANFIS_CASES))
+def test_bad_anfis_file_gives_one_line_naming_the_field(name):
+    """Each file of tests/data/bad_anfis is refused at load with an ANFISFormatError naming file and field."""
+    path = BAD_ANFIS / name
+    with pytest.raises(ANFISFormatError, match=BAD_ANFIS_CASES[name]) as info:
+        ANFIS.load(path)
+    message = str(info.value)
+    assert message.startswith(f"{path}: ") and "\n" not in message and len(message) < 300
+
+
+@pytest.mark.filterwarnings("ignore:overflow encountered:RuntimeWarning")
+def test_an_overflowing_output_says_so_and_not_that_the_input_is_not_finite():
+    model = ANFIS.from_ranges([(0, 1), (0, 1)], 2)
+    cons = np.full((model.n_rules, 3), 1e100)
+    model = ANFIS(model.centers, model.widths, cons, slopes=model.slopes)
+    with pytest.raises(ControllerConfigError, match=r"ANFIS output overflowed at x = \[1e\+300, 0\.0\]"):
+        model.predict(np.array([1e300, 0.0]))
+    with pytest.raises(ControllerConfigError, match=r"x must be finite numbers \(no NaN or inf\)"):
+        model.predict(np.array([np.nan, 0.0]))
