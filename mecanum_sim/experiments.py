@@ -21,7 +21,8 @@ from mecanum_sim.errors import ConfigError
 
 __all__ = ["check_push_completes", "rescore", "run_specs", "fixed_q_sweep", "CONTROLLERS", "PAPER_RESULTS", "RolloutSpec", "make_env", "make_controller", "run_spec", "paper_cases"]
 
-CONTROLLERS = ("anfis-mpc", "mpc", "feedforward")
+import mecanum_sim.controller_factories  # noqa: E402,F401  (registers the project's controllers)
+from mecanum_sim.registry import CONTROLLERS  # noqa: E402
 
 #: The paper's Tables 4-11 (dl in cm, dphi in 0.01 rad, "after stabilization"):
 #: (path, with disturbance) -> controller -> metric -> value (None: not given).
@@ -89,7 +90,7 @@ class RolloutSpec:
 
     def __post_init__(self) -> None:
         if self.controller not in CONTROLLERS:
-            raise ConfigError(f"unknown controller {self.controller!r}; valid: {', '.join(CONTROLLERS)}")
+            raise ConfigError(f"unknown controller {self.controller!r}; valid: {', '.join(CONTROLLERS.names())}")
         if self.controller != "anfis-mpc":
             for flag, value in (("--anfis", self.anfis), ("--q-range", self.q_range)):
                 if value is not None:
@@ -160,46 +161,9 @@ def check_push_completes(env) -> None:
         )
 
 
-def default_anfis_file(path_name: str) -> FilePath:
-    """``models/anfis_<path>.json`` for the paper's paths, the circle's for any user path."""
-    from mecanum_sim.paths import PAPER_PATHS
-    from mecanum_sim.training import anfis_file
-
-    return anfis_file(path_name if path_name in PAPER_PATHS else "circle")
-
-
 def make_controller(spec: RolloutSpec, env):
-    """The controller of ``spec`` for ``env`` (a ``MecanumTrackEnv``): only the env's matrix, path and period go in."""
-    from controllers import MPCConfig, MPCController
-    from controllers.anfis import ANFIS, ANFISFormatError
-    from controllers.anfis_mpc import ANFISMPCController
-    from controllers.feedforward import FeedForwardController
-    from controllers.types import ControllerError
-
-    try:
-        config = MPCConfig(control_period_s=env.control_period, **spec.mpc)
-    except TypeError as exc:
-        raise ConfigError(f"unknown MPC setting in {sorted(spec.mpc)}: {exc}") from None
-    except ControllerError as exc:
-        raise ConfigError(str(exc)) from None
-    M = env.wheel_to_body
-    if spec.controller == "feedforward":
-        return FeedForwardController(M, env.control_period)
-    if spec.controller == "mpc":
-        q = spec.q if spec.q is not None else env.path.default_q
-        return MPCController(M, replace(config, weight_ratio_q=float(q)))
-    file = FilePath(spec.anfis) if spec.anfis is not None else default_anfis_file(str(spec.path))
-    if not file.is_file():
-        raise ConfigError(f"ANFIS file {str(file)!r} does not exist; train one with `mecanum-sim train-anfis` or pass --anfis FILE")
-    try:
-        anfis = ANFIS.load(file)
-    except ANFISFormatError as exc:
-        raise ConfigError(str(exc)) from None
-    q_range = spec.q_range if spec.q_range is not None else env.path.q_range
-    try:
-        return ANFISMPCController(M, anfis, q_range, config)
-    except ControllerError as exc:
-        raise ConfigError(str(exc)) from None
+    """The controller of ``spec`` for ``env`` from :data:`~mecanum_sim.registry.CONTROLLERS`."""
+    return CONTROLLERS.get(spec.controller)(spec, env)
 
 
 def run_spec(spec: RolloutSpec, recorder=None):

@@ -10,9 +10,12 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
-from typing import Any, Protocol
+from dataclasses import asdict
+from typing import Protocol, runtime_checkable
 
 import numpy as np
+
+from controllers.types import Controller, StepReport
 
 from mecanum_sim.disturbance import PushReport
 from mecanum_sim.errors import ConfigError
@@ -20,20 +23,17 @@ from mecanum_sim.env import Frames, MecanumTrackEnv
 from mecanum_sim.versions import versions
 from mecanum_sim.metrics import Metrics, SettleRule, compute_metrics
 
-__all__ = ["Controller", "RolloutResult", "run_episode", "REFERENCE_MARGIN_STEPS"]
+__all__ = ["Controller", "ObservationPolicy", "RolloutResult", "StepReport", "run_episode", "REFERENCE_MARGIN_STEPS"]
 
 #: Reference rows handed to the controller beyond the episode end (covers any horizon up to this).
 REFERENCE_MARGIN_STEPS = 60
 
 
-class Controller(Protocol):
-    """What the runner needs of a controller (``controllers.MPCController`` is one)."""
+@runtime_checkable
+class ObservationPolicy(Protocol):
+    """A controller that also wants the env's observation: the runner calls ``observe(obs)`` before each ``step``."""
 
-    def reset(self, reference_poses: np.ndarray) -> None: ...
-
-    def step(self, k: int, pose: np.ndarray) -> Any:
-        """Return a report with at least ``u`` (4,) [rad/s]; ``q``, ``ok``, ``status``,
-        ``iterations``, ``solve_time_s``, ``predicted_poses`` are recorded when present."""
+    def observe(self, observation: np.ndarray) -> None: ...
 
 
 @dataclass
@@ -86,24 +86,61 @@ class RolloutResult:
 
 
 def _config_dict(controller) -> dict:
-    config = getattr(controller, "config", None)
+    config = getattr(controller, "config", None)  # optional: a controller need not have settings
     if config is None:
         return {}
     try:
-        from dataclasses import asdict
-
-        return {k: v for k, v in asdict(config).items()}
+        return dict(asdict(config))
     except TypeError:
         return {"config": repr(config)}
 
 
-def _controller_period(controller) -> float | None:
-    """The control period a controller was built for, if it says (MPC config, ANFIS-MPC, feed-forward)."""
-    config = getattr(controller, "config", None)
-    period = getattr(config, "control_period_s", None)
-    if period is None:
-        period = getattr(controller, "period", None)
-    return None if period is None else float(period)
+def _check_controller(controller, env) -> None:
+    if not isinstance(controller, Controller):
+        raise ConfigError(
+            f"{type(controller).__name__} is not a controller: it needs reset(reference_poses), step(k, pose) "
+            "and the attributes name and control_period_s (see controllers.types.Controller)."
+        )
+    period = float(controller.control_period_s)
+    if abs(period - env.control_period) > 1e-9:
+        raise ConfigError(
+            f"the controller's control period ({period:g} s) differs from the env's ({env.control_period:g} s); "
+            "build it with the env's, e.g. MPCConfig(control_period_s=env.unwrapped.control_period)."
+        )
+
+
+def _check_report(report, controller) -> None:
+    if not isinstance(report, StepReport):
+        missing = [f for f in ("u", "q", "ok", "status", "iterations", "solve_time_s", "predicted_poses") if not hasattr(report, f)]
+        raise ConfigError(
+            f"{type(controller).__name__}.step returned a {type(report).__name__} without {', '.join(missing)}; "
+            "a step report needs the fields of controllers.types.StepReport."
+        )
+
+
+def _loop(env, controller, seed):
+    """Reset, then step until the episode ends: the infos, commands, rewards, reports and controller times."""
+    base = env.unwrapped
+    obs, info = env.reset(seed=seed)
+    controller.reset(base.reference_samples(REFERENCE_MARGIN_STEPS))
+    wants_obs = isinstance(controller, ObservationPolicy)
+    infos, commands, rewards, reports, ctimes = [info], [], [], [], []
+    for k in range(base.n_steps):
+        t0 = time.perf_counter()
+        if wants_obs:
+            controller.observe(obs)
+        report = controller.step(k, info["pose"])
+        ctimes.append(time.perf_counter() - t0)
+        if k == 0:
+            _check_report(report, controller)
+        reports.append(report)
+        obs, reward, terminated, truncated, info = env.step(np.asarray(report.u, dtype=float))
+        infos.append(info)
+        commands.append(info["command"])
+        rewards.append(reward)
+        if terminated or truncated:
+            break
+    return infos, commands, rewards, reports, ctimes
 
 
 def run_episode(
@@ -127,52 +164,38 @@ def run_episode(
         metadata: Extra metadata to store with the result (and the recording).
     """
     base: MecanumTrackEnv = env.unwrapped
-    period = _controller_period(controller)
-    if period is not None and abs(period - base.control_period) > 1e-9:
-        raise ConfigError(
-            f"the controller's control period ({period:g} s) differs from the env's ({base.control_period:g} s); "
-            "build it with the env's, e.g. MPCConfig(control_period_s=env.unwrapped.control_period)."
-        )
-    obs, info = env.reset(seed=seed)
-    controller.reset(base.reference_samples(REFERENCE_MARGIN_STEPS))
+    _check_controller(controller, base)
+    infos, commands, rewards, reports, ctimes = _loop(env, controller, seed)
+    push = next((i["push"] for i in infos if "push" in i), None)
+    reason = infos[-1].get("termination_reason", "duration") if len(infos) > 1 else "duration"
+    result = _assemble(base, controller, seed, infos, commands, rewards, reports, ctimes, push, reason, settle)
+    result.metadata.update(metadata or {})
+    if recorder is not None:
+        recorder.record(result, base.model)
+    return result
 
-    infos = [info]
-    commands, rewards, reports, ctimes = [], [], [], []
-    push = None
-    reason = "duration"
-    for k in range(base.n_steps):
-        t0 = time.perf_counter()
-        report = controller.step(k, info["pose"])
-        ctimes.append(time.perf_counter() - t0)
-        reports.append(report)
-        obs, reward, terminated, truncated, info = env.step(np.asarray(report.u, dtype=float))
-        infos.append(info)
-        commands.append(info["command"])
-        rewards.append(reward)
-        if "push" in info:
-            push = info["push"]
-        if terminated or truncated:
-            reason = info.get("termination_reason", "duration")
-            break
+
+def _assemble(base, controller, seed, infos, commands, rewards, reports, ctimes, push, reason, settle) -> RolloutResult:
+    """The :class:`RolloutResult` of one finished episode."""
 
     def series(key: str) -> np.ndarray:
         return np.array([i[key] for i in infos])
 
-    def report_field(name: str, default) -> np.ndarray:
-        return np.array([getattr(r, name, default) for r in reports])
+    def report_field(name: str) -> np.ndarray:
+        return np.array([getattr(r, name) for r in reports])
 
     t = series("time")
     dl, dl_signed, dphi, slip = series("dl"), series("dl_signed"), series("dphi"), series("slip")
-    commands_arr = np.array(commands).reshape(-1, 4)
-    q = report_field("q", np.nan).astype(float)
-    iterations = report_field("iterations", 0).astype(int)
-    solver_ok = report_field("ok", True).astype(bool)
+    commands_arr = np.array(commands).reshape(-1, base.robot.n_wheels)
+    q = report_field("q").astype(float)
+    iterations = report_field("iterations").astype(int)
+    solver_ok = report_field("ok").astype(bool)
     ctime_arr = np.array(ctimes)
-    predicted = [getattr(r, "predicted_poses", None) for r in reports]
+    predicted = [r.predicted_poses for r in reports]
     predicted_arr = np.array(predicted) if predicted and all(p is not None for p in predicted) else None
     meta = {
         "path": base.path.name,
-        "controller": getattr(controller, "name", type(controller).__name__),
+        "controller": controller.name,
         "controller_config": _config_dict(controller),
         "backend": base.backend,
         "control_period_s": base.control_period,
@@ -185,8 +208,7 @@ def run_episode(
         "scenario": infos[0].get("scenario"),
         "versions": versions(),
     }
-    meta.update(metadata or {})
-    result = RolloutResult(
+    return RolloutResult(
         t=t,
         pose=series("pose"),
         reference=series("reference"),
@@ -200,9 +222,9 @@ def run_episode(
         rewards=np.array(rewards),
         q=q,
         solver_ok=solver_ok,
-        solver_status=[str(getattr(r, "status", "n/a")) for r in reports],
+        solver_status=[str(r.status) for r in reports],
         iterations=iterations,
-        solve_time_s=report_field("solve_time_s", np.nan).astype(float),
+        solve_time_s=report_field("solve_time_s").astype(float),
         controller_time_s=ctime_arr,
         predicted_poses=predicted_arr,
         push=push,
@@ -211,6 +233,3 @@ def run_episode(
         metrics=compute_metrics(t, dl, dl_signed, dphi, commands_arr, slip, solver_ok, ctime_arr, settle, q=q, iterations=iterations),
         metadata=meta,
     )
-    if recorder is not None:
-        recorder.record(result, base.model)
-    return result

@@ -230,13 +230,23 @@ def test_sigterm_while_writing_the_recording_leaves_no_file(tmp_path, monkeypatc
     assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL
 
 
-def test_metrics_json_stdout_stays_pure_when_a_library_prints(tmp_path):
-    # q = 1e300 makes OSQP's C code print "ERROR in osqp_update_data_mat" to file descriptor 1.
-    argv = ["rollout", "--backend", "kinematic", "--controller", "mpc", "--q", "1e300", "--duration", "3", "--no-record", "--metrics-json", "-"]
-    proc = subprocess.run([sys.executable, "-m", "mecanum_sim.cli", *argv], capture_output=True, text=True, cwd=tmp_path, timeout=120)
-    assert proc.returncode == 0, proc.stderr
-    assert "osqp" in proc.stderr.lower()
-    assert json.loads(proc.stdout)["end_time_s"] > 0
+def test_metrics_json_stdout_stays_pure_when_a_library_prints(tmp_path, monkeypatch, capfd):
+    # A C library (OSQP, MuJoCo) writing to file descriptor 1 during the rollout must not reach stdout.
+    from mecanum_sim import runner
+
+    run_episode = runner.run_episode
+
+    def noisy(*args, **kwargs):
+        os.write(1, b"ERROR in some_c_library\n")
+        return run_episode(*args, **kwargs)
+
+    monkeypatch.setattr(runner, "run_episode", noisy)
+    monkeypatch.chdir(tmp_path)
+    argv = ["rollout", "--backend", "kinematic", "--controller", "mpc", "--duration", "3", "--no-record", "--metrics-json", "-"]
+    assert main(argv) == 0
+    out, err = capfd.readouterr()
+    assert "ERROR in some_c_library" in err
+    assert json.loads(out)["end_time_s"] > 0
 
 
 @pytest.mark.parametrize("link", ["symlink", "hardlink"])

@@ -10,6 +10,8 @@ import argparse
 import math
 import sys
 
+import mecanum_sim.backends  # noqa: F401  (registers the backends)
+from mecanum_sim.registry import BACKENDS
 from mecanum_sim.errors import ConfigError
 
 __all__ = [
@@ -118,7 +120,7 @@ def add_scenario_options(p: argparse.ArgumentParser, *, single: bool) -> None:
     """The options that define the simulated scenario; ``single``: those of one rollout too (path, backend, push)."""
     if single:
         p.add_argument("--path", default="circle", help="reference: 'circle' (paper Path I, Eq. 33), 'infinity' (Path II, Eq. 34) or a CSV file with columns t,x,y,phi [s, m, m, rad] (default: circle)")
-        p.add_argument("--backend", default="mujoco", choices=["mujoco", "kinematic"], help="'mujoco' = contact physics with roller slip, 'kinematic' = the paper's ideal model (default: mujoco)")
+        p.add_argument("--backend", default="mujoco", choices=BACKENDS.names(), help="; ".join(f"'{n}': {BACKENDS.entry(n).description}" for n in BACKENDS) + " (default: mujoco)")
         p.add_argument(
             "--disturbance",
             default="paper",

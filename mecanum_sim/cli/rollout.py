@@ -10,6 +10,7 @@ from pathlib import Path as FilePath
 from mecanum_sim.cli.args import add_scenario_options, file_name, mpc_overrides, pose, positive, progress_enabled, q_range, refuse_same_files, seed
 from mecanum_sim.cli.limits import check_scenario_size
 from mecanum_sim.cli.report import finite_or_none, metrics_table, stdout_to_stderr, write_json
+from mecanum_sim.experiments import CONTROLLERS
 from mecanum_sim.errors import ConfigError
 from mecanum_sim.files import check_output_file
 
@@ -20,7 +21,7 @@ def add_parser(sub) -> None:
     """Add the ``rollout`` command to the subparsers ``sub``."""
     r = sub.add_parser("rollout", help="run one rollout, write a Rerun recording, print the metrics", description="Run one rollout, write a Rerun .rrd recording and print the paper's metrics. With no options: Path I, ANFIS-MPC, mujoco backend, the paper's push.")
     add_scenario_options(r, single=True)
-    r.add_argument("--controller", default="anfis-mpc", choices=["anfis-mpc", "mpc", "feedforward"], help="'anfis-mpc' (q picked by the ANFIS), 'mpc' (fixed q), 'feedforward' (open loop, no feedback) (default: anfis-mpc)")
+    r.add_argument("--controller", default="anfis-mpc", choices=CONTROLLERS.names(), help="; ".join(f"'{n}': {CONTROLLERS.entry(n).description}" for n in CONTROLLERS) + " (default: anfis-mpc)")
     r.add_argument("--q", type=positive("q"), default=None, help="fixed weight ratio q = q_x/q_phi = q_y/q_phi for --controller mpc [-] (default: the path's, 25 on circle, 15 on infinity)")
     r.add_argument("--anfis", type=file_name, default=None, metavar="FILE", help="trained ANFIS JSON for anfis-mpc (default: models/anfis_<path>.json; the circle's for a CSV path)")
     r.add_argument("--q-range", type=q_range, default=None, metavar="LOW,HIGH", help="range the ANFIS output q is clipped to (default: the path's, 13,50 on circle, 9,15 on infinity, 13,50 for a CSV path)")
