@@ -17,6 +17,7 @@ from gymnasium import spaces
 
 import mecanum_sim.backends  # noqa: F401  (registers the built-in backends)
 from mecanum_sim.backends.base import PhysicsBackend, PhysicsParameters, PushEvent
+from mecanum_sim.disturbance import Disturbance
 from mecanum_sim.errors import ConfigError
 from mecanum_sim.frames import Frames, FrameSampler
 from mecanum_sim.model import load_model
@@ -205,7 +206,9 @@ class MecanumTrackEnv(gym.Env):
         self._n_sub = self.physics.n_sub
         self.duration = episode_duration(real_number(duration, "duration", "s"), control_period, self.path)
         self.n_steps = int(np.floor(self.duration / control_period + 1e-9))
-        self.nominal_disturbance = episode_disturbance(disturbance, self.path, self.duration)
+        self.nominal_disturbance = episode_disturbance(
+            disturbance, self.path, self.duration, self.n_steps * control_period, self.robot.timestep_s, control_period
+        )
         self.disturbance = self.nominal_disturbance
         self.randomization = parse_randomization(randomization)
         self._check_push_times()
@@ -251,10 +254,12 @@ class MecanumTrackEnv(gym.Env):
     # ------------------------------------------------------------------ construction helpers
     def _check_push_times(self) -> None:
         window = self.randomization.push_time_s
-        if window is not None and window[1] >= self.duration:
+        pulse = (self.nominal_disturbance or Disturbance(0.2)).duration_s  # the drawn push keeps the nominal pulse_s
+        end = self.n_steps * self.control_period
+        if window is not None and window[1] + pulse > end + 1e-9:
             raise ConfigError(
-                f"randomization push_time_s {window} reaches past the {self.duration:g} s episode; "
-                f"give times below {self.duration:g} s."
+                f"randomization push_time_s {window} reaches past the {end:g} s episode (a {pulse:g} s pulse must end by then); "
+                f"give times up to {end - pulse:g} s."
             )
 
     def _frame_sampler(self, frame_rate: float | None) -> FrameSampler | None:
@@ -316,10 +321,12 @@ class MecanumTrackEnv(gym.Env):
         }
 
     def _push_events(self) -> tuple[PushEvent, ...]:
-        d, t0 = self.disturbance, self.time
-        if d is None or not (t0 - 1e-9 <= d.time_s < t0 + self.control_period - 1e-9):
+        d = self.disturbance
+        if d is None:
             return ()
-        return (PushEvent(self._k * self._n_sub + int(round((d.time_s - t0) / self.robot.timestep_s)), d),)
+        step = int(round(d.time_s / self.robot.timestep_s))  # the physics step the push starts at
+        base = self._k * self._n_sub
+        return (PushEvent(step, d),) if base <= step < base + self._n_sub else ()
 
     # ------------------------------------------------------------------ frames
     def _start_frames(self) -> None:
@@ -441,6 +448,7 @@ class MecanumTrackEnv(gym.Env):
         info["command"] = command
         if outcome.push is not None:
             info["push"] = outcome.push
+            info["push_heading_kick_rad"] = outcome.push.heading_kick_rad
         reward = info["reward_distance"] + info["reward_heading"]
         terminated = False
         if outcome.fault is not None:

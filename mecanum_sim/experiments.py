@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from mecanum_sim.disturbance import check_push_fits
 from mecanum_sim.errors import ConfigError
 
 __all__ = ["check_push_completes", "rescore", "run_specs", "fixed_q_sweep", "CONTROLLERS", "PAPER_RESULTS", "RolloutSpec", "make_env", "make_controller", "run_spec", "paper_cases"]
@@ -130,30 +131,18 @@ def make_env(spec: RolloutSpec):
 def check_push_completes(env) -> None:
     """Raise :class:`ConfigError` unless the push of ``env`` (if any) ends within the episode.
 
-    A push lasts its force pulse plus the settling time after which its
-    displacement is measured (``Disturbance.pulse_s`` + ``settle_s``). The same
-    rule holds on both backends, although the kinematic backend jumps
-    instantly, so that a scenario means the same on both. A push that would be
-    cut off by the episode's end (the last control sample, ``n_steps`` control
-    periods) is refused rather than realised in part or not at all.
+    A push lasts its force pulse (``Disturbance.pulse_s``; its displacement is
+    measured at the pulse's end), a jump no time. The same rule holds on both
+    backends (:func:`~mecanum_sim.disturbance.check_push_fits`), although the
+    kinematic backend jumps instantly, so that a scenario means the same on both.
+    A push that would be cut off by the episode's end (the last control sample,
+    ``n_steps`` control periods) is refused rather than realised in part or not at all.
+    The env already refuses its nominal push; this checks a scenario's drawn one.
 
     Args:
         env: A ``MecanumTrackEnv``.
     """
-    d = env.disturbance
-    if d is None:
-        return
-    push_end = d.time_s + d.pulse_s + d.settle_s
-    episode_end = env.n_steps * env.control_period
-    if push_end > episode_end + 1e-9:
-        latest = episode_end - d.pulse_s - d.settle_s
-        shortest = math.ceil(push_end / env.control_period - 1e-9) * env.control_period
-        earlier = f"push at t <= {latest:g} s or " if latest >= 0 else ""
-        raise ConfigError(
-            f"the push at t = {d.time_s:g} s lasts until t = {push_end:g} s (pulse {d.pulse_s:g} s + settling {d.settle_s:g} s), "
-            f"after the episode's end at t = {episode_end:g} s ({env.n_steps} control periods of {env.control_period:g} s); "
-            f"{earlier}run for >= {shortest:g} s"
-        )
+    check_push_fits(env.disturbance, env.n_steps * env.control_period, env.robot.timestep_s, env.control_period)
 
 
 def default_anfis_file(path_name: str) -> FilePath:

@@ -6,7 +6,7 @@ from typing import Any
 
 import numpy as np
 
-from mecanum_sim.disturbance import Disturbance, parse_disturbance
+from mecanum_sim.disturbance import Disturbance, check_push_fits, parse_disturbance
 from mecanum_sim.errors import ConfigError
 from mecanum_sim.paths import Path
 
@@ -61,8 +61,12 @@ def episode_duration(duration: float, T: float, path: Path) -> float:
     return duration
 
 
-def episode_disturbance(disturbance: object, path: Path, duration: float) -> Disturbance | None:
-    """The push of an episode: ``"paper"`` is the path's (dropped if the episode ends first); others are parsed and checked."""
+def episode_disturbance(disturbance: object, path: Path, duration: float, episode_s: float, timestep_s: float, control_period_s: float) -> Disturbance | None:
+    """The push of an episode: ``"paper"`` is the path's (dropped if the episode ends first); others are parsed.
+
+    A push that starts must complete by ``episode_s`` [s], the end of the last
+    control period (:func:`~mecanum_sim.disturbance.check_push_fits`).
+    """
     paper = isinstance(disturbance, str) and disturbance == PAPER_DISTURBANCE
     if paper:
         disturbance = path.default_disturbance_m or None
@@ -74,4 +78,5 @@ def episode_disturbance(disturbance: object, path: Path, duration: float) -> Dis
             f"disturbance at t = {resolved.time_s:g} s is not within the {duration:g} s episode; "
             "give a time < duration or disturbance=None."
         )
+    check_push_fits(resolved, episode_s, timestep_s, control_period_s)
     return resolved

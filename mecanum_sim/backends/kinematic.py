@@ -16,7 +16,7 @@ import mujoco
 import numpy as np
 
 from mecanum_sim.backends.base import PhysicsParameters, PlanarState, PushEvent, StepOutcome, substeps_per_period
-from mecanum_sim.disturbance import PushReport
+from mecanum_sim.disturbance import jump_report
 from mecanum_sim.errors import ConfigError
 from mecanum_sim.frames import FrameSampler
 from mecanum_sim.kinematics import integrate_pose
@@ -93,7 +93,7 @@ class KinematicBackend:
             if cut in jumps:
                 d = jumps[cut]
                 pose[:2] += d.offset
-                push = PushReport(d.time_s, 0.0, d.displacement_m, d.displacement_m, np.zeros(3), tuple(d.direction))
+                push = jump_report(d, dt)
             if observer is not None and (base + cut) % observer.every == 0:
                 self.state = PlanarState(pose, self.state.wheel_speeds, angles, self.state.twist, self.state.slip)
                 observer.sample(t0 + cut * dt, self)

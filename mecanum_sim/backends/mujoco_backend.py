@@ -1,10 +1,12 @@
 """MuJoCo contact physics of the chassis: rollers, slip, the push as a real force.
 
 One :meth:`MuJoCoBackend.step` holds the wheel-speed command on the velocity
-servos for the period's physics steps. A push event is calibrated from the
-current state (:func:`~mecanum_sim.disturbance.calibrate_push`) and applied as
-a half-sine ``xfrc_applied`` pulse, stepping one physics step at a time while
-the pulse lasts; otherwise physics runs in chunks up to the next frame sample.
+servos for the period's physics steps. A push event is planned at its physics
+step from the state there (:func:`~mecanum_sim.push.plan_push`) and applied as
+a guided ``xfrc_applied`` pulse (:class:`~mecanum_sim.push.LivePush`), or as a
+jump (:func:`~mecanum_sim.push.apply_jump`), stepping one physics step at a
+time while the pulse lasts; otherwise physics runs in chunks up to the next
+frame sample.
 After the period the planar state is read from the free joint and the wheel
 hinges, after :class:`~mecanum_sim.backends.faults.FaultMonitor` has checked
 the state for physics faults (warnings, NaN, sinking, lift-off, tilt, overspeed).
@@ -20,10 +22,10 @@ import numpy as np
 from mecanum_sim.backends.base import PhysicsParameters, PlanarState, PushEvent, StepOutcome, substeps_per_period
 from mecanum_sim.backends.faults import FaultLimits, FaultMonitor
 from mecanum_sim.backends.kinematic import place_chassis
-from mecanum_sim.disturbance import calibrate_push
 from mecanum_sim.errors import ConfigError
 from mecanum_sim.frames import FrameSampler
 from mecanum_sim.kinematics import twist_between, wrap_angle
+from mecanum_sim.push import LivePush, apply_jump, plan_push, start_push
 from mecanum_sim.robot import RobotSpec, read_state
 
 __all__ = ["MuJoCoBackend"]
@@ -32,20 +34,11 @@ _STATE_SPEC = mujoco.mjtState.mjSTATE_INTEGRATION
 
 
 @dataclass(frozen=True)
-class _Pulse:
-    """A force pulse in progress: global physics steps [first, last) and the peak force [N]."""
-
-    first: int
-    last: int
-    force: np.ndarray
-
-
-@dataclass(frozen=True)
 class _Snapshot:
     backend: str
     period: int
     state: PlanarState
-    pulse: _Pulse | None
+    pulse: LivePush | None
     physics: np.ndarray
     fault_baseline: tuple
 
@@ -72,7 +65,7 @@ class MuJoCoBackend:
         self.n_sub = substeps_per_period(self.control_period_s, robot.timestep_s)
         self._qpos0 = model.qpos0.copy()
         self._period = 0
-        self._pulse: _Pulse | None = None
+        self._pulse: LivePush | None = None  # the push in progress, an immutable snapshot
         self.faults = FaultMonitor(model, robot, fault_limits)
         self._floor = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "floor")
         body = robot.index.body
@@ -119,13 +112,8 @@ class MuJoCoBackend:
         d.ctrl[index.actuators] = command
         angles0 = d.qpos[index.wheel_qpos].copy()
         pose0 = self.state.pose
-        push = None
         base = self._period * self.n_sub  # global index of this period's first physics step
-        for event in events:
-            push = calibrate_push(m, d, index.body, event.disturbance)
-            n_pulse = max(1, int(round(event.disturbance.pulse_s / self.robot.timestep_s)))
-            self._pulse = _Pulse(event.step, event.step + n_pulse, push.force)
-        self._run(base, observer)
+        push = self._run(base, events, observer)
         self._period += 1
         fault = self.faults.check(d)
         if fault is not None:
@@ -139,32 +127,38 @@ class MuJoCoBackend:
         self.state = PlanarState(pose, wheel_speeds, d.qpos[index.wheel_qpos].copy(), twist, slip)
         return StepOutcome(push=push)
 
-    def _run(self, base: int, observer: FrameSampler | None) -> None:
-        """Physics for one period: one step at a time during a pulse, up to the next frame otherwise."""
-        m, d, body = self.model, self.data, self.robot.index.body
+    def _run(self, base: int, events: tuple[PushEvent, ...], observer: FrameSampler | None):
+        """Physics for one period: one step at a time during a pulse, up to the next frame otherwise.
+
+        Returns the :class:`~mecanum_sim.disturbance.PushReport` of a push that started, else None.
+        """
+        m, d, index = self.model, self.data, self.robot.index
         n, dt = self.n_sub, self.robot.timestep_s
         t0 = self._period * self.control_period_s
-        i = 0
+        starts = {e.step - base: e.disturbance for e in events if 0 <= e.step - base < n}
+        push, i = None, 0
         while i < n:
             stop = n
             if observer is not None:
                 stop = min(n, ((base + i) // observer.every + 1) * observer.every - base)
-            pulse = self._pulse
-            if pulse is not None:
-                g = base + i
-                if g < pulse.first:
-                    stop = min(stop, pulse.first - base)
-                elif g < pulse.last:
-                    # Half-sine profile sampled at mid-step (the same as the calibration).
-                    d.xfrc_applied[body, :3] = pulse.force * np.sin(np.pi * (g - pulse.first + 0.5) / (pulse.last - pulse.first))
-                    stop = i + 1
+            if i in starts:  # the push starts now: plan it from this state (data untouched), then apply it
+                push = plan_push(m, d, index.body, index.qpos, starts[i])
+                if push.mode == "jump":
+                    apply_jump(m, d, index.qpos, push.offset)
+                else:
+                    self._pulse = start_push(m, d, push)
+            stop = min([stop] + [j for j in starts if j > i])
+            pulsing = self._pulse is not None
+            if pulsing:
+                d.xfrc_applied[index.body], self._pulse = self._pulse.advance(m, d)
+                stop = i + 1
             mujoco.mj_step(m, d, nstep=stop - i)
             i = stop
-            if pulse is not None and base + i >= pulse.last:
-                d.xfrc_applied[body, :3] = 0.0
-                self._pulse = None
+            if pulsing and self._pulse is None:
+                d.xfrc_applied[index.body] = 0.0
             if observer is not None and (base + i) % observer.every == 0:
                 observer.sample(t0 + i * dt, self)
+        return push
 
     def body_poses(self) -> tuple[np.ndarray, np.ndarray]:
         # After mj_step the body poses lag qpos by one step; refresh them.
