@@ -116,8 +116,8 @@ class MecanumTrackEnv(gym.Env):
     period on the mujoco backend), ``body_twist`` (mean over the period),
     ``slip`` (body twist implied by the mean wheel speeds through the no-slip
     kinematics minus the measured mean body twist), ``command``, ``reward_*``,
-    and ``push`` (a :class:`~mecanum_sim.disturbance.PushReport`) in the step
-    where the disturbance starts.
+    and ``push`` (a :class:`~mecanum_sim.disturbance.PushReport`) and
+    ``push_heading_kick_rad`` in the step where the disturbance starts.
 
     ## Arguments
     - ``path``: ``"circle"`` | ``"infinity"`` | callable ``t -> pose`` | CSV file | ``Path``.
@@ -130,7 +130,7 @@ class MecanumTrackEnv(gym.Env):
       at 10 s; none on user paths or episodes that end before 10 s), ``None``
       for none, metres in X at 10 s, a dict of
       :class:`~mecanum_sim.disturbance.Disturbance` fields or a ``Disturbance``
-      (its time must lie within the episode).
+      (it must complete within the episode: a pulse must end by its end).
     - ``variant``: model variant registered in ``mecanum_sim.registry.VARIANTS``
       (``"default"``, ``"low_friction"``).
     - ``xml_file``: a scene file of your own (a chassis body and free joint

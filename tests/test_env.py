@@ -141,21 +141,23 @@ def _feedforward_run(**kwargs):
     return run_episode(env, FeedForwardController(base.wheel_to_body, base.control_period), seed=0)
 
 
-@pytest.mark.parametrize("displacement", [0.2, 0.1])
-def test_push_realises_requested_displacement(displacement):
-    """Open loop, pushed vs not pushed: the position difference 0.3 s after the
-    push starts (pulse 0.2 s + settle 0.1 s) is the requested one within 15 %."""
+@pytest.mark.parametrize("displacement, direction", [(0.2, (1, 0)), (0.1, (-1, -1))])
+def test_push_realises_requested_displacement(displacement, direction):
+    """Open loop, pushed vs not pushed: the position difference at the end of the
+    0.3 s pulse (10.3 s) is the requested one within 5 %, although the
+    feed-forward commands change every 0.1 s during the pulse."""
     common = dict(duration=11.0, control_period=0.1)
-    pushed = _feedforward_run(disturbance=displacement, **common)
+    dist = {"displacement_m": displacement, "direction": direction}
+    pushed = _feedforward_run(disturbance=dist, **common)
     plain = _feedforward_run(disturbance=None, **common)
     k = int(round(10.3 / 0.1))
     delta = pushed.pose[k, :2] - plain.pose[k, :2]
-    assert pushed.push is not None and pushed.push.peak_force_n > 0
-    assert np.linalg.norm(delta) == pytest.approx(displacement, rel=0.15)
-    assert abs(delta[1]) < 0.3 * displacement  # in X, as requested
+    assert pushed.push is not None and pushed.push.peak_force_n > 0 and pushed.push.end_time_s == pytest.approx(10.3)
+    requested = displacement * np.array(direction) / np.linalg.norm(direction)
+    assert np.linalg.norm(delta - requested) <= 0.05 * displacement
     # Before the push the two runs are identical.
     k0 = int(round(10.0 / 0.1))
-    assert np.array_equal(pushed.pose[:k0], plain.pose[:k0])
+    assert np.array_equal(pushed.pose[: k0 + 1], plain.pose[: k0 + 1])
 
 
 def test_kinematic_push_is_an_exact_jump():
