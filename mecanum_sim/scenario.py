@@ -91,7 +91,7 @@ class Randomization:
         object.__setattr__(self, "start_heading_rad", _check_scale("start_heading_rad", self.start_heading_rad, np.pi))
         object.__setattr__(self, "com_offset_m", _check_scale("com_offset_m", self.com_offset_m, 0.2))
         bounds = {
-            "push_magnitude_m": (1e-3, 2.0),
+            "push_magnitude_m": (1e-3, 1.0),  # larger pushes tilt the chassis past the push planner's 10 deg limit
             "push_direction_rad": (-2 * np.pi, 2 * np.pi),
             "push_time_s": (0.0, 1e5),
             "floor_friction": FLOOR_FRICTION_RANGE,
