@@ -60,7 +60,8 @@ class SettleRule:
     def settling_index(self, t: np.ndarray, *errors: np.ndarray) -> int:
         """Index of the first sample of the settled window."""
         if self.settle_time_s is not None:
-            return int(np.searchsorted(t, self.settle_time_s - 1e-9))
+            # An episode that ended before the window (off the path) is scored on its last sample.
+            return min(int(np.searchsorted(t, self.settle_time_s - 1e-9)), len(t) - 1)
         n = len(t)
         tail = max(1, int(np.ceil(self.tail_fraction * n)))
         index = 0

@@ -1,4 +1,4 @@
-"""The headless ``mecanum-sim`` command: ``rollout``, ``compare`` and ``train-anfis``.
+"""The headless ``mecanum-sim`` command: ``rollout``, ``compare``, ``evaluate`` and ``train-anfis``.
 
 One module per command (:mod:`~mecanum_sim.cli.rollout`,
 :mod:`~mecanum_sim.cli.compare`, :mod:`~mecanum_sim.cli.train`), each adding
@@ -20,7 +20,7 @@ import sys
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 
-from mecanum_sim.cli import compare, rollout, train
+from mecanum_sim.cli import compare, evaluate, rollout, train
 from mecanum_sim.cli.args import EXIT_INTERRUPTED, EXIT_TERMINATED, EXIT_USAGE, Parser
 from mecanum_sim.errors import MecanumSimError
 
@@ -30,8 +30,8 @@ __all__ = ["build_parser", "main"]
 def build_parser() -> Parser:
     """The ``mecanum-sim`` argument parser with its three commands."""
     parser = Parser(prog="mecanum-sim", description="Path tracking of a Mecanum chassis in MuJoCo: MPC and ANFIS-MPC (Pang et al. 2021), headless.")
-    sub = parser.add_subparsers(dest="command", required=True, parser_class=Parser, metavar="{rollout,compare,train-anfis}")
-    for command in (rollout, compare, train):
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=Parser, metavar="{rollout,compare,evaluate,train-anfis}")
+    for command in (rollout, compare, evaluate, train):
         command.add_parser(sub)
     return parser
 
