@@ -97,5 +97,5 @@ def drive_twist(
         height_ripple=float(np.ptp(heights)),
         mean_height=float(np.mean(heights)),
         yaw_rate_ripple=float(np.ptp(measured[:, 2])),
-        warnings=int(sum(w.number for w in data.warning)),
+        warnings=int(data.warning.number.sum()),
     )

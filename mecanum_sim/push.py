@@ -246,7 +246,7 @@ class _Scratch:
         self.yaw_inertia = float(full[self.va + 5, self.va + 5])
         d = self.data
         self.arm_body = _rotation(d, self.qa).T @ (d.subtree_com[body] - d.xipos[body])
-        self.warnings0 = np.array([w.number for w in data.warning])
+        self.warnings0 = data.warning.number.copy()
 
     def reset(self) -> None:
         mujoco.mj_setState(self.model, self.data, self.state, _STATE_SPEC)
@@ -254,7 +254,7 @@ class _Scratch:
 
     def fault(self) -> str | None:
         """MuJoCo warnings raised in the scratch runs so far, or None."""
-        new = [mujoco.mjtWarning(i).name for i, w in enumerate(self.data.warning) if w.number > self.warnings0[i]]
+        new = [mujoco.mjtWarning(i).name for i in np.nonzero(self.data.warning.number > self.warnings0)[0]]
         return ", ".join(new) or None
 
     def run(self, guide: Guide | None, nstep: int, base: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, float]:

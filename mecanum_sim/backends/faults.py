@@ -87,7 +87,7 @@ class FaultMonitor:
 
     def start(self, data: mujoco.MjData) -> None:
         """Remember the start state (after ``mj_forward``) of a new episode."""
-        self._warnings0 = np.array([w.number for w in data.warning])
+        self._warnings0 = data.warning.number.copy()
         self._height0 = float(data.qpos[self.robot.index.qpos + 2])
         self._wheel_height0 = data.xpos[self.robot.index.wheel_bodies, 2].copy()
 
@@ -102,7 +102,7 @@ class FaultMonitor:
 
     def check(self, data: mujoco.MjData) -> Fault | None:
         """The first fault of ``data`` in the order of :data:`FAULT_KINDS`, or None."""
-        counts = np.array([w.number for w in data.warning])
+        counts = data.warning.number.copy()
         new = np.nonzero(counts > self._warnings0)[0]
         if len(new):
             return Fault("mujoco_warning", ", ".join(mujoco.mjtWarning(i).name for i in new))
