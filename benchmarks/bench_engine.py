@@ -9,6 +9,14 @@
    rollout time in the workers.
 4. Whether every run gave bit-identical metrics (wall-clock metrics aside).
 
+Each run also prints the cores it used: the jobs' CPU time over the wall. On
+a quiet 2-core machine the 2-worker runs use ~2; less means other load, and
+then the wall ratios say little. With ``sched_autogroup`` on (Linux's default
+for desktops; printed in the header) CPU is shared per session, not per
+process: the pool's workers share the session of this script, while Ray's
+run in the session of its raylet, so under other load Ray looks faster than
+the pool and 2 workers no faster than 1.
+
 The scenarios: half kinematic, half MuJoCo; circle and infinity; fixed-q MPC
 and ANFIS-MPC; with and without the paper's push; each start moved by
 N(0, 2 mm) in x and y and N(0, 2 mrad) in heading, drawn from the scenario's index.
@@ -111,8 +119,8 @@ def run(specs: list[RolloutSpec], use_ray: bool) -> None:
             runs["ray2"] = (wall, results, job_wall, engine.start_cost_s)
 
     def line(label: str, name: str) -> None:
-        wall, _, _, start = runs[label]
-        print(f"  {name:<28} wall {wall:6.1f} s   {n / wall:5.2f} rollouts/s   (start cost {start:.2f} s, not in the wall)")
+        wall, _, cpu, start = runs[label]
+        print(f"  {name:<26} wall {wall:6.1f} s  {n / wall:5.2f} rollouts/s  cores used {cpu.sum() / wall:4.2f}  (start cost {start:.2f} s, not in the wall)")
 
     print(f"rollouts: {n}")
     line("pool1", "local pool, 1 worker")
@@ -150,7 +158,12 @@ def main() -> None:
             print("ray is not installed (pip install 'mecanum-sim[ray]'): skipping the Ray run", file=sys.stderr)
             use_ray = False
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
-    print(f"bench_engine: {n} scenarios of {duration:g} s, {os.cpu_count()} cores, 1-min load average before: {load:.2f}")
+    try:
+        with open("/proc/sys/kernel/sched_autogroup_enabled") as fh:
+            autogroup = "on" if fh.read().strip() == "1" else "off"
+    except OSError:
+        autogroup = "n/a"
+    print(f"bench_engine: {n} scenarios of {duration:g} s, {os.cpu_count()} cores, 1-min load average before: {load:.2f}, sched_autogroup {autogroup}")
     run(scenarios(n, duration), use_ray)
     if hasattr(os, "getloadavg"):
         print(f"1-min load average after: {os.getloadavg()[0]:.2f} (ratios of wall times need a machine without other load)")

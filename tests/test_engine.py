@@ -216,6 +216,14 @@ def test_interrupt_stops_parent_and_workers(how):
     assert not [p for p in pids if _alive(p)]
 
 
+def test_script_without_main_guard_gets_a_hint_not_a_hang(tmp_path):
+    script = tmp_path / "unguarded.py"
+    script.write_text("from mecanum_sim.engine import LocalEngine\nLocalEngine(workers=1).start()\n")
+    out = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=60)
+    assert out.returncode != 0
+    assert "could not start" in out.stderr and "if __name__ == '__main__':" in out.stderr
+
+
 # ------------------------------------------------------------ Ray, for real
 @pytest.fixture(scope="module")
 def ray_engine():

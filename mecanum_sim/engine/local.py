@@ -40,8 +40,15 @@ class LocalEngine(Engine):
             # A spawn pool starts a worker per submit while none is idle: as many
             # warm-ups as workers start them all, inside the one-BLAS-thread environment.
             warm = [self._pool.submit(warm_up) for _ in range(self.workers)]
-        for future in warm:
-            future.result()
+        try:
+            for future in warm:
+                future.result()
+        except BrokenProcessPool as exc:
+            self._terminate()
+            raise RuntimeError(
+                "the worker processes could not start; a script that runs an engine must start it under "
+                "`if __name__ == '__main__':` (workers are spawned and import the main module)"
+            ) from exc
 
     @property
     def worker_pids(self) -> list[int]:
