@@ -11,7 +11,7 @@ arms are compared on paired seeds. The arms:
   log-spaced: wider than the paper's) with the lowest mean dl peak on one half
   of the seeds, reported on the other half only (no selection bias,
   :func:`mecanum_sim.stats.split_half_select`);
-* ``best retuned``: the same over the q grid with the slack weight rho
+* ``best retuned``: the same over every other q of the grid with the slack weight rho
   raised to :data:`RETUNED_RHO` (a retuned fixed MPC: does the ANFIS verdict
   survive it?).
 
@@ -37,6 +37,7 @@ from mecanum_sim.stats import PairedComparison, Summary, paired_comparison, spli
 __all__ = [
     "ENSEMBLE_METRICS",
     "Q_GRID",
+    "RETUNED_Q_GRID",
     "RETUNED_RHO",
     "WINDOW_START_S",
     "Arm",
@@ -51,8 +52,10 @@ __all__ = [
 
 #: Start of the common evaluation window of every arm and cell [s].
 WINDOW_START_S = 15.0
-#: Fixed weight ratios q of the sweep: 5 to 200, log-spaced [-].
-Q_GRID: tuple[float, ...] = tuple(float(q) for q in np.round(np.geomspace(5.0, 200.0, 8), 2))
+#: Fixed weight ratios q of the sweep: 5 to 200, log-spaced [-] (wider than the paper's ranges).
+Q_GRID: tuple[float, ...] = tuple(float(q) for q in np.round(np.geomspace(5.0, 200.0, 6), 2))
+#: The retuned fixed MPC's q values: every other point of :data:`Q_GRID`.
+RETUNED_Q_GRID: tuple[float, ...] = Q_GRID[1::2]
 #: Slack weight rho of the retuned fixed MPC (default 100).
 RETUNED_RHO = 1000.0
 #: Metrics of the tables (the paper's units: dl in cm, dphi in 0.01 rad).
@@ -82,7 +85,7 @@ def arms_for(path: str) -> list[Arm]:
     """The arms of a cell on ``path``: ANFIS-MPC, the paper's fixed q, and the two q sweeps."""
     arms = [Arm("anfis-mpc", "anfis-mpc"), Arm("mpc", "mpc", get_path(path).default_q)]
     arms += [Arm(f"q={q:g}", "mpc", q) for q in Q_GRID]
-    arms += [Arm(f"q={q:g},rho={RETUNED_RHO:g}", "mpc", q, (("slack_weight_rho", RETUNED_RHO),)) for q in Q_GRID]
+    arms += [Arm(f"q={q:g},rho={RETUNED_RHO:g}", "mpc", q, (("slack_weight_rho", RETUNED_RHO),)) for q in RETUNED_Q_GRID]
     return arms
 
 

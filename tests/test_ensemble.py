@@ -3,11 +3,11 @@
 import numpy as np
 import pytest
 
-from mecanum_sim.ensemble import ENSEMBLE_METRICS, Q_GRID, WINDOW_START_S, Cell, analyse, arms_for, ensemble_jobs, window_metrics
+from mecanum_sim.ensemble import ENSEMBLE_METRICS, Q_GRID, RETUNED_Q_GRID, WINDOW_START_S, Cell, analyse, arms_for, ensemble_jobs, window_metrics
 from mecanum_sim.errors import ConfigError
 
 
-def _synthetic(jobs, anfis_level=1.0, base_level=2.0, best_label="q=41.16"):
+def _synthetic(jobs, anfis_level=1.0, base_level=2.0, best_label="q=45.73"):
     rng = np.random.default_rng(0)
     metrics = []
     for _, arm, seed, _ in jobs:
@@ -20,7 +20,7 @@ def _synthetic(jobs, anfis_level=1.0, base_level=2.0, best_label="q=41.16"):
 def test_arms_pair_every_controller_on_the_same_seeds():
     jobs = ensemble_jobs([Cell("kinematic", "circle", False)], [0, 1, 2, 3])
     labels = {a.label for _, a, _, _ in jobs}
-    assert {"anfis-mpc", "mpc"} <= labels and len(labels) == 2 + 2 * len(Q_GRID)
+    assert {"anfis-mpc", "mpc"} <= labels and len(labels) == 2 + len(Q_GRID) + len(RETUNED_Q_GRID)
     for label in labels:
         assert sorted(s for _, a, s, _ in jobs if a.label == label) == [0, 1, 2, 3]
     assert min(Q_GRID) == 5.0 and max(Q_GRID) == 200.0
@@ -31,7 +31,7 @@ def test_analysis_finds_the_better_controller_and_the_best_q_without_peeking():
     jobs = ensemble_jobs([Cell("mujoco", "circle", True)], seeds)
     report = analyse(jobs, _synthetic(jobs), seeds)
     cell = report.cells[0]
-    assert cell.best_q == "q=41.16"
+    assert cell.best_q == "q=45.73"
     v = cell.versus["mpc"]["dl_peak"]
     assert v.significant and v.p_or == pytest.approx(0.5, abs=0.05) and v.win_rate == 1.0 and v.n == 12
     best = cell.versus["best fixed q"]["dl_peak"]

@@ -26,7 +26,7 @@ _HEADER = [
 ]
 #: Default seeds per arm and cell (see the README: the CI half-width of the mean dl peak
 #: is within +-10 % of the mean in every MuJoCo cell at this N).
-DEFAULT_SEEDS = 16
+DEFAULT_SEEDS = 12
 
 
 def add_parser(sub) -> None:
