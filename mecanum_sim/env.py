@@ -20,7 +20,7 @@ from mecanum_sim.backends.base import PhysicsBackend, PhysicsParameters, PushEve
 from mecanum_sim.disturbance import Disturbance
 from mecanum_sim.errors import ConfigError
 from mecanum_sim.frames import Frames, FrameSampler
-from mecanum_sim.model import load_model
+from mecanum_sim.model_cache import load_chassis
 from mecanum_sim.paths import Path, get_path
 from mecanum_sim.registry import BACKENDS
 from mecanum_sim.reward import TrackingReward
@@ -189,8 +189,10 @@ class MecanumTrackEnv(gym.Env):
         self.variant = variant
         self.floor_friction = floor_friction
         self.xml_file = xml_file
-        self.model = load_model(variant, xml_path=xml_file, floor_friction=floor_friction)
-        self.robot = RobotSpec.from_model(self.model)
+        # Compiled once per process and copied (the hull kinematics cost ~50 ms; a copy ~1.5 ms).
+        chassis = load_chassis(variant, xml_path=xml_file, floor_friction=floor_friction)
+        self.model = chassis.model
+        self.robot = RobotSpec.from_derived(chassis.model, chassis.kinematics, chassis.geometry)
         self.kinematics = self.robot.kinematics
         #: The 3 x n_wheels wheel-to-body matrix of the loaded model (body twist = M @ u).
         self.wheel_to_body = self.robot.wheel_to_body

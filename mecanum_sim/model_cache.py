@@ -39,8 +39,16 @@ class Chassis(NamedTuple):
     geometry: ModelGeometry
 
 
+def _folder_stamp(folder: Path) -> tuple:
+    """Modification times of the MJCF files a scene may include, so an edited file is compiled again."""
+    try:
+        return tuple(sorted((f.name, f.stat().st_mtime_ns) for f in folder.glob("*.xml")))
+    except OSError:
+        return ()
+
+
 @functools.lru_cache(maxsize=32)
-def _compiled(variant: str | None, xml_path: str | None, floor_friction: float | None, timestep: float | None) -> Chassis:
+def _compiled(variant: str | None, xml_path: str | None, floor_friction: float | None, timestep: float | None, stamp: tuple = ()) -> Chassis:
     model = load_model(variant, xml_path=xml_path, floor_friction=floor_friction, timestep=timestep)
     kinematics, geometry = kinematics_from_model(model)
     return Chassis(model, kinematics, geometry)
@@ -66,11 +74,15 @@ def load_chassis(
     """
     key_path = None if xml_path is None else str(Path(xml_path).resolve())
     key_variant = None if xml_path is not None else variant
+    from mecanum_sim.model import model_dir
+
+    folder = Path(key_path).parent if key_path is not None else model_dir()
     cached = _compiled(
         key_variant,
         key_path,
         None if floor_friction is None else float(floor_friction),
         None if timestep is None else float(timestep),
+        _folder_stamp(folder),
     )
     return Chassis(copy.copy(cached.model), copy.deepcopy(cached.kinematics), copy.deepcopy(cached.geometry))
 

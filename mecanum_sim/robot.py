@@ -55,8 +55,12 @@ class RobotSpec:
     @classmethod
     def from_model(cls, model: mujoco.MjModel) -> RobotSpec:
         """Derive the spec of the chassis in ``model`` (raises ``ModelError`` if it is not one)."""
+        return cls.from_derived(model, *kinematics_from_model(model))
+
+    @classmethod
+    def from_derived(cls, model: mujoco.MjModel, kinematics: ChassisKinematics, geometry: ModelGeometry) -> RobotSpec:
+        """The spec of ``model`` from kinematics already derived from it (e.g. by ``mecanum_sim.model_cache``)."""
         index = ChassisIndex(model)
-        kinematics, geometry = kinematics_from_model(model)
         return cls(
             name=model.names[: model.names.index(b"\0")].decode() if model.names else "",
             wheel_names=index.wheel_names,

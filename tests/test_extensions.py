@@ -118,3 +118,16 @@ def test_new_path_is_a_registry_entry(line_path):
     env = MecanumTrackEnv(path="toy_line", backend="kinematic", disturbance=None, duration=3.0)
     assert env.path.name == "line"
     assert np.allclose(env.reference_samples()[-1], [0.0, 0.3, 0.0])
+
+
+def test_an_edited_model_file_is_compiled_again(tmp_path):
+    import os
+    import time
+
+    scene = _scaled_chassis(tmp_path, scale=1.0, rollers=10)
+    first = MecanumTrackEnv(xml_file=str(scene), backend="kinematic").robot.wheel_to_body.copy()
+    _scaled_chassis(tmp_path, scale=1.5, rollers=10)
+    later = time.time_ns() + 10_000_000
+    os.utime(tmp_path / "mecanum.xml", ns=(later, later))
+    second = MecanumTrackEnv(xml_file=str(scene), backend="kinematic").robot.wheel_to_body
+    assert not np.allclose(first, second)
