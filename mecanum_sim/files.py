@@ -40,8 +40,13 @@ def _create_new(path: Path) -> None:
 
 
 def _temporary(folder: Path, name: str, what: str, error: ErrorType) -> Path:
-    """Create an empty, uniquely named hidden file ``.<name>.<random>.tmp`` in ``folder``."""
-    tmp = folder / f".{name}.{uuid.uuid4().hex[:12]}.tmp"
+    """Create an empty, uniquely named hidden file ``.<stem>.<random>.tmp<suffix>`` in ``folder``.
+
+    It keeps the target's suffix, for writers that choose the format by the
+    file name (ffmpeg does).
+    """
+    target = Path(name)
+    tmp = folder / f".{target.stem}.{uuid.uuid4().hex[:12]}.tmp{target.suffix}"
     try:
         _create_new(tmp)
     except OSError as exc:
@@ -140,7 +145,6 @@ def json_text(doc) -> str:
 def write_json_atomic(file: str | os.PathLike, doc, what: str, error: ErrorType = ConfigError) -> None:
     """Write ``doc`` as indented JSON to ``file`` atomically."""
     write_text_atomic(file, json_text(doc), what, error)
-
 
 
 def same_file(a: str | os.PathLike, b: str | os.PathLike) -> bool:

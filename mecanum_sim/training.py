@@ -1,4 +1,4 @@
-"""ANFIS training data by an automatic labelling rule, and the training that writes ``models/anfis_<path>.json``.
+"""ANFIS training data by an automatic labelling rule, and the training that writes ``anfis_<path>.json``.
 
 The paper (Sec. 3.2.2) ran a fixed-weight MPC on the circle, recorded
 (dl, dphi) every control period and "adjusted q to reduce the error
@@ -347,7 +347,7 @@ def train(data: TrainingData, cfg: TrainConfig = TrainConfig()) -> tuple[ANFIS, 
 
 def train_and_save(
     path_name: str,
-    out: str | os.PathLike | None = None,
+    out: str | os.PathLike,
     label_cfg: LabelConfig = LabelConfig(),
     train_cfg: TrainConfig = TrainConfig(),
     mpc_config: MPCConfig = MPCConfig(),
@@ -355,13 +355,28 @@ def train_and_save(
     progress: Callable[[int, int], None] | None = None,
     data_csv: str | os.PathLike | None = None,
 ) -> tuple[FilePath, dict]:
-    """Collect, train and write ``anfis_<path>.json`` (and optionally the data as CSV). Same seed, same file."""
+    """Collect, train and write the ANFIS file ``out`` (and optionally the data as CSV). Same seed, same file.
+
+    Args:
+        path_name: The paper path to label runs on, ``"circle"`` or ``"infinity"``.
+        out: The ANFIS JSON file to write (atomically); there is no default, so
+            that nothing writes into the installed package by accident.
+        label_cfg: The labelling runs.
+        train_cfg: The training.
+        mpc_config: The MPC the runs and the lookahead use.
+        workers: Worker processes for the labelled runs.
+        progress: Called with (runs done, runs in all) as runs finish.
+        data_csv: Also write the labelled data to this CSV file.
+
+    Returns:
+        The written file and the training summary.
+    """
     import mecanum_sim
 
     path = get_path(path_name)
     data = collect(path_name, label_cfg, mpc_config, workers, progress)
     model, summary = train_single_threaded(data, train_cfg)
-    target = FilePath(out) if out is not None else anfis_file(path_name)
+    target = FilePath(out)
     metadata = {
         "path": path_name,
         "q_range": list(path.q_range),

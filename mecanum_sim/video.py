@@ -4,7 +4,7 @@
 ships its own ffmpeg binary, so no system ffmpeg is needed) and moviepy, which
 Gymnasium's ``RecordVideo`` wrapper imports. Frames are streamed to ffmpeg one
 by one, so a long rollout never holds its whole video in memory, and the file
-appears only when complete: it is written next to the target and renamed.
+appears only when complete (:func:`mecanum_sim.files.atomic_output`).
 
 Example::
 
@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from mecanum_sim.errors import RecordingError
+from mecanum_sim.files import atomic_output, check_output_file
 
 __all__ = ["VIDEO_SUFFIXES", "write_video"]
 
@@ -54,9 +55,7 @@ def _target(path: str | os.PathLike) -> Path:
     target = Path(path)
     if target.suffix.lower() not in VIDEO_SUFFIXES:
         raise RecordingError(f"Video file '{target}' must end in {', '.join(VIDEO_SUFFIXES)}.")
-    if not target.parent.is_dir():
-        raise RecordingError(f"Cannot write video '{target}': folder '{target.parent}' does not exist.")
-    return target
+    return check_output_file(target, "video", RecordingError)
 
 
 def write_video(frames: Iterable[np.ndarray], fps: float, path: str | os.PathLike) -> int:
@@ -83,26 +82,28 @@ def write_video(frames: Iterable[np.ndarray], fps: float, path: str | os.PathLik
         import imageio_ffmpeg  # noqa: F401  (imageio's ffmpeg plugin needs it; fail here with the fix)
     except ImportError:
         raise RecordingError(_MISSING) from None
-    temp = target.with_name(f".{target.stem}.{os.getpid()}.partial{target.suffix}")
     count = 0
     try:
-        # macro_block_size=1: no rescaling by imageio (its default 16 would resize 480x270 etc.).
-        with imageio.get_writer(
-            temp, format="FFMPEG", mode="I", fps=float(fps), codec="libx264", pixelformat="yuv420p", macro_block_size=1
-        ) as writer:
-            shape = None
-            for frame in frames:
-                arr = _check_frame(frame, count, shape)
-                shape = arr.shape
-                writer.append_data(_even(arr))
-                count += 1
-        if count == 0:
-            raise RecordingError(f"No frames to write to '{target}'.")
-        os.replace(temp, target)
+        with atomic_output(target, "video", RecordingError) as temp:
+            # macro_block_size=1: no rescaling by imageio (its default 16 would resize 480x270 etc.).
+            writer = imageio.get_writer(
+                temp, format="FFMPEG", mode="I", fps=float(fps), codec="libx264", pixelformat="yuv420p", macro_block_size=1
+            )
+            try:
+                shape = None
+                for frame in frames:
+                    arr = _check_frame(frame, count, shape)
+                    shape = arr.shape
+                    writer.append_data(_even(arr))
+                    count += 1
+            finally:
+                # Always, not only on success as imageio's context manager does: ffmpeg must
+                # have exited before the temporary file is removed, or it writes it anew.
+                writer.close()
+            if count == 0:
+                raise RecordingError(f"No frames to write to '{target}'.")
     except RecordingError:
-        temp.unlink(missing_ok=True)
         raise
     except Exception as exc:  # ffmpeg failures surface as OSError/RuntimeError/BrokenPipeError
-        temp.unlink(missing_ok=True)
         raise RecordingError(f"Writing video '{target}' failed: {exc}") from None
     return count

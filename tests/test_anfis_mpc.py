@@ -106,9 +106,9 @@ def test_committed_anfis_files_match_the_current_settings(path):
     doc = json.loads(anfis_file(path).read_text())
     meta = doc["metadata"]
     labelling = {k: v for k, v in meta["labelling"].items() if k != "rule"}
-    assert labelling == asdict(LabelConfig()), "defaults changed: rerun `mecanum-sim train-anfis`"
+    assert labelling == asdict(LabelConfig()), "defaults changed: rerun `mecanum-sim train-anfis --out-dir models`"
     assert meta["training"]["train_config"] == asdict(TrainConfig())
-    assert meta["mpc_config"] == asdict(MPCConfig()), "MPC defaults changed: rerun `mecanum-sim train-anfis`"
+    assert meta["mpc_config"] == asdict(MPCConfig()), "MPC defaults changed: rerun `mecanum-sim train-anfis --out-dir models`"
     assert meta["data_size"] == 20 * 60 and meta["q_range"] == list(get_path(path).q_range)
     model = ANFIS.load(anfis_file(path))
     assert model.n_rules == 64 and model.n_inputs == 2

@@ -29,7 +29,10 @@ __all__ = ["build_parser", "main"]
 
 def build_parser() -> Parser:
     """The ``mecanum-sim`` argument parser with its three commands."""
+    from mecanum_sim import __version__
+
     parser = Parser(prog="mecanum-sim", description="Path tracking of a Mecanum chassis in MuJoCo: MPC and ANFIS-MPC (Pang et al. 2021), headless.")
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=Parser, metavar="{rollout,compare,train-anfis}")
     for command in (rollout, compare, train):
         command.add_parser(sub)

@@ -1,9 +1,17 @@
-"""``mecanum-sim train-anfis``: label data with the automatic rule, train the ANFIS, write its file."""
+"""``mecanum-sim train-anfis``: label data with the automatic rule, train the ANFIS, write its file.
+
+The files go to a folder of the user's, never into the installed package:
+``--out-dir`` (which must exist) or, by default, ``anfis_out/`` in the
+current folder (created). A trained file is used with ``mecanum-sim rollout
+--anfis FILE``; the files shipped in ``models/`` are regenerated from a source
+checkout with ``--out-dir models``.
+"""
 
 from __future__ import annotations
 
 import argparse
 import os
+import shlex
 import time
 from pathlib import Path as FilePath
 
@@ -12,12 +20,15 @@ from mecanum_sim.cli.report import fmt
 from mecanum_sim.errors import ConfigError
 from mecanum_sim.files import probe_folder
 
-__all__ = ["add_parser", "run"]
+__all__ = ["DEFAULT_OUT_DIR", "add_parser", "run"]
+
+#: Folder (relative to the current one) the trained files go to without ``--out-dir``.
+DEFAULT_OUT_DIR = "anfis_out"
 
 
 def add_parser(sub) -> None:
     """Add the ``train-anfis`` command to the subparsers ``sub``."""
-    t = sub.add_parser("train-anfis", help="collect labelled data, train the ANFIS, write models/anfis_<path>.json", description="Collect (dl, dphi) -> q training data with the automatic labelling rule on the kinematic backend, train the 64-rule ANFIS and write it (see mecanum_sim/training.py).")
+    t = sub.add_parser("train-anfis", help="collect labelled data, train the ANFIS, write anfis_out/anfis_<path>.json", description="Collect (dl, dphi) -> q training data with the automatic labelling rule on the kinematic backend, train the 64-rule ANFIS and write it (see mecanum_sim/training.py).")
     t.add_argument("--path", default="all", help="'circle', 'infinity' or 'all' (default: all)")
     t.add_argument("--seed", type=seed, default=0, help="seed of the run variations, an integer >= 0; same seed, same file (default: 0)")
     t.add_argument("--runs", type=int, default=None, help="labelled episodes per path (default: 20)")
@@ -25,7 +36,8 @@ def add_parser(sub) -> None:
     t.add_argument("--candidates", type=int, default=None, help="candidate q per labelled step, log-spaced over the path's q range (default: 12)")
     t.add_argument("--lookahead", type=int, default=None, help="control periods each candidate is run for [periods] (default: 6)")
     t.add_argument("--epochs", type=int, default=None, help="training epochs (default: 150, the paper's Table 2)")
-    t.add_argument("--out-dir", type=file_name, default=None, metavar="DIR", help="where anfis_<path>.json is written (default: the package's models/ folder)")
+    t.add_argument("--out-dir", type=file_name, default=None, metavar="DIR", help=f"existing folder anfis_<path>.json is written to (default: {DEFAULT_OUT_DIR}/ in the current folder, created; "
+                   "never the installed package: regenerate the shipped files from a source checkout with --out-dir models)")
     t.add_argument("--data-csv", action="store_true", help="also write the labelled data as anfis_<path>_data.csv next to it")
     t.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1), help="worker processes (default: 2)")
     t.add_argument("--quiet", action="store_true", help="no progress output")
@@ -47,9 +59,23 @@ def _configs(args: argparse.Namespace):
     return LabelConfig(**label_kwargs), TrainConfig(**train_kwargs)
 
 
+def _out_dir(args: argparse.Namespace) -> FilePath:
+    """The checked output folder: ``--out-dir`` as given (it must exist), or :data:`DEFAULT_OUT_DIR`, created."""
+    if args.out_dir is None:
+        out_dir = FilePath(DEFAULT_OUT_DIR)
+        if out_dir.exists() and not out_dir.is_dir():
+            raise ConfigError(f"cannot write to {DEFAULT_OUT_DIR!r}: it exists and is not a folder; pass --out-dir DIR")
+    else:
+        out_dir = FilePath(args.out_dir)
+        if not out_dir.is_dir():
+            state = "is not a folder" if out_dir.exists() else "does not exist"
+            raise ConfigError(f"cannot write to --out-dir {str(out_dir)!r}: the folder {state}")
+    return out_dir
+
+
 def run(args: argparse.Namespace) -> int:
     """Run the ``train-anfis`` command; returns the exit code."""
-    from mecanum_sim.training import anfis_file, train_and_save
+    from mecanum_sim.training import train_and_save
 
     paths = ["circle", "infinity"] if args.path == "all" else [args.path]
     for p in paths:
@@ -58,9 +84,8 @@ def run(args: argparse.Namespace) -> int:
     label_cfg, train_cfg = _configs(args)
     if args.workers < 1:
         raise ConfigError(f"--workers must be >= 1, got {args.workers}")
-    out_dir = FilePath(args.out_dir) if args.out_dir else anfis_file("circle").parent
-    if not out_dir.is_dir():
-        raise ConfigError(f"cannot write to {str(out_dir)!r}: the folder does not exist")
+    out_dir = _out_dir(args)
+    out_dir.mkdir(exist_ok=True)
     probe_folder(out_dir, f"ANFIS files into {str(out_dir)!r}")
     progress = progress_enabled(args)
     for p in paths:
@@ -78,4 +103,5 @@ def run(args: argparse.Namespace) -> int:
             f"{p}: {summary['data_size']} samples, train RMSE {summary['train_rmse']:.4g}, check RMSE {fmt(summary['check_rmse'])} "
             f"(q label std {summary['label_std']:.3g}), {time.perf_counter() - t0:.1f} s -> {file}"
         )
+        print(f"  use it: mecanum-sim rollout --path {p} --anfis {shlex.quote(str(file))}")
     return 0
