@@ -31,7 +31,7 @@ import rerun as rr
 import mecanum_sim  # noqa: F401  (registers the env)
 import controllers
 from mecanum_sim.recording import Recorder
-from mecanum_sim.recording_scene import TIMELINE, body_paths, relative_poses, time_index, xyzw
+from mecanum_sim.recording_scene import STEP_TIMELINE, TIMELINE, body_paths, relative_poses, step_of, time_index, xyzw
 from mecanum_sim.runner import run_episode
 
 
@@ -78,16 +78,18 @@ def columnar_speedup(result, model: mujoco.MjModel, folder: Path, max_frames: in
     rec.save(folder / "columns.rrd")
     t0 = time.perf_counter()
     for b in range(1, model.nbody):
-        rec.send_columns(paths[b], indexes=time_index(ts), columns=rr.Transform3D.columns(translation=rel_t[:, b], quaternion=quat[:, b]))
+        rec.send_columns(paths[b], indexes=time_index(ts, result.metadata["control_period_s"]), columns=rr.Transform3D.columns(translation=rel_t[:, b], quaternion=quat[:, b]))
     rec.flush()
     columnar = time.perf_counter() - t0
     rec.disconnect()
 
     rec = rr.RecordingStream("mecanum_sim_bench", recording_id=uuid.uuid4())
     rec.save(folder / "rows.rrd")
+    step = step_of(ts, result.metadata["control_period_s"])
     t0 = time.perf_counter()
     for i in range(n):
         rec.set_time(TIMELINE, duration=float(ts[i]))
+        rec.set_time(STEP_TIMELINE, sequence=int(step[i]))
         for b in range(1, model.nbody):
             rec.log(paths[b], rr.Transform3D(translation=rel_t[i, b], quaternion=quat[i, b]))
     rec.flush()

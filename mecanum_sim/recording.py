@@ -1,15 +1,18 @@
 """Rerun recordings of a rollout: the file, the time series, the paths and the events.
 
 A :class:`Recorder` turns a finished :class:`~mecanum_sim.runner.RolloutResult`
-and the compiled ``mujoco.MjModel`` into a ``.rrd`` file, headless (a file
-sink, no viewer, no network). The file is complete or not there: it is written
+and the compiled ``mujoco.MjModel`` into a ``.rrd`` file, and/or streams it to
+a Rerun viewer (:class:`~mecanum_sim.recording_live.LiveViewer`: connect to a
+running one or serve one). The file is complete or not there: it is written
 under a temporary name in the target folder and renamed on success
 (:func:`mecanum_sim.files.atomic_output`); any failure removes the temporary
-file and raises :class:`~mecanum_sim.errors.RecordingError`. This module and
+file and raises :class:`~mecanum_sim.errors.RecordingError`. This module,
 :mod:`mecanum_sim.recording_scene` (the model's bodies and geoms, the
-blueprint) hold every line of Rerun code in the project.
+blueprint) and :mod:`mecanum_sim.recording_live` hold every line of Rerun code
+in the project.
 
-What is logged (one timeline, ``sim_time`` [s]):
+What is logged (timelines ``sim_time`` [s] and ``step``, the control step k;
+a body frame between two control samples belongs to the step it leads up to):
 
 * ``world/...``: the chassis as the shapes of the model's geoms, one entity
   per MuJoCo body following the body tree (``world/chassis/wheel_fl/roller_fl_0``),
@@ -17,14 +20,17 @@ What is logged (one timeline, ``sim_time`` [s]):
   and its geoms logged once, static: ``<body>/visual/<shape>`` (geoms that do
   not collide) and ``<body>/collision/<shape>`` (hidden in the blueprint where
   the body also has visual geoms). Also the floor, the reference path, the
-  driven trajectory (growing with time), the controller's prediction per step
-  and the disturbance as an arrow at the chassis.
+  driven trajectory, the controller's prediction per step and the disturbance
+  as an arrow at the chassis. The trajectory is one segment per frame, logged
+  once (linear in the run's length); the blueprint's view shows the segments
+  from the start up to the time cursor, so the path grows as the run plays.
 * Time series: ``errors/{dl,dphi,dl_signed}``, ``mpc/q``,
   ``wheels/{command,measured}/{fl,rl,rr,fr}``, ``slip/{vx,vy,omega}``,
   ``solver/{solve_time_ms,iterations,ok}``; ``solver/status`` and ``events``
   are text logs (solver failures, the push, the end of the run).
-* ``run/metadata``: the run's metadata and metrics as a Markdown document
-  (the metrics also as recording properties).
+* ``run/metadata``: the run's metadata (the drawn scenario of
+  ``info["scenario"]`` included) and metrics as a Markdown document; the
+  metrics and the scenario also as recording properties.
 
 Time series and body transforms are sent with ``send_columns``, one call per
 entity: for the 45 bodies x 1501 frames of a 30 s run at 50 Hz that took
@@ -48,8 +54,10 @@ import rerun as rr
 from mecanum_sim.errors import RecordingError
 from mecanum_sim.files import atomic_output, check_output_file
 from mecanum_sim.model import WHEEL_NAMES
+from mecanum_sim.recording_live import LiveViewer
 from mecanum_sim.recording_scene import (
     TIMELINE,
+    TRAJECTORY,
     blueprint,
     body_paths,
     chassis_body,
@@ -73,26 +81,33 @@ _ARROW_SHOWN_S = 1.0  # how long the push arrow stays visible [s]
 
 
 class Recorder:
-    """Writes a rollout to a Rerun ``.rrd`` file.
+    """Writes a rollout to a Rerun ``.rrd`` file, streams it to a viewer, or both.
 
     The folder and suffix are checked here, so a bad ``path`` fails before a
     rollout is spent on it.
 
     Args:
-        path: The ``.rrd`` file to write; its folder must exist and be writable.
-            An existing file is replaced only when the new one is complete.
+        path: The ``.rrd`` file to write, or None for none; its folder must exist
+            and be writable. An existing file is replaced only when the new one is complete.
+        live: A viewer to stream the recording to as well (opened before the rollout), or None.
         application_id: Rerun application id (groups recordings in the viewer).
-        blueprint: Store the default layout (3D view beside the error plots) in the file.
+        blueprint: Store the default layout (3D view beside the error plots) in the file and stream.
 
     Raises:
-        RecordingError: The suffix is not ``.rrd`` or the folder is missing or unwritable.
+        RecordingError: Neither a file nor a viewer, the suffix is not ``.rrd``, or the
+            folder is missing or unwritable.
     """
 
-    def __init__(self, path: str | os.PathLike, *, application_id: str = "mecanum_sim", blueprint: bool = True):
-        self.path = Path(path)
+    def __init__(self, path: str | os.PathLike | None = None, *, live: LiveViewer | None = None,
+                 application_id: str = "mecanum_sim", blueprint: bool = True):
+        if path is None and live is None:
+            raise RecordingError("A Recorder needs a file, a viewer or both.")
+        self.path = None if path is None else Path(path)
+        self.live = live
         self.application_id = application_id
         self.blueprint = blueprint
-        self.check_writable()
+        if self.path is not None:
+            self.check_writable()
 
     def check_writable(self) -> None:
         """Raise :class:`RecordingError` unless a ``.rrd`` file can be created at ``self.path``."""
@@ -100,22 +115,37 @@ class Recorder:
             raise RecordingError(f"Recording file {str(self.path)!r} must end in .rrd.")
         check_output_file(self.path, "recording", RecordingError)
 
-    def record(self, result, model: mujoco.MjModel) -> Path:
+    def record(self, result, model: mujoco.MjModel) -> Path | None:
         """Write ``result`` (a :class:`~mecanum_sim.runner.RolloutResult`) of a rollout of ``model``.
 
+        The viewer, if any, gets the same recording (same id) after the file is complete.
+
         Returns:
-            The path of the complete recording.
+            The path of the complete recording, or None without a file.
 
         Raises:
             RecordingError: The file could not be written (nothing is left under
                 ``self.path`` or under a temporary name).
         """
+        bp = blueprint(model) if self.blueprint else None
+        if self.path is not None:
+            self._record_file(result, model, bp)
+        if self.live is not None:
+            rec = self.live.stream()
+            if bp is not None:
+                rec.send_blueprint(bp)
+            _log_rollout(rec, result, model)
+            self.live.flush()
+        return self.path
+
+    def _record_file(self, result, model: mujoco.MjModel, bp) -> None:
         self.check_writable()
-        rec = rr.RecordingStream(self.application_id, recording_id=uuid.uuid4())
+        recording_id = self.live.recording_id if self.live is not None else uuid.uuid4()
+        rec = rr.RecordingStream(self.application_id, recording_id=recording_id)
         try:
             with atomic_output(self.path, "recording", RecordingError) as tmp:
                 try:
-                    self._write(rec, tmp, result, model)
+                    self._write(rec, tmp, result, model, bp)
                 except BaseException:
                     rec.disconnect()
                     raise
@@ -124,14 +154,13 @@ class Recorder:
                 raise
             reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else f"{type(exc).__name__}: {exc}"
             raise RecordingError(f"Cannot write recording {str(self.path)!r}: {reason}.") from exc
-        return self.path
 
-    def _write(self, rec: rr.RecordingStream, tmp: Path, result, model: mujoco.MjModel) -> None:
+    def _write(self, rec: rr.RecordingStream, tmp: Path, result, model: mujoco.MjModel, bp) -> None:
         if not rec.is_enabled():
             raise RecordingError(
                 f"Cannot write recording {str(self.path)!r}: Rerun logging is disabled (environment variable RERUN)."
             )
-        rec.save(tmp, default_blueprint=blueprint(model) if self.blueprint else None)
+        rec.save(tmp, default_blueprint=bp)
         _log_rollout(rec, result, model)
         rec.flush()
         rec.disconnect()
@@ -139,8 +168,13 @@ class Recorder:
             raise RecordingError(f"Cannot write recording {str(self.path)!r}: Rerun wrote an empty file.")
 
 
-def _scalars(rec: rr.RecordingStream, entity: str, ts: np.ndarray, values: np.ndarray) -> None:
-    rec.send_columns(entity, indexes=time_index(ts), columns=rr.Scalars.columns(scalars=np.asarray(values, dtype=float)))
+def _at(result, ts) -> list:
+    """The ``sim_time`` and ``step`` index columns of samples of ``result`` at times ``ts`` [s]."""
+    return time_index(ts, float(result.metadata["control_period_s"]))
+
+
+def _scalars(rec: rr.RecordingStream, entity: str, index: list, values: np.ndarray) -> None:
+    rec.send_columns(entity, indexes=index, columns=rr.Scalars.columns(scalars=np.asarray(values, dtype=float)))
 
 
 # How a series is drawn between its samples: per-step values (commands, q, solver) hold over the
@@ -158,24 +192,24 @@ def _log_bodies(rec: rr.RecordingStream, result, model: mujoco.MjModel) -> None:
     paths = body_paths(model)
     frames = result.frames
     if frames is not None and len(frames.t):
-        ts = frames.t
-        rel_t, rel_q = relative_poses(model, frames.xpos, frames.xquat)
-    else:
-        # No body frames were sampled: place the chassis from the measured pose at the
-        # control samples and keep every other body at its model pose relative to its parent.
-        ts = result.t
-        n = len(ts)
-        rel_t = np.broadcast_to(model.body_pos, (n, *model.body_pos.shape)).copy()
-        rel_q = np.broadcast_to(model.body_quat, (n, *model.body_quat.shape)).copy()
-        chassis = chassis_body(model)
-        phi = result.pose[:, 2]
-        rel_t[:, chassis, :2] = result.pose[:, :2]
-        rel_q[:, chassis] = np.stack([np.cos(phi / 2), 0 * phi, 0 * phi, np.sin(phi / 2)], axis=1)
-    quat = xyzw(rel_q)
+        index = _at(result, frames.t)
+        for b in range(1, model.nbody):  # one body at a time: no temporaries of all bodies' frames
+            rel_t, rel_q = relative_poses(model, frames.xpos, frames.xquat, b)
+            rec.send_columns(paths[b], indexes=index, columns=rr.Transform3D.columns(translation=rel_t, quaternion=xyzw(rel_q)))
+        return
+    # No body frames were sampled: place the chassis from the measured pose at the control
+    # samples and keep every other body at its model pose relative to its parent.
+    index = _at(result, result.t)
+    n = len(result.t)
+    chassis = chassis_body(model)
+    phi = result.pose[:, 2]
     for b in range(1, model.nbody):
-        rec.send_columns(paths[b], indexes=time_index(ts),
-                         columns=rr.Transform3D.columns(translation=rel_t[:, b], quaternion=quat[:, b]))
-
+        rel_t = np.broadcast_to(model.body_pos[b], (n, 3)).copy()
+        rel_q = np.broadcast_to(model.body_quat[b], (n, 4)).copy()
+        if b == chassis:
+            rel_t[:, :2] = result.pose[:, :2]
+            rel_q = np.stack([np.cos(phi / 2), 0 * phi, 0 * phi, np.sin(phi / 2)], axis=1)
+        rec.send_columns(paths[b], indexes=index, columns=rr.Transform3D.columns(translation=rel_t, quaternion=xyzw(rel_q)))
 
 
 def _trajectory_points(result, model: mujoco.MjModel) -> tuple[np.ndarray, np.ndarray]:
@@ -193,18 +227,19 @@ def _log_paths(rec: rr.RecordingStream, result, model: mujoco.MjModel) -> None:
     rec.log("world/reference", rr.LineStrips3D([ref], colors=[(40, 160, 255)], radii=[0.01],
                                                labels=["reference"], show_labels=False), static=True)
     ts, pts = _trajectory_points(result, model)
-    # The driven path so far, at every control sample: the strip grows as the time cursor moves.
-    cut = np.searchsorted(ts, result.t, side="right")
-    strips = [pts[: max(c, 1)] for c in cut]
-    rec.send_columns("world/trajectory", indexes=time_index(result.t),
-                     columns=rr.LineStrips3D.columns(strips=strips).partition([1] * len(strips)))
-    rec.log("world/trajectory", rr.LineStrips3D.from_fields(colors=[(255, 140, 0)], radii=[0.012]), static=True)
+    # One segment per frame, from the previous point to this one, at the frame's time: the view
+    # accumulates them up to the cursor (blueprint), so the file grows linearly with the run.
+    if len(ts) > 1:
+        segments = np.stack([pts[:-1], pts[1:]], axis=1)
+        rec.send_columns(TRAJECTORY, indexes=_at(result, ts[1:]),
+                         columns=rr.LineStrips3D.columns(strips=list(segments)).partition([1] * len(segments)))
+    rec.log(TRAJECTORY, rr.LineStrips3D.from_fields(colors=[(255, 140, 0)], radii=[0.012]), static=True)
     log_floor(rec, model, np.vstack([ref, pts]))
     if result.predicted_poses is not None and len(result.predicted_poses):
         k = len(result.predicted_poses)
         pred = np.concatenate([result.pose[:k, None, :2], result.predicted_poses[:, :, :2]], axis=1)
         pred = np.concatenate([pred, np.full((*pred.shape[:2], 1), 2 * _LINE_Z)], axis=2)
-        rec.send_columns("world/prediction", indexes=time_index(result.t[:k]),
+        rec.send_columns("world/prediction", indexes=_at(result, result.t[:k]),
                          columns=rr.LineStrips3D.columns(strips=list(pred)).partition([1] * k))
         rec.log("world/prediction", rr.LineStrips3D.from_fields(colors=[(200, 60, 200)], radii=[0.008]), static=True)
 
@@ -213,32 +248,33 @@ def _log_series(rec: rr.RecordingStream, result) -> None:
     t = result.t
     k = len(result.commands)
     t_step = t[:k]  # per-step values hold from the start of their control period
-    _scalars(rec, "errors/dl", t, result.dl)
+    every, per_step = _at(result, t), _at(result, t_step)
+    _scalars(rec, "errors/dl", every, result.dl)
     _series_style(rec, "errors/dl", "dl = 100 |p_ref - p| [cm]", _POINT, (214, 39, 40))
-    _scalars(rec, "errors/dl_signed", t, result.dl_signed)
+    _scalars(rec, "errors/dl_signed", every, result.dl_signed)
     _series_style(rec, "errors/dl_signed", "dl signed (left of path +) [cm]", _POINT, (255, 152, 150))
-    _scalars(rec, "errors/dphi", t, result.dphi)
+    _scalars(rec, "errors/dphi", every, result.dphi)
     _series_style(rec, "errors/dphi", "dphi = 100 (phi_ref - phi) [0.01 rad]", _POINT, (31, 119, 180))
-    _scalars(rec, "mpc/q", t_step, result.q)
+    _scalars(rec, "mpc/q", per_step, result.q)
     _series_style(rec, "mpc/q", "weight ratio q [-]", _HELD, (148, 103, 189))
     for i, (wheel, color) in enumerate(zip(WHEELS, _WHEEL_COLORS)):
-        _scalars(rec, f"wheels/command/{wheel}", t_step, result.commands[:, i])
+        _scalars(rec, f"wheels/command/{wheel}", per_step, result.commands[:, i])
         _series_style(rec, f"wheels/command/{wheel}", f"{wheel} command [rad/s]", _HELD, color)
-        _scalars(rec, f"wheels/measured/{wheel}", t, result.wheel_speeds[:, i])
+        _scalars(rec, f"wheels/measured/{wheel}", every, result.wheel_speeds[:, i])
         _series_style(rec, f"wheels/measured/{wheel}", f"{wheel} measured, period mean [rad/s]", _MEAN_BEFORE,
                       tuple(c // 2 for c in color))
     for i, ((name, unit), color) in enumerate(zip(_SLIP, _WHEEL_COLORS)):
-        _scalars(rec, f"slip/{name}", t, result.slip[:, i])
+        _scalars(rec, f"slip/{name}", every, result.slip[:, i])
         _series_style(rec, f"slip/{name}", f"slip {name}, period mean [{unit}]", _MEAN_BEFORE, color)
-    _scalars(rec, "solver/solve_time_ms", t_step, 1e3 * result.solve_time_s)
+    _scalars(rec, "solver/solve_time_ms", per_step, 1e3 * result.solve_time_s)
     _series_style(rec, "solver/solve_time_ms", "solve time [ms]", _HELD)
-    _scalars(rec, "solver/iterations", t_step, result.iterations)
+    _scalars(rec, "solver/iterations", per_step, result.iterations)
     _series_style(rec, "solver/iterations", "iterations", _HELD)
-    _scalars(rec, "solver/ok", t_step, result.solver_ok.astype(float))
+    _scalars(rec, "solver/ok", per_step, result.solver_ok.astype(float))
     _series_style(rec, "solver/ok", "solver ok (1) / failed (0)", _HELD)
     bad = np.nonzero(~result.solver_ok)[0]
     if len(bad):
-        rec.send_columns("solver/status", indexes=time_index(t_step[bad]), columns=rr.TextLog.columns(
+        rec.send_columns("solver/status", indexes=_at(result, t_step[bad]), columns=rr.TextLog.columns(
             text=[f"step {j}: solver status {result.solver_status[j]}" for j in bad], level=["WARN"] * len(bad)))
 
 
@@ -255,14 +291,14 @@ def _log_events(rec: rr.RecordingStream, result, model: mujoco.MjModel) -> None:
         text = (f"push: {push.requested_displacement_m:g} m requested{force}, "
                 f"predicted {push.predicted_displacement_m:.3f} m")
         end = min(push.time_s + _ARROW_SHOWN_S, float(result.t[-1]))
-        rec.send_columns("world/disturbance", indexes=time_index([push.time_s]), columns=rr.Arrows3D.columns(
+        rec.send_columns("world/disturbance", indexes=_at(result, [push.time_s]), columns=rr.Arrows3D.columns(
             origins=[origin], vectors=[vector], colors=[(230, 30, 30)], radii=[0.02], labels=[text]))
         if end > push.time_s:
-            rec.send_columns("world/disturbance", indexes=time_index([end]),
+            rec.send_columns("world/disturbance", indexes=_at(result, [end]),
                              columns=rr.Clear.columns(is_recursive=[False]))
-        rec.send_columns("events", indexes=time_index([push.time_s]),
+        rec.send_columns("events", indexes=_at(result, [push.time_s]),
                          columns=rr.TextLog.columns(text=[text], level=["WARN"]))
-    rec.send_columns("events", indexes=time_index([result.t[-1]]), columns=rr.TextLog.columns(
+    rec.send_columns("events", indexes=_at(result, [result.t[-1]]), columns=rr.TextLog.columns(
         text=[f"end of run: {result.termination_reason}"], level=["INFO"]))
 
 
@@ -294,6 +330,9 @@ def _log_metadata(rec: rr.RecordingStream, result) -> None:
                             f"{meta.get('backend', 'backend')}")
     metrics = {k: v for k, v in result.metrics.to_dict().items() if isinstance(v, (int, float))}
     rec.send_property("metrics", rr.AnyValues(**metrics))
+    scenario = {k: v for k, v in (meta.get("scenario") or {}).items() if v is not None}
+    if scenario:
+        rec.send_property("scenario", rr.AnyValues(**scenario))
 
 
 def _log_rollout(rec: rr.RecordingStream, result, model: mujoco.MjModel) -> None:

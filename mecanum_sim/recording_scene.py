@@ -19,10 +19,28 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
-__all__ = ["TIMELINE", "blueprint", "body_paths", "chassis_body", "log_floor", "log_geometry", "relative_poses", "time_index", "xyzw"]
+__all__ = [
+    "STEP_TIMELINE",
+    "TIMELINE",
+    "TRAJECTORY",
+    "blueprint",
+    "body_paths",
+    "chassis_body",
+    "log_floor",
+    "log_geometry",
+    "relative_poses",
+    "step_of",
+    "time_index",
+    "xyzw",
+]
 
-#: The one timeline of every recording: simulated time [s].
+#: The time timeline of every recording: simulated time [s].
 TIMELINE = "sim_time"
+#: The sequence timeline beside it: the control step k (sample k is at t = k T; a body frame
+#: between two samples belongs to the step it leads up to, so step k shows the state at k T).
+STEP_TIMELINE = "step"
+#: Entity of the driven trajectory: one segment per frame, accumulated by the view (see :func:`blueprint`).
+TRAJECTORY = "world/trajectory"
 
 _FLOOR_MARGIN = 1.0  # floor extent beyond the paths when the model's plane is infinite [m]
 
@@ -153,13 +171,22 @@ def log_floor(rec: rr.RecordingStream, model: mujoco.MjModel, points: np.ndarray
             static=True)
 
 
-def relative_poses(model: mujoco.MjModel, xpos: np.ndarray, xquat: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Pose of every body in its parent's frame from world poses (F, nbody, 3 | 4): translations, quats (w, x, y, z)."""
-    parent = model.body_parentid
-    qp = xquat[:, parent]
-    qp_conj = qp * np.array([1.0, -1.0, -1.0, -1.0])
-    rel_t = _quat_apply(qp_conj, xpos - xpos[:, parent])
-    rel_q = _quat_mul(qp_conj, xquat)
+def relative_poses(
+    model: mujoco.MjModel, xpos: np.ndarray, xquat: np.ndarray, bodies: int | slice = slice(None)
+) -> tuple[np.ndarray, np.ndarray]:
+    """Poses in the parent body's frame from world poses (F, nbody, 3 | 4): translations, quats (w, x, y, z).
+
+    Args:
+        model: The model the poses are of.
+        xpos: World positions of every body [m], shape (F, nbody, 3).
+        xquat: World orientations of every body (w, x, y, z), shape (F, nbody, 4).
+        bodies: Which bodies: all (shapes (F, nbody, 3 | 4)) or one index (shapes (F, 3 | 4),
+            without temporaries the size of all bodies' frames).
+    """
+    parent = model.body_parentid[bodies]
+    qp_conj = xquat[:, parent] * np.array([1.0, -1.0, -1.0, -1.0])
+    rel_t = _quat_apply(qp_conj, xpos[:, bodies] - xpos[:, parent])
+    rel_q = _quat_mul(qp_conj, xquat[:, bodies])
     return rel_t, rel_q
 
 
@@ -182,8 +209,15 @@ def _quat_apply(q: np.ndarray, v: np.ndarray) -> np.ndarray:
     return v + w * t + np.cross(u, t)
 
 
-def time_index(ts: np.ndarray) -> list:
-    return [rr.TimeColumn(TIMELINE, duration=np.asarray(ts, dtype=float))]
+def step_of(ts: np.ndarray, period_s: float) -> np.ndarray:
+    """Control step of each time: k for t in ((k - 1) T, k T] (1e-9 of a period tolerance), as int64."""
+    return np.ceil(np.asarray(ts, dtype=float) / period_s - 1e-9).astype(np.int64)
+
+
+def time_index(ts: np.ndarray, period_s: float) -> list:
+    """The index columns of samples at times ``ts`` [s]: ``sim_time`` and the control ``step`` (period ``period_s`` [s])."""
+    ts = np.asarray(ts, dtype=float)
+    return [rr.TimeColumn(TIMELINE, duration=ts), rr.TimeColumn(STEP_TIMELINE, sequence=step_of(ts, period_s))]
 
 
 def chassis_body(model: mujoco.MjModel) -> int:
@@ -191,11 +225,16 @@ def chassis_body(model: mujoco.MjModel) -> int:
     return b if b >= 0 else 1
 
 
-
 def blueprint(model: mujoco.MjModel) -> rrb.Blueprint:
     """3D view beside the dl and dphi plots; q, wheels, slip, solver, events and metadata in tabs."""
-    hidden = {path: rrb.EntityBehavior(visible=False) for path in _collision_hidden(model)}
-    scene = rrb.Spatial3DView(name="Chassis", origin="world", overrides=hidden)
+    overrides = {path: rrb.EntityBehavior(visible=False) for path in _collision_hidden(model)}
+    # The trajectory is logged as one short segment per frame (linear in the run's length); the
+    # view shows every segment from the start up to the time cursor, so the path grows as it plays.
+    overrides[TRAJECTORY] = [
+        rrb.VisibleTimeRange(timeline, start=rrb.TimeRangeBoundary.infinite(), end=rrb.TimeRangeBoundary.cursor_relative())
+        for timeline in (TIMELINE, STEP_TIMELINE)
+    ]
+    scene = rrb.Spatial3DView(name="Chassis", origin="world", overrides=overrides)
     errors = rrb.Vertical(
         rrb.TimeSeriesView(name="dl [cm]", origin="errors", contents=["$origin/dl", "$origin/dl_signed"]),
         rrb.TimeSeriesView(name="dphi [0.01 rad]", origin="errors/dphi"),

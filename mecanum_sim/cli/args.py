@@ -21,6 +21,7 @@ __all__ = [
     "file_name",
     "mpc_overrides",
     "pose",
+    "port",
     "positive",
     "progress_enabled",
     "q_range",
@@ -88,6 +89,17 @@ def seed(text: str) -> int:
         raise argparse.ArgumentTypeError(f"seed must be an integer >= 0, got {text!r}") from None
     if value < 0:
         raise argparse.ArgumentTypeError(f"seed must be an integer >= 0, got {text!r}")
+    return value
+
+
+def port(text: str) -> int:
+    """An argparse type: a TCP port, an integer in [1, 65535]."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"port must be an integer in [1, 65535], got {text!r}") from None
+    if not 1 <= value <= 65535:
+        raise argparse.ArgumentTypeError(f"port must be an integer in [1, 65535], got {text!r}")
     return value
 
 

@@ -2,11 +2,14 @@
 
 A rollout keeps every control sample in memory (the runner's record of each
 step, the MPC's per-sample tables over the prediction horizon) and a recording
-adds, per control sample, the driven trajectory so far (its frames). The
-per-unit sizes below were measured as peak RSS differences of
+adds its body frames (linear in the frame count: the trajectory is logged once,
+a segment per frame). The per-unit sizes below were measured as peak RSS
+differences of
 ``/usr/bin/time -f %M mecanum-sim rollout --backend kinematic --controller mpc ...``
-over ``--duration`` 30-3000 s, ``--horizon`` 3-3000 and recordings of 120-300 s
-(mujoco 4.1, numpy 2, rerun-sdk 0.46), rounded up.
+over ``--duration`` 30-3000 s, ``--horizon`` 3-3000 and recorded against
+unrecorded runs of 600-3000 s at 30 Hz (8.6-9.2 kB a frame; mujoco 4.1, numpy 2,
+rerun-sdk 0.46), rounded up. At the defaults (30 Hz, T = 0.5 s, N_p = 15) a
+recorded run may last up to ~3240 s (3000 s: 966 MB peak RSS measured, 947 MiB estimated).
 """
 
 from __future__ import annotations
@@ -22,7 +25,7 @@ MEMORY_LIMIT_BYTES = 1 << 30
 
 _PER_PERIOD_B = 5_000  # the runner's record of one control step (info dict, step report)
 _PER_PERIOD_AND_HORIZON_B = 1_200  # the MPC's tables per reference sample and horizon step
-_PER_PERIOD_AND_FRAME_B = 50  # a recording's trajectory strip of all frames so far, one per control sample
+_PER_FRAME_B = 9_500  # a recorded frame: its body poses in the env and the result, and in Rerun's columns
 
 
 def check_rollout_size(duration_s: float, control_period_s: float, horizon: int, frame_rate_hz: float | None) -> None:
@@ -45,7 +48,7 @@ def check_rollout_size(duration_s: float, control_period_s: float, horizon: int,
             "because a rollout keeps every control sample in memory"
         )
     tables = (periods + REFERENCE_MARGIN_STEPS) * max(horizon, 0) * _PER_PERIOD_AND_HORIZON_B
-    frames = periods * duration_s * frame_rate_hz * _PER_PERIOD_AND_FRAME_B if frame_rate_hz else 0.0
+    frames = duration_s * frame_rate_hz * _PER_FRAME_B if frame_rate_hz else 0.0
     need = periods * _PER_PERIOD_B + tables + frames
     if need > MEMORY_LIMIT_BYTES:
         gib = 1 << 30

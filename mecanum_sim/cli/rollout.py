@@ -5,13 +5,16 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path as FilePath
 
-from mecanum_sim.cli.args import add_scenario_options, file_name, mpc_overrides, pose, positive, progress_enabled, q_range, refuse_same_files, seed
+from mecanum_sim.cli.args import add_scenario_options, file_name, mpc_overrides, pose, port, positive, progress_enabled, q_range, refuse_same_files, seed
 from mecanum_sim.cli.limits import check_scenario_size
 from mecanum_sim.cli.report import finite_or_none, metrics_table, stdout_to_stderr, write_json
 from mecanum_sim.errors import ConfigError
 from mecanum_sim.files import check_output_file
+from mecanum_sim.recording_live import DEFAULT_CONNECT_URL, DEFAULT_SERVE_PORT, DEFAULT_WEB_PORT
 
 __all__ = ["add_parser", "run"]
 
@@ -27,7 +30,14 @@ def add_parser(sub) -> None:
     r.add_argument("--initial-pose", type=pose, default=None, metavar="X,Y,PHI", help="start pose [m, m, rad] (default: the path's, [0,0,0] on circle, [1.1,0.6,0] on infinity, the first CSV row otherwise)")
     r.add_argument("--seed", type=seed, default=0, help="seed passed to env.reset, an integer >= 0 (the dynamics are deterministic) (default: 0)")
     r.add_argument("--out", type=file_name, default=None, metavar="FILE.rrd", help="recording file (default: out/rollout_<path>_<controller>_<backend>[_<variant>][_mu<friction>][_nopush or _push<m>m-at<t>s] plus a tag per other option that differs from its default, e.g. _q30_dur12s .rrd; folder created)")
-    r.add_argument("--no-record", action="store_true", help="do not write a recording")
+    r.add_argument("--no-record", action="store_true", help="do not write a recording file (--connect / --serve still stream one)")
+    live = r.add_mutually_exclusive_group()
+    live.add_argument("--connect", nargs="?", const=DEFAULT_CONNECT_URL, default=None, metavar="URL",
+                      help=f"also stream the recording to a running Rerun viewer (start one with `rerun`) at URL (default URL: {DEFAULT_CONNECT_URL})")
+    live.add_argument("--serve", nargs="?", type=port, const=DEFAULT_SERVE_PORT, default=None, metavar="PORT",
+                      help=f"also serve the recording: a gRPC server on 127.0.0.1:PORT (default {DEFAULT_SERVE_PORT}; `rerun --connect` to it) "
+                      "and a web viewer on --web-port; after the run it keeps serving until Ctrl-C (exit code 0)")
+    r.add_argument("--web-port", type=port, default=DEFAULT_WEB_PORT, metavar="PORT", help=f"port of the web viewer of --serve (default: {DEFAULT_WEB_PORT})")
     r.add_argument("--frame-rate", type=positive("frame rate"), default=30.0, help="rate the chassis and roller poses are recorded at [Hz], rounded to a multiple of the 2 ms physics step (default: 30)")
     r.add_argument("--metrics-json", type=file_name, default=None, metavar="FILE", help="also write the metrics (plus termination_reason, end_time_s) as JSON to FILE; '-' = stdout, the table then goes to stderr")
     r.set_defaults(run=run)
@@ -51,7 +61,7 @@ def _spec(args: argparse.Namespace):
         duration=args.duration,
         control_period=args.control_period,
         seed=args.seed,
-        frame_rate=None if args.no_record else args.frame_rate,
+        frame_rate=args.frame_rate if _records(args) else None,
         initial_pose=args.initial_pose,
         mpc=mpc_overrides(args),
     )
@@ -115,13 +125,46 @@ def _recording_target(args: argparse.Namespace, env) -> FilePath | None:
     return out
 
 
-def _recorder(target: FilePath | None):
-    if target is None:
+def _records(args: argparse.Namespace) -> bool:
+    """Whether the run is recorded: into a file, or streamed to a viewer."""
+    return not args.no_record or args.connect is not None or args.serve is not None
+
+
+@contextmanager
+def _live_viewer(args: argparse.Namespace, say) -> Iterator[object]:
+    """The viewer of ``--connect`` / ``--serve`` (opened before the run: a bad address fails first), or None; closed after."""
+    if args.connect is None and args.serve is None:
+        yield None
+        return
+    from mecanum_sim.recording_live import LiveViewer
+
+    live = LiveViewer.connect(args.connect) if args.connect is not None else LiveViewer.serve(args.serve, args.web_port)
+    try:
+        if args.serve is not None:
+            say(f"serving the recording at {live.url} (`rerun --connect {live.url}`, or open {live.web_url} in a browser)")
+        yield live
+    finally:
+        live.close()
+
+
+def _keep_serving(live, say) -> None:
+    """Block until Ctrl-C or SIGTERM: a served recording disappears with this process."""
+    say(f"serving until Ctrl-C: {live.web_url}")
+    try:
+        while True:
+            time.sleep(3600)
+    except KeyboardInterrupt:
+        say("stopped serving")
+
+
+def _recorder(target: FilePath | None, live):
+    if target is None and live is None:
         return None
     from mecanum_sim.recording import Recorder
 
-    target.parent.mkdir(parents=True, exist_ok=True)
-    return Recorder(target)
+    if target is not None:
+        target.parent.mkdir(parents=True, exist_ok=True)
+    return Recorder(target, live=live)
 
 
 def _notes(args: argparse.Namespace, env, say) -> None:
@@ -143,19 +186,23 @@ def run(args: argparse.Namespace) -> int:
     json_to_stdout = args.metrics_json == "-"
     if args.metrics_json and not json_to_stdout:
         check_output_file(args.metrics_json, "metrics JSON")
-    if not json_to_stdout:
-        metrics, result = _run(args, spec, print)
-    else:
-        # Everything for people goes to stderr, and so does whatever a library writes to
-        # file descriptor 1 meanwhile (OSQP's C code does on a bad QP): stdout is the JSON only.
-        with stdout_to_stderr():
-            metrics, result = _run(args, spec, lambda *a, **k: print(*a, file=sys.stderr, **k))
-    if args.metrics_json:
-        write_json(args.metrics_json, {**metrics, "termination_reason": result.termination_reason, "end_time_s": float(result.t[-1])}, "metrics JSON")
+    # Everything for people goes to stderr with --metrics-json -, and so does whatever a library
+    # writes to file descriptor 1 meanwhile (OSQP's C code does on a bad QP): stdout is the JSON only.
+    say = (lambda *a, **k: print(*a, file=sys.stderr, **k)) if json_to_stdout else print
+    with _live_viewer(args, say) as live:
+        if json_to_stdout:
+            with stdout_to_stderr():
+                metrics, result = _run(args, spec, live, say)
+        else:
+            metrics, result = _run(args, spec, live, say)
+        if args.metrics_json:
+            write_json(args.metrics_json, {**metrics, "termination_reason": result.termination_reason, "end_time_s": float(result.t[-1])}, "metrics JSON")
+        if args.serve is not None:
+            _keep_serving(live, say)
     return 0
 
 
-def _run(args: argparse.Namespace, spec, say) -> tuple[dict, object]:
+def _run(args: argparse.Namespace, spec, live, say) -> tuple[dict, object]:
     """Build, check and run the rollout of ``spec``; ``say`` prints for people. Returns (metrics, result)."""
     from mecanum_sim.experiments import make_controller, make_env
     from mecanum_sim.runner import run_episode
@@ -164,7 +211,7 @@ def _run(args: argparse.Namespace, spec, say) -> tuple[dict, object]:
     controller = make_controller(spec, env)
     target = _recording_target(args, env)
     refuse_same_files({"--out" if args.out else "the default recording": target, "--metrics-json": args.metrics_json})
-    recorder = _recorder(target)
+    recorder = _recorder(target, live)
     _notes(args, env, say)
     if progress_enabled(args) and args.metrics_json != "-":
         print(f"rollout: {env.path.name}, {spec.label()}, {env.backend} backend, {spec.duration:g} s ...", flush=True)
@@ -180,6 +227,8 @@ def _run(args: argparse.Namespace, spec, say) -> tuple[dict, object]:
         how = f"peak force {result.push.peak_force_n:.0f} N" if result.push.peak_force_n > 0 else "applied as an instantaneous jump (kinematic backend)"
         say(f"push: {env.disturbance.describe()}, {how}")
     say(metrics_table(metrics))
-    if recorder is not None:
-        say(f"recording: {recorder.path}  (open with: rerun {recorder.path})")
+    if target is not None:
+        say(f"recording: {target}  (open with: rerun {target})")
+    if args.connect is not None:
+        say(f"recording streamed to the viewer at {live.url}")
     return metrics, result
