@@ -66,6 +66,9 @@ class RolloutSpec:
         frame_rate: Body-pose sampling rate for recordings [Hz], or None.
         initial_pose: Start pose [m, m, rad] (default: the path's).
         mpc: Overrides of :class:`controllers.MPCConfig` fields.
+        randomization: The env's scenario randomisation: ``"default"`` (start noise drawn
+            from the seed), ``"none"`` (the paper's deterministic start) or ranges (see
+            :class:`~mecanum_sim.scenario.Randomization`).
     """
 
     path: str = "circle"
@@ -83,6 +86,7 @@ class RolloutSpec:
     frame_rate: float | None = None
     initial_pose: tuple[float, float, float] | None = None
     mpc: dict = field(default_factory=dict)
+    randomization: Any = "default"
 
     def __post_init__(self) -> None:
         if self.controller not in CONTROLLERS:
@@ -122,6 +126,7 @@ def make_env(spec: RolloutSpec):
         floor_friction=spec.floor_friction,
         frame_rate=spec.frame_rate,
         initial_pose=None if spec.initial_pose is None else np.asarray(spec.initial_pose, dtype=float),
+        randomization=spec.randomization,
     )
     check_push_completes(env)
     return env

@@ -23,7 +23,7 @@ import numpy as np
 from mecanum_sim.errors import RecordingError
 from mecanum_sim.files import atomic_output, check_output_file
 
-__all__ = ["VIDEO_SUFFIXES", "write_video"]
+__all__ = ["VIDEO_SUFFIXES", "check_video_file", "require_video_extra", "write_video"]
 
 #: File suffixes :func:`write_video` writes.
 VIDEO_SUFFIXES: tuple[str, ...] = (".mp4",)
@@ -51,11 +51,30 @@ def _even(frame: np.ndarray) -> np.ndarray:
     return frame
 
 
-def _target(path: str | os.PathLike) -> Path:
+def check_video_file(path: str | os.PathLike) -> Path:
+    """Fail before any work if ``path`` is not a writable ``.mp4`` file.
+
+    Raises:
+        RecordingError: Another suffix, or the folder is missing or unwritable, or ``path`` is not a regular file.
+    """
     target = Path(path)
     if target.suffix.lower() not in VIDEO_SUFFIXES:
         raise RecordingError(f"Video file '{target}' must end in {', '.join(VIDEO_SUFFIXES)}.")
     return check_output_file(target, "video", RecordingError)
+
+
+def require_video_extra():
+    """imageio's v2 API, with its ffmpeg plugin.
+
+    Raises:
+        RecordingError: The ``video`` extra is not installed (the message says how to install it).
+    """
+    try:
+        import imageio.v2 as imageio
+        import imageio_ffmpeg  # noqa: F401  (imageio's ffmpeg plugin needs it; fail here with the fix)
+    except ImportError:
+        raise RecordingError(_MISSING) from None
+    return imageio
 
 
 def write_video(frames: Iterable[np.ndarray], fps: float, path: str | os.PathLike) -> int:
@@ -74,14 +93,10 @@ def write_video(frames: Iterable[np.ndarray], fps: float, path: str | os.PathLik
         RecordingError: The ``video`` extra is missing, the path or a frame is invalid,
             there are no frames, or the encoder failed (no partial file is left behind).
     """
-    target = _target(path)
+    target = check_video_file(path)
     if not (np.isfinite(fps) and fps > 0.0):
         raise RecordingError(f"fps must be a positive frame rate [Hz], got {fps!r}.")
-    try:
-        import imageio.v2 as imageio
-        import imageio_ffmpeg  # noqa: F401  (imageio's ffmpeg plugin needs it; fail here with the fix)
-    except ImportError:
-        raise RecordingError(_MISSING) from None
+    imageio = require_video_extra()
     count = 0
     try:
         with atomic_output(target, "video", RecordingError) as temp:

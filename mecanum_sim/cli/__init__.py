@@ -5,15 +5,17 @@ One module per command (:mod:`~mecanum_sim.cli.rollout`,
 its parser and running it; :mod:`~mecanum_sim.cli.args` holds the shared
 argument types and :mod:`~mecanum_sim.cli.report` the output formatting.
 
-Every bad value ends in one line on stderr and exit code 2. Ctrl-C (exit code
-130) and SIGTERM (exit code 143) stop the same way: the interrupt unwinds the
-command, so no half-written file and no worker process is left. MuJoCo's
+Every bad value ends in one line on stderr and exit code 2; a rollout ended by
+a physics fault exits with 3 (:data:`~mecanum_sim.cli.args.EXIT_CODES`). Ctrl-C
+(exit code 130) and SIGTERM (exit code 143) stop the same way: the interrupt
+unwinds the command, so no half-written file and no worker process is left. MuJoCo's
 warnings go to stderr only, never into a ``MUJOCO_LOG.TXT`` in the working
 directory.
 """
 
 from __future__ import annotations
 
+import argparse
 import os
 import signal
 import sys
@@ -21,7 +23,7 @@ from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 
 from mecanum_sim.cli import compare, rollout, train
-from mecanum_sim.cli.args import EXIT_INTERRUPTED, EXIT_TERMINATED, EXIT_USAGE, Parser
+from mecanum_sim.cli.args import EXIT_CODES, EXIT_INTERRUPTED, EXIT_TERMINATED, EXIT_USAGE, Parser
 from mecanum_sim.errors import MecanumSimError
 
 __all__ = ["build_parser", "main"]
@@ -31,7 +33,12 @@ def build_parser() -> Parser:
     """The ``mecanum-sim`` argument parser with its three commands."""
     from mecanum_sim import __version__
 
-    parser = Parser(prog="mecanum-sim", description="Path tracking of a Mecanum chassis in MuJoCo: MPC and ANFIS-MPC (Pang et al. 2021), headless.")
+    parser = Parser(
+        prog="mecanum-sim",
+        description="Path tracking of a Mecanum chassis in MuJoCo: MPC and ANFIS-MPC (Pang et al. 2021), headless.",
+        epilog=EXIT_CODES,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=Parser, metavar="{rollout,compare,train-anfis}")
     for command in (rollout, compare, train):

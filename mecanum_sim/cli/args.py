@@ -13,10 +13,13 @@ import sys
 from mecanum_sim.errors import ConfigError
 
 __all__ = [
+    "EXIT_CODES",
     "EXIT_INTERRUPTED",
+    "EXIT_PHYSICS_FAULT",
     "EXIT_TERMINATED",
     "EXIT_USAGE",
     "Parser",
+    "count",
     "add_scenario_options",
     "file_name",
     "mpc_overrides",
@@ -31,10 +34,22 @@ __all__ = [
 
 #: Exit code of a bad value or option.
 EXIT_USAGE = 2
+#: Exit code of a rollout that a physics fault ended (termination_reason "physics_fault: <kind>").
+EXIT_PHYSICS_FAULT = 3
 #: Exit code after Ctrl-C (128 + SIGINT).
 EXIT_INTERRUPTED = 130
 #: Exit code after SIGTERM (128 + SIGTERM).
 EXIT_TERMINATED = 143
+
+#: The exit codes, as ``--help`` shows them (README-ready).
+EXIT_CODES = f"""exit codes:
+  0    success (also a rollout that left the path: its metrics cover the part before;
+       also --serve stopped with Ctrl-C after the run)
+  {EXIT_USAGE}    bad input: an option, a value or a file; one line on stderr, nothing written
+  {EXIT_PHYSICS_FAULT}    a rollout ended in a physics fault (termination_reason "physics_fault: <kind>",
+       said on stderr); its outputs are written and cover the run up to the fault
+  {EXIT_INTERRUPTED}  interrupted (Ctrl-C); no partial output is left
+  {EXIT_TERMINATED}  terminated (SIGTERM); no partial output is left"""
 
 
 class Parser(argparse.ArgumentParser):
@@ -54,6 +69,21 @@ def positive(kind: str):
             raise argparse.ArgumentTypeError(f"{kind} must be a number, got {text!r}") from None
         if not (math.isfinite(value) and value > 0):
             raise argparse.ArgumentTypeError(f"{kind} must be a positive number, got {text!r}")
+        return value
+
+    return parse
+
+
+def count(kind: str, maximum: int):
+    """An argparse type: an integer in [1, ``maximum``], named ``kind`` in its error message."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{kind} must be an integer in [1, {maximum}], got {text!r}") from None
+        if not 1 <= value <= maximum:
+            raise argparse.ArgumentTypeError(f"{kind} must be an integer in [1, {maximum}], got {text!r}")
         return value
 
     return parse

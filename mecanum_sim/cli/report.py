@@ -10,7 +10,7 @@ from contextlib import contextmanager
 
 from mecanum_sim.files import json_text, write_text_atomic
 
-__all__ = ["finite_or_none", "fmt", "metrics_table", "stdout_to_stderr", "write_json", "write_text"]
+__all__ = ["finite_or_none", "fmt", "metrics_table", "say_error", "stdout_to_stderr", "write_json", "write_text"]
 
 
 def fmt(value) -> str:
@@ -38,6 +38,11 @@ def metrics_table(metrics: dict) -> str:
 def finite_or_none(d: dict) -> dict:
     """``d`` with non-finite floats replaced by None (JSON has no NaN)."""
     return {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in d.items()}
+
+
+def say_error(command: str, message: str) -> None:
+    """One line on stderr, prefixed with the command like every error of the CLI."""
+    print(f"mecanum-sim {command}: {message}", file=sys.stderr)
 
 
 def write_text(file: str, text: str, what: str) -> None:

@@ -1,0 +1,196 @@
+"""Where ``mecanum-sim rollout`` puts a run: the recording file, a Rerun viewer, a video; each checked before the run.
+
+:func:`add_output_options` adds the options and :func:`check_outputs` checks
+every target before any work (one line and exit 2 on a bad one);
+:func:`live_viewer` opens the viewer of ``--connect`` / ``--serve`` before the
+run (and closes it after), :func:`recorder` makes the run's recorder and
+:func:`write_video_of` its video.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path as FilePath
+
+from mecanum_sim.cli.args import file_name, port, positive, refuse_same_files
+from mecanum_sim.errors import ConfigError
+from mecanum_sim.files import check_output_file
+from mecanum_sim.recording_live import DEFAULT_CONNECT_URL, DEFAULT_SERVE_PORT, DEFAULT_WEB_PORT
+
+__all__ = ["add_output_options", "check_outputs", "frame_rate", "keep_serving", "live_viewer", "recorder", "records", "write_video_of"]
+
+#: Most video frames per second: a video samples the body frames at this rate at most.
+MAX_VIDEO_FPS = 120.0
+
+
+def add_output_options(r: argparse.ArgumentParser) -> None:
+    """The recording, streaming and video options of ``rollout``."""
+    r.add_argument("--out", type=file_name, default=None, metavar="FILE.rrd", help="recording file (default: out/rollout_<path>_<controller>_<backend>[_<variant>][_mu<friction>][_nopush or _push<m>m-at<t>s] plus a tag per other option that differs from its default, e.g. _q30_dur12s .rrd; folder created)")
+    r.add_argument("--no-record", action="store_true", help="do not write a recording file (--connect / --serve still stream one)")
+    live = r.add_mutually_exclusive_group()
+    live.add_argument("--connect", nargs="?", const=DEFAULT_CONNECT_URL, default=None, metavar="URL",
+                      help=f"also stream the recording to a running Rerun viewer (start one with `rerun`) at URL (default URL: {DEFAULT_CONNECT_URL})")
+    live.add_argument("--serve", nargs="?", type=port, const=DEFAULT_SERVE_PORT, default=None, metavar="PORT",
+                      help=f"also serve the recording: a gRPC server on 127.0.0.1:PORT (default {DEFAULT_SERVE_PORT}; `rerun --connect` to it) "
+                      "and a web viewer on --web-port; after the run it keeps serving until Ctrl-C (exit code 0)")
+    r.add_argument("--web-port", type=port, default=DEFAULT_WEB_PORT, metavar="PORT", help=f"port of the web viewer of --serve (default: {DEFAULT_WEB_PORT})")
+    r.add_argument("--frame-rate", type=positive("frame rate"), default=30.0, help="rate the chassis and roller poses are recorded at [Hz], rounded to a multiple of the 2 ms physics step (default: 30)")
+    r.add_argument("--video", type=file_name, default=None, metavar="FILE.mp4",
+                   help="also write an H.264 video of the run as env.render() draws it (camera following the chassis, reference path drawn); "
+                   "needs pip install 'mecanum-sim[video]' and headless OpenGL (EGL or OSMesa)")
+    r.add_argument("--video-fps", type=positive("video fps"), default=10.0, metavar="HZ", help=f"frames per second of --video, at most {MAX_VIDEO_FPS:g} (default: 10)")
+
+
+def records(args: argparse.Namespace) -> bool:
+    """Whether the run is recorded: into a file, or streamed to a viewer."""
+    return args.seeds == 1 and (not args.no_record or args.connect is not None or args.serve is not None)
+
+
+def frame_rate(args: argparse.Namespace) -> float | None:
+    """The body-frame rate the env samples at [Hz]: the recording's, raised to the video's; None for neither."""
+    rates = [args.frame_rate] if records(args) else []
+    if args.video is not None:
+        rates.append(args.video_fps)
+    return max(rates) if rates else None
+
+
+def check_outputs(args: argparse.Namespace) -> None:
+    """Refuse, before any work, outputs that cannot be written or do not fit the options.
+
+    Raises:
+        ConfigError: ``--seeds N > 1`` with an output of one rollout, or a bad ``--video-fps``.
+        RecordingError: The video file or extra, or no headless OpenGL for the video.
+    """
+    single = {"--out": args.out, "--connect": args.connect, "--serve": args.serve, "--video": args.video}
+    given = [option for option, value in single.items() if value is not None]
+    if args.seeds > 1 and given:
+        joined = ", ".join(given)
+        raise ConfigError(f"{joined} {'is' if len(given) == 1 else 'are'} for one rollout; with --seeds {args.seeds} the output is the summary (drop {joined} or use --seeds 1)")
+    if args.video is None:
+        return
+    if not (math.isfinite(args.video_fps) and args.video_fps <= MAX_VIDEO_FPS):
+        raise ConfigError(f"--video-fps must be in (0, {MAX_VIDEO_FPS:g}] Hz, got {args.video_fps:g}")
+    from mecanum_sim.gl_backend import select_gl_backend
+    from mecanum_sim.video import check_video_file, require_video_extra
+
+    check_video_file(args.video)
+    require_video_extra()
+    select_gl_backend()
+
+
+def _default_recording(args: argparse.Namespace, env) -> FilePath:
+    """``out/rollout_<path>_<controller>_<backend>`` plus a tag for everything that makes this scenario differ.
+
+    Two runs that differ in any option but the frame rate get different names
+    (a CSV path and an ANFIS file count by their file names), so a default
+    recording is not overwritten by another scenario's.
+    """
+    from mecanum_sim.experiments import RolloutSpec
+
+    stem = FilePath(args.path).stem if args.path.lower().endswith(".csv") else args.path
+    parts = [stem, args.controller, args.backend]
+    if args.variant != "default":
+        parts.append(args.variant)
+    if args.floor_friction is not None:
+        parts.append(f"mu{args.floor_friction:g}")
+    parts += _push_tags(env)
+    tags = (
+        ("q", args.q, lambda q: f"{q:g}"),
+        ("qrange", args.q_range, lambda r: f"{r[0]:g}-{r[1]:g}"),
+        ("anfis-", args.anfis, lambda f: FilePath(f).stem),
+        ("start", args.initial_pose, lambda p: ",".join(f"{v:g}" for v in p)),
+        ("dur", None if args.duration == RolloutSpec.duration else args.duration, lambda d: f"{d:g}s"),
+        ("T", None if args.control_period == RolloutSpec.control_period else args.control_period, lambda t: f"{t:g}s"),
+        ("Np", args.horizon, str),
+        ("Nc", args.control_horizon, str),
+        ("seed", None if args.seed == RolloutSpec.seed else args.seed, str),
+        ("rand", None if args.randomization == RolloutSpec.randomization else args.randomization, str),
+    )
+    parts += [f"{tag}{show(value)}" for tag, value, show in tags if value is not None]
+    return FilePath("out") / ("rollout_" + "_".join(parts) + ".rrd")
+
+
+def _push_tags(env) -> list[str]:
+    """``[]`` for the path's paper push, ``["nopush"]`` without one, else the push's size, time and direction."""
+    from mecanum_sim.disturbance import Disturbance
+
+    d = env.disturbance
+    if d is None:
+        return ["nopush"]
+    paper_m = env.path.default_disturbance_m
+    if paper_m and d == Disturbance(paper_m):
+        return []
+    dx, dy = d.direction
+    direction = "" if (dx, dy) == (1.0, 0.0) else f"-dir{dx:.3g},{dy:.3g}"
+    return [f"push{d.displacement_m:g}m-at{d.time_s:g}s{direction}"]
+
+
+def _recording_target(args: argparse.Namespace, env) -> FilePath | None:
+    """The recording file (checked, not yet created), or None with ``--no-record``."""
+    if args.no_record:
+        return None
+    if args.out is None:
+        return _default_recording(args, env)
+    out = check_output_file(args.out, "recording")
+    if out.suffix != ".rrd":
+        raise ConfigError(f"recording file must end in .rrd, got {args.out!r}")
+    return out
+
+
+@contextmanager
+def live_viewer(args: argparse.Namespace, say) -> Iterator[object]:
+    """The viewer of ``--connect`` / ``--serve`` (opened before the run: a bad address fails first), or None; closed after."""
+    if args.connect is None and args.serve is None:
+        yield None
+        return
+    from mecanum_sim.recording_live import LiveViewer
+
+    live = LiveViewer.connect(args.connect) if args.connect is not None else LiveViewer.serve(args.serve, args.web_port)
+    try:
+        if args.serve is not None:
+            say(f"serving the recording at {live.url} (`rerun --connect {live.url}`, or open {live.web_url} in a browser)")
+        yield live
+    finally:
+        live.close()
+
+
+def keep_serving(live, say) -> None:
+    """Block until Ctrl-C or SIGTERM: a served recording disappears with this process."""
+    say(f"serving until Ctrl-C: {live.web_url}")
+    try:
+        while True:
+            time.sleep(3600)
+    except KeyboardInterrupt:
+        say("stopped serving")
+
+
+def recorder(args: argparse.Namespace, env, live):
+    """The run's recorder (file and / or viewer, the file checked and its folder created) and its file; (None, None) for neither.
+
+    Raises:
+        ConfigError: Two outputs name one file, or the file cannot be written.
+    """
+    target = _recording_target(args, env)
+    refuse_same_files({"--out" if args.out else "the default recording": target, "--metrics-json": args.metrics_json, "--video": args.video})
+    if target is None and live is None:
+        return None, None
+    from mecanum_sim.recording import Recorder
+
+    if target is not None:
+        target.parent.mkdir(parents=True, exist_ok=True)
+    return Recorder(target, live=live), target
+
+
+def write_video_of(args: argparse.Namespace, env, result, say) -> None:
+    """Render the run's body frames at ``--video-fps`` and write ``--video`` (if given)."""
+    if args.video is None:
+        return
+    from mecanum_sim.rollout_video import write_rollout_video
+
+    t0 = time.perf_counter()
+    count = write_rollout_video(args.video, env.model, result.frames, env.path.sample, args.video_fps, reference_path=env.reference_samples())
+    say(f"video: {args.video} ({count} frames at {args.video_fps:g} fps, rendered in {time.perf_counter() - t0:.1f} s)")

@@ -1,0 +1,140 @@
+"""`mecanum-sim rollout`: --video, --seeds with --randomization, the physics-fault exit code, the exit codes in --help."""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from scipy import stats
+
+from mecanum_sim import runner
+from mecanum_sim.cli import main
+from mecanum_sim.cli.seeds import Spread, summarize
+from mecanum_sim.gl_backend import RenderError, select_gl_backend
+
+KINEMATIC = ["rollout", "--backend", "kinematic", "--controller", "mpc", "--duration", "6"]
+
+
+def _needs_video():
+    pytest.importorskip("imageio.v2", reason="needs the 'video' extra")
+    pytest.importorskip("imageio_ffmpeg", reason="needs the 'video' extra")
+    try:
+        select_gl_backend()
+    except RenderError as exc:
+        pytest.skip(f"no headless GL here: {exc}")
+
+
+def test_video_of_a_rollout(tmp_path, monkeypatch, capsys):
+    _needs_video()
+    import imageio.v2 as imageio
+
+    monkeypatch.chdir(tmp_path)
+    assert main([*KINEMATIC, "--duration", "3", "--no-record", "--video", "run.mp4", "--video-fps", "5"]) == 0
+    assert "video: run.mp4 (16 frames at 5 fps" in capsys.readouterr().out  # t = 0, 0.2, ..., 3 s
+    reader = imageio.get_reader(tmp_path / "run.mp4")
+    frames = list(reader.iter_data())
+    assert len(frames) == 16 and frames[0].shape == (480, 480, 3) and reader.get_meta_data()["fps"] == pytest.approx(5.0)
+    assert not np.array_equal(frames[0], frames[-1])  # the chassis moved, the camera followed
+    assert [p.name for p in tmp_path.iterdir()] == ["run.mp4"]
+
+
+def test_video_without_the_extra_is_one_line_before_the_run(tmp_path, monkeypatch, capsys):
+    monkeypatch.setitem(sys.modules, "imageio.v2", None)
+    monkeypatch.chdir(tmp_path)
+    assert main([*KINEMATIC, "--video", "run.mp4"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "pip install 'mecanum-sim[video]'" in err
+    assert list(tmp_path.iterdir()) == []
+
+
+def _seeds(tmp_path, *extra: str) -> dict:
+    out = tmp_path / "seeds.json"
+    assert main([*KINEMATIC, "--seeds", "4", "--workers", "1", "--metrics-json", str(out), *extra]) == 0
+    return json.loads(out.read_text())
+
+
+def test_seeds_summarise_the_runs_of_consecutive_seeds(tmp_path, capsys):
+    doc = _seeds(tmp_path, "--seed", "3")
+    assert doc["seeds"] == [3, 4, 5, 6] and [run["seed"] for run in doc["runs"]] == [3, 4, 5, 6]
+    dl = [run["dl_rms"] for run in doc["runs"]]
+    summary = doc["summary"]["dl_rms"]
+    assert summary["n"] == 4 and summary["mean"] == pytest.approx(np.mean(dl)) and summary["sd"] == pytest.approx(np.std(dl, ddof=1))
+    assert summary["sd"] > 0  # the default randomisation draws another start per seed
+    assert summary["ci_low"] <= summary["mean"] <= summary["ci_high"]
+    table = capsys.readouterr().out
+    assert "4 seeds | end: 4x duration" in table and "95 % CI of the mean" in table and "dl_rms" in table
+    # Each run is the single rollout of its seed.
+    single = tmp_path / "single.json"
+    assert main([*KINEMATIC, "--seed", "5", "--no-record", "--metrics-json", str(single)]) == 0
+    assert json.loads(single.read_text())["dl_rms"] == doc["runs"][2]["dl_rms"]
+
+
+def test_seeds_without_randomization_are_one_run(tmp_path):
+    doc = _seeds(tmp_path, "--randomization", "none")
+    summary = doc["summary"]["dl_peak"]
+    assert summary["sd"] == 0.0 and summary["ci_low"] == summary["ci_high"] == summary["mean"]
+
+
+def test_seeds_on_two_workers_give_the_same_runs(tmp_path):
+    one = _seeds(tmp_path)
+    out = tmp_path / "two.json"
+    assert main([*KINEMATIC, "--seeds", "4", "--workers", "2", "--metrics-json", str(out)]) == 0
+    def physics(runs):  # the controller's wall time differs from run to run
+        return [{k: v for k, v in run.items() if not k.startswith("controller_time")} for run in runs]
+
+    assert physics(json.loads(out.read_text())["runs"]) == physics(one["runs"])
+
+
+def test_summarize():
+    empty = summarize([])
+    assert isinstance(empty, Spread) and empty.n == 0 and all(math.isnan(v) for v in empty[1:])
+    one = summarize([2.0, None, float("nan")])
+    assert one.n == 1 and one.mean == 2.0 and math.isnan(one.sd) and math.isnan(one.ci_low)
+    assert summarize([1.5, 1.5, 1.5])[1:] == (1.5, 0.0, 1.5, 1.5)
+    x = [1.0, 2.0, 4.0, 3.0, 2.5, 7.0]
+    got = summarize(x, seed=1)
+    ci = stats.bootstrap((np.array(x),), np.mean, n_resamples=9999, method="BCa", rng=np.random.default_rng(1)).confidence_interval
+    assert (got.ci_low, got.ci_high) == pytest.approx((ci.low, ci.high))
+    assert summarize(x, seed=1) == got  # seeded: the same runs, the same interval
+
+
+def _faulting(monkeypatch):
+    """Every rollout ends as if a physics fault had stopped it."""
+    run_episode = runner.run_episode
+
+    def faulted(*args, **kwargs):
+        result = run_episode(*args, **kwargs)
+        result.termination_reason = "physics_fault: non_finite"
+        return result
+
+    monkeypatch.setattr(runner, "run_episode", faulted)
+
+
+def test_a_physics_fault_is_exit_3_with_the_outputs_written(tmp_path, monkeypatch, capsys):
+    _faulting(monkeypatch)
+    monkeypatch.chdir(tmp_path)
+    assert main([*KINEMATIC, "--out", "run.rrd", "--metrics-json", "m.json"]) == 3
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "mecanum-sim rollout: physics_fault: non_finite at t = 6 s (seed 0)" in err
+    assert json.loads((tmp_path / "m.json").read_text())["termination_reason"] == "physics_fault: non_finite"
+    assert (tmp_path / "run.rrd").stat().st_size > 0
+    assert main([*KINEMATIC, "--seeds", "2", "--workers", "1"]) == 3
+    assert "physics fault in 2 of 2 seeds (0, 1)" in capsys.readouterr().err
+
+
+def test_help_lists_the_exit_codes():
+    for argv in (["--help"], ["rollout", "--help"]):
+        out = subprocess.run([sys.executable, "-m", "mecanum_sim", *argv], capture_output=True, text=True, check=True).stdout
+        for code in ("0 ", "2 ", "3 ", "130", "143"):
+            assert f"\n  {code}" in out, (argv, code)
+        assert "physics_fault" in out
+
+
+def test_the_default_recording_name_tags_a_randomization_other_than_the_default(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert main([*KINEMATIC, "--frame-rate", "5", "--randomization", "none"]) == 0
+    assert [p.name for p in (tmp_path / "out").iterdir()] == ["rollout_circle_mpc_kinematic_nopush_dur6s_randnone.rrd"]  # the push at 10 s is past 6 s
