@@ -102,6 +102,10 @@ def test_non_editable_install_works_from_another_folder(tmp_path):
     rollout = run("rollout", "--backend", "kinematic", "--controller", "mpc", "--duration", "2", "--no-record", "--metrics-json", "-")
     assert rollout.returncode == 0, rollout.stderr
     assert json.loads(rollout.stdout)["end_time_s"] == 2.0
+    # Spawned workers import the installed package too.
+    seeds = run("rollout", "--backend", "kinematic", "--controller", "mpc", "--duration", "2", "--seeds", "2", "--workers", "2", "--metrics-json", "-")
+    assert seeds.returncode == 0, seeds.stderr
+    assert json.loads(seeds.stdout)["seeds"] == [0, 1]
 
     shipped = _digests(package / "models")
     trained = run("train-anfis", "--path", "infinity", "--runs", "1", "--epochs", "2", "--workers", "1")
