@@ -19,27 +19,40 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, replace
-from typing import Any
+from pathlib import Path
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from controllers.anfis import ANFIS
-from controllers.mpc import MPCConfig, MPCController
+from controllers.anfis.parameters import check_input_range
+from controllers.mpc import MPCConfig, MPCController, MPCStep
+from controllers.mpc.config import WEIGHT_RATIO_Q_RANGE
+from controllers.mpc.controller import MPCSnapshot
+from controllers.se2 import tracking_errors
 from controllers.types import ControllerConfigError, ControllerError
 
 __all__ = ["ANFISMPCController", "ANFISMPCStep", "paper_errors"]
 
 
 def paper_errors(pose: np.ndarray, reference: np.ndarray) -> tuple[float, float]:
-    """The paper's Eq. 29: ``(dl, dphi)`` = (100 x distance [m], 100 x wrapped heading error ref - real [rad])."""
-    dl = 100.0 * math.hypot(reference[0] - pose[0], reference[1] - pose[1])
-    dphi = 100.0 * ((reference[2] - pose[2] + math.pi) % (2 * math.pi) - math.pi)
-    return dl, dphi
+    """The paper's Eq. 29, the ANFIS inputs.
+
+    Args:
+        pose: Measured pose [x, y, phi] [m, m, rad], (3,).
+        reference: Reference pose [x, y, phi] [m, m, rad], (3,).
+
+    Returns:
+        ``(dl, dphi)``: 100 x the distance error [m] and 100 x the wrapped
+        heading error ref - real [rad] (:func:`controllers.se2.tracking_errors`).
+    """
+    distance, heading = tracking_errors(pose, reference)
+    return 100.0 * distance, 100.0 * heading
 
 
 @dataclass(frozen=True)
 class ANFISMPCStep:
-    """One ANFIS-MPC step: the MPC's report plus what the ANFIS saw and said.
+    """One ANFIS-MPC step (a :class:`~controllers.types.StepReport`): the MPC's report plus what the ANFIS saw and said.
 
     Attributes:
         u, ok, status, iterations, solve_time_s, predicted_poses: As the MPC's step.
@@ -61,50 +74,66 @@ class ANFISMPCStep:
     solve_time_s: float
     predicted_poses: np.ndarray
     anfis_time_s: float
-    mpc: Any
+    mpc: MPCStep
 
 
 class ANFISMPCController:
     """MPC whose weight ratio q is picked every step by a trained ANFIS from (dl, dphi).
 
     Args:
-        wheel_to_body: The 3x4 wheel-to-body matrix M (from the chassis kinematics).
+        wheel_to_body: The 3 x n wheel-to-body matrix M (from the chassis kinematics).
         anfis: A trained 2-input :class:`~controllers.anfis.ANFIS` (inputs dl, dphi), or
             a path to its JSON file.
-        q_range: (low, high) the ANFIS output is clipped to; 0 < low <= high.
+        q_range: (low, high) the ANFIS output is clipped to, within
+            :data:`~controllers.mpc.config.WEIGHT_RATIO_Q_RANGE`, low <= high.
         config: The MPC's configuration; its ``weight_ratio_q`` is unused.
     """
 
     name = "anfis-mpc"
 
-    def __init__(self, wheel_to_body, anfis: ANFIS | str, q_range: tuple[float, float], config: MPCConfig | None = None) -> None:
+    def __init__(
+        self,
+        wheel_to_body: ArrayLike,
+        anfis: ANFIS | str | Path,
+        q_range: tuple[float, float],
+        config: MPCConfig | None = None,
+    ) -> None:
         if not isinstance(anfis, ANFIS):
             anfis = ANFIS.load(anfis)
         if anfis.n_inputs != 2:
             raise ControllerConfigError(f"ANFIS-MPC needs a 2-input ANFIS (dl, dphi); this one has {anfis.n_inputs} inputs")
+        q_min, q_max = WEIGHT_RATIO_Q_RANGE
+        valid = f"q_range must be a pair (low, high) with {q_min:g} <= low <= high <= {q_max:g}, got {q_range!r}"
         try:
             lo, hi = (float(v) for v in q_range)
         except (TypeError, ValueError):
-            raise ControllerConfigError(f"q_range must be a pair (low, high) with 0 < low <= high, got {q_range!r}") from None
-        if not (math.isfinite(lo) and math.isfinite(hi) and 0 < lo <= hi):
-            raise ControllerConfigError(f"q_range must be a pair (low, high) with 0 < low <= high, got {q_range!r}")
+            raise ControllerConfigError(valid) from None
+        if not (math.isfinite(lo) and math.isfinite(hi) and q_min <= lo <= hi <= q_max):
+            raise ControllerConfigError(valid)
         self.anfis = anfis
         self.q_range = (lo, hi)
         bounds = anfis.metadata.get("input_range")
-        self.input_range = None if bounds is None else np.asarray(bounds, dtype=float)
-        if self.input_range is not None and self.input_range.shape != (2, 2):
-            raise ControllerConfigError(f"ANFIS metadata 'input_range' must be [[dl_lo, dl_hi], [dphi_lo, dphi_hi]], got {bounds!r}")
+        try:
+            self.input_range = None if bounds is None else check_input_range(bounds, 2)
+        except ControllerConfigError as exc:
+            raise ControllerConfigError(f"ANFIS metadata {exc} ([[dl_lo, dl_hi], [dphi_lo, dphi_hi]])") from None
         base = config if config is not None else MPCConfig()
         # Start the MPC at the middle of the range; every step overrides it.
         self.config = replace(base, weight_ratio_q=0.5 * (lo + hi))
         self.mpc = MPCController(wheel_to_body, self.config)
         self._ref: np.ndarray | None = None
 
-    def reset(self, reference_poses) -> None:
+    @property
+    def control_period_s(self) -> float:
+        """Control period T the controller was built for [s]."""
+        return self.config.control_period_s
+
+    def reset(self, reference_poses: ArrayLike) -> None:
+        """Start along a reference sampled at the control period (see :meth:`MPCController.reset`)."""
         self.mpc.reset(reference_poses)
         self._ref = np.asarray(reference_poses, dtype=float)
 
-    def weight_for(self, pose, k: int) -> tuple[float, float, float, float]:
+    def weight_for(self, pose: ArrayLike, k: int) -> tuple[float, float, float, float]:
         """``(q, q_raw, dl, dphi)`` the controller would use at step ``k`` from ``pose``."""
         if self._ref is None:
             raise ControllerError("step() called before reset(reference_poses)")
@@ -122,15 +151,21 @@ class ANFISMPCController:
             q_raw = self.config.weight_ratio_q
         return float(np.clip(q_raw, *self.q_range)), q_raw, dl, dphi
 
-    def step(self, k: int, pose) -> ANFISMPCStep:
+    def step(self, k: int, pose: ArrayLike) -> ANFISMPCStep:
+        """One control period: q from the ANFIS at the measured errors, then the MPC's step with it."""
         t0 = time.perf_counter()
         q, q_raw, dl, dphi = self.weight_for(pose, k)
         t_anfis = time.perf_counter() - t0
         s = self.mpc.step(k, pose, q=q)
-        return ANFISMPCStep(s.u, q, q_raw, dl, dphi, s.ok, s.status, s.iterations, s.solve_time_s, s.predicted_poses, t_anfis, s)
+        return ANFISMPCStep(
+            u=s.u, q=q, q_raw=q_raw, dl=dl, dphi=dphi, ok=s.ok, status=s.status, iterations=s.iterations,
+            solve_time_s=s.solve_time_s, predicted_poses=s.predicted_poses, anfis_time_s=t_anfis, mpc=s,
+        )
 
-    def snapshot(self):
+    def snapshot(self) -> MPCSnapshot:
+        """The MPC's state (see :meth:`MPCController.snapshot`)."""
         return self.mpc.snapshot()
 
-    def restore(self, state) -> None:
+    def restore(self, state: MPCSnapshot) -> None:
+        """Return to a state taken by :meth:`snapshot` (see :meth:`MPCController.restore`)."""
         self.mpc.restore(state)

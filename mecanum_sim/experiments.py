@@ -17,11 +17,13 @@ from typing import Any
 
 import numpy as np
 
+from mecanum_sim.disturbance import check_push_fits
 from mecanum_sim.errors import ConfigError
 
 __all__ = ["check_push_completes", "rescore", "run_specs", "fixed_q_sweep", "CONTROLLERS", "PAPER_RESULTS", "RolloutSpec", "make_env", "make_controller", "run_spec", "paper_cases"]
 
-CONTROLLERS = ("anfis-mpc", "mpc", "feedforward")
+import mecanum_sim.controller_factories  # noqa: E402,F401  (registers the project's controllers)
+from mecanum_sim.registry import CONTROLLERS  # noqa: E402
 
 #: The paper's Tables 4-11 (dl in cm, dphi in 0.01 rad, "after stabilization"):
 #: (path, with disturbance) -> controller -> metric -> value (None: not given).
@@ -65,10 +67,9 @@ class RolloutSpec:
         seed: Passed to ``env.reset``.
         frame_rate: Body-pose sampling rate for recordings [Hz], or None.
         initial_pose: Start pose [m, m, rad] (default: the path's).
+        randomization: What the seed draws (``mecanum_sim.scenario``): ``"default"``
+            (start noise), ``"none"`` (the paper's exact start) or a dict of ranges.
         mpc: Overrides of :class:`controllers.MPCConfig` fields.
-        randomization: The env's scenario randomisation: ``"default"`` (start noise drawn
-            from the seed), ``"none"`` (the paper's deterministic start) or ranges (see
-            :class:`~mecanum_sim.scenario.Randomization`).
     """
 
     path: str = "circle"
@@ -90,7 +91,7 @@ class RolloutSpec:
 
     def __post_init__(self) -> None:
         if self.controller not in CONTROLLERS:
-            raise ConfigError(f"unknown controller {self.controller!r}; valid: {', '.join(CONTROLLERS)}")
+            raise ConfigError(f"unknown controller {self.controller!r}; valid: {', '.join(CONTROLLERS.names())}")
         if self.controller != "anfis-mpc":
             for flag, value in (("--anfis", self.anfis), ("--q-range", self.q_range)):
                 if value is not None:
@@ -108,7 +109,7 @@ class RolloutSpec:
 
 
 def make_env(spec: RolloutSpec):
-    """The ``MecanumTrack-v0`` env of ``spec`` (unwrapped; the runner needs no wrappers).
+    """The ``MecanumTrackEnv`` of ``spec`` (unwrapped; the runner needs no wrappers).
 
     Raises:
         ConfigError: A bad value, or a push that cannot complete within the
@@ -135,72 +136,23 @@ def make_env(spec: RolloutSpec):
 def check_push_completes(env) -> None:
     """Raise :class:`ConfigError` unless the push of ``env`` (if any) ends within the episode.
 
-    A push lasts its force pulse plus the settling time after which its
-    displacement is measured (``Disturbance.pulse_s`` + ``settle_s``). The same
-    rule holds on both backends, although the kinematic backend jumps
-    instantly, so that a scenario means the same on both. A push that would be
-    cut off by the episode's end (the last control sample, ``n_steps`` control
-    periods) is refused rather than realised in part or not at all.
+    A push lasts its force pulse (``Disturbance.pulse_s``; its displacement is
+    measured at the pulse's end), a jump no time. The same rule holds on both
+    backends (:func:`~mecanum_sim.disturbance.check_push_fits`), although the
+    kinematic backend jumps instantly, so that a scenario means the same on both.
+    A push that would be cut off by the episode's end (the last control sample,
+    ``n_steps`` control periods) is refused rather than realised in part or not at all.
+    The env already refuses its nominal push; this checks a scenario's drawn one.
 
     Args:
         env: A ``MecanumTrackEnv``.
     """
-    d = env.disturbance
-    if d is None:
-        return
-    push_end = d.time_s + d.pulse_s + d.settle_s
-    episode_end = env.n_steps * env.control_period
-    if push_end > episode_end + 1e-9:
-        latest = episode_end - d.pulse_s - d.settle_s
-        shortest = math.ceil(push_end / env.control_period - 1e-9) * env.control_period
-        earlier = f"push at t <= {latest:g} s or " if latest >= 0 else ""
-        raise ConfigError(
-            f"the push at t = {d.time_s:g} s lasts until t = {push_end:g} s (pulse {d.pulse_s:g} s + settling {d.settle_s:g} s), "
-            f"after the episode's end at t = {episode_end:g} s ({env.n_steps} control periods of {env.control_period:g} s); "
-            f"{earlier}run for >= {shortest:g} s"
-        )
-
-
-def default_anfis_file(path_name: str) -> FilePath:
-    """``models/anfis_<path>.json`` for the paper's paths, the circle's for any user path."""
-    from mecanum_sim.paths import PAPER_PATHS
-    from mecanum_sim.training import anfis_file
-
-    return anfis_file(path_name if path_name in PAPER_PATHS else "circle")
+    check_push_fits(env.disturbance, env.n_steps * env.control_period, env.robot.timestep_s, env.control_period)
 
 
 def make_controller(spec: RolloutSpec, env):
-    """The controller of ``spec`` for ``env`` (a ``MecanumTrackEnv``): only the env's matrix, path and period go in."""
-    from controllers import MPCConfig, MPCController
-    from controllers.anfis import ANFIS, ANFISFormatError
-    from controllers.anfis_mpc import ANFISMPCController
-    from controllers.feedforward import FeedForwardController
-    from controllers.types import ControllerError
-
-    try:
-        config = MPCConfig(control_period_s=env.control_period, **spec.mpc)
-    except TypeError as exc:
-        raise ConfigError(f"unknown MPC setting in {sorted(spec.mpc)}: {exc}") from None
-    except ControllerError as exc:
-        raise ConfigError(str(exc)) from None
-    M = env.wheel_to_body
-    if spec.controller == "feedforward":
-        return FeedForwardController(M, env.control_period)
-    if spec.controller == "mpc":
-        q = spec.q if spec.q is not None else env.path.default_q
-        return MPCController(M, replace(config, weight_ratio_q=float(q)))
-    file = FilePath(spec.anfis) if spec.anfis is not None else default_anfis_file(str(spec.path))
-    if not file.is_file():
-        raise ConfigError(f"ANFIS file {str(file)!r} does not exist; train one with `mecanum-sim train-anfis` or pass --anfis FILE")
-    try:
-        anfis = ANFIS.load(file)
-    except ANFISFormatError as exc:
-        raise ConfigError(str(exc)) from None
-    q_range = spec.q_range if spec.q_range is not None else env.path.q_range
-    try:
-        return ANFISMPCController(M, anfis, q_range, config)
-    except ControllerError as exc:
-        raise ConfigError(str(exc)) from None
+    """The controller of ``spec`` for ``env`` from :data:`~mecanum_sim.registry.CONTROLLERS`."""
+    return CONTROLLERS.get(spec.controller)(spec, env)
 
 
 def run_spec(spec: RolloutSpec, recorder=None):

@@ -1,4 +1,4 @@
-"""The headless ``mecanum-sim`` command: ``rollout``, ``compare`` and ``train-anfis``.
+"""The headless ``mecanum-sim`` command: ``rollout``, ``compare``, ``evaluate`` and ``train-anfis``.
 
 One module per command (:mod:`~mecanum_sim.cli.rollout`,
 :mod:`~mecanum_sim.cli.compare`, :mod:`~mecanum_sim.cli.train`), each adding
@@ -22,7 +22,7 @@ import sys
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 
-from mecanum_sim.cli import compare, rollout, train
+from mecanum_sim.cli import compare, evaluate, rollout, train
 from mecanum_sim.cli.args import EXIT_CODES, EXIT_INTERRUPTED, EXIT_TERMINATED, EXIT_USAGE, Parser
 from mecanum_sim.errors import MecanumSimError
 
@@ -30,7 +30,7 @@ __all__ = ["build_parser", "main"]
 
 
 def build_parser() -> Parser:
-    """The ``mecanum-sim`` argument parser with its three commands."""
+    """The ``mecanum-sim`` argument parser with its commands."""
     from mecanum_sim import __version__
 
     parser = Parser(
@@ -40,8 +40,8 @@ def build_parser() -> Parser:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
-    sub = parser.add_subparsers(dest="command", required=True, parser_class=Parser, metavar="{rollout,compare,train-anfis}")
-    for command in (rollout, compare, train):
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=Parser, metavar="{rollout,compare,evaluate,train-anfis}")
+    for command in (rollout, compare, evaluate, train):
         command.add_parser(sub)
     return parser
 

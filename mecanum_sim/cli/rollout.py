@@ -21,6 +21,7 @@ from mecanum_sim.cli.limits import check_scenario_size
 from mecanum_sim.cli.outputs import add_output_options, check_outputs, frame_rate, keep_serving, live_viewer
 from mecanum_sim.cli.report import finite_or_none, metrics_table, say_error, stdout_to_stderr, write_json
 from mecanum_sim.cli.seeds import run_seeds
+from mecanum_sim.experiments import CONTROLLERS
 from mecanum_sim.files import check_output_file
 
 __all__ = ["MAX_SEEDS", "add_parser", "run"]
@@ -39,7 +40,7 @@ def add_parser(sub) -> None:
         epilog=EXIT_CODES, formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     add_scenario_options(r, single=True)
-    r.add_argument("--controller", default="anfis-mpc", choices=["anfis-mpc", "mpc", "feedforward"], help="'anfis-mpc' (q picked by the ANFIS), 'mpc' (fixed q), 'feedforward' (open loop, no feedback) (default: anfis-mpc)")
+    r.add_argument("--controller", default="anfis-mpc", choices=CONTROLLERS.names(), help="; ".join(f"'{n}': {CONTROLLERS.entry(n).description}" for n in CONTROLLERS) + " (default: anfis-mpc)")
     r.add_argument("--q", type=positive("q"), default=None, help="fixed weight ratio q = q_x/q_phi = q_y/q_phi for --controller mpc [-] (default: the path's, 25 on circle, 15 on infinity)")
     r.add_argument("--anfis", type=file_name, default=None, metavar="FILE", help="trained ANFIS JSON for anfis-mpc (default: models/anfis_<path>.json; the circle's for a CSV path)")
     r.add_argument("--q-range", type=q_range, default=None, metavar="LOW,HIGH", help="range the ANFIS output q is clipped to (default: the path's, 13,50 on circle, 9,15 on infinity, 13,50 for a CSV path)")
