@@ -3,17 +3,15 @@
 from __future__ import annotations
 
 import json
-import math
 import subprocess
 import sys
 
 import numpy as np
 import pytest
-from scipy import stats
-
 from mecanum_sim import runner
 from mecanum_sim.cli import main
-from mecanum_sim.cli.seeds import Spread, summarize
+from mecanum_sim.cli.seeds import spread
+from mecanum_sim.engine.jobs import reproducible
 from mecanum_sim.gl_backend import RenderError, select_gl_backend
 
 KINEMATIC = ["rollout", "--backend", "kinematic", "--controller", "mpc", "--duration", "6"]
@@ -53,7 +51,7 @@ def test_video_without_the_extra_is_one_line_before_the_run(tmp_path, monkeypatc
 
 def _seeds(tmp_path, *extra: str) -> dict:
     out = tmp_path / "seeds.json"
-    assert main([*KINEMATIC, "--seeds", "4", "--workers", "1", "--metrics-json", str(out), *extra]) == 0
+    assert main([*KINEMATIC, "--seeds", "4", "--engine", "serial", "--metrics-json", str(out), *extra]) == 0
     return json.loads(out.read_text())
 
 
@@ -66,7 +64,7 @@ def test_seeds_summarise_the_runs_of_consecutive_seeds(tmp_path, capsys):
     assert summary["sd"] > 0  # the default randomisation draws another start per seed
     assert summary["ci_low"] <= summary["mean"] <= summary["ci_high"]
     table = capsys.readouterr().out
-    assert "4 seeds | end: 4x duration" in table and "95 % CI of the mean" in table and "dl_rms" in table
+    assert "4 seeds on 1 worker(s) (serial engine) | end: 4x duration" in table and "95 % CI of the mean" in table and "dl_rms" in table
     # Each run is the single rollout of its seed.
     single = tmp_path / "single.json"
     assert main([*KINEMATIC, "--seed", "5", "--no-record", "--metrics-json", str(single)]) == 0
@@ -79,27 +77,27 @@ def test_seeds_without_randomization_are_one_run(tmp_path):
     assert summary["sd"] == 0.0 and summary["ci_low"] == summary["ci_high"] == summary["mean"]
 
 
-def test_seeds_on_two_workers_give_the_same_runs(tmp_path):
+@pytest.mark.parametrize("engine", [["--workers", "2"], ["--engine", "local", "--workers", "1"]])
+def test_seeds_on_another_engine_give_the_same_runs(tmp_path, engine):
     one = _seeds(tmp_path)
-    out = tmp_path / "two.json"
-    assert main([*KINEMATIC, "--seeds", "4", "--workers", "2", "--metrics-json", str(out)]) == 0
+    out = tmp_path / "other.json"
+    assert main([*KINEMATIC, "--seeds", "4", *engine, "--metrics-json", str(out)]) == 0
     def physics(runs):  # the controller's wall time differs from run to run
-        return [{k: v for k, v in run.items() if not k.startswith("controller_time")} for run in runs]
+        return [reproducible(run) for run in runs]
 
     assert physics(json.loads(out.read_text())["runs"]) == physics(one["runs"])
 
 
-def test_summarize():
-    empty = summarize([])
-    assert isinstance(empty, Spread) and empty.n == 0 and all(math.isnan(v) for v in empty[1:])
-    one = summarize([2.0, None, float("nan")])
-    assert one.n == 1 and one.mean == 2.0 and math.isnan(one.sd) and math.isnan(one.ci_low)
-    assert summarize([1.5, 1.5, 1.5])[1:] == (1.5, 0.0, 1.5, 1.5)
-    x = [1.0, 2.0, 4.0, 3.0, 2.5, 7.0]
-    got = summarize(x, seed=1)
-    ci = stats.bootstrap((np.array(x),), np.mean, n_resamples=9999, method="BCa", rng=np.random.default_rng(1)).confidence_interval
-    assert (got.ci_low, got.ci_high) == pytest.approx((ci.low, ci.high))
-    assert summarize(x, seed=1) == got  # seeded: the same runs, the same interval
+def test_the_summary_is_the_stats_modules(tmp_path):
+    from mecanum_sim.stats import summarize
+
+    doc = _seeds(tmp_path, "--seed", "3")
+    for key in ("dl_peak", "dphi_rms", "solver_failures"):
+        expected = summarize([run[key] for run in doc["runs"]], seed=3)
+        got = doc["summary"][key]
+        assert (got["mean"], got["sd"], got["ci_low"], got["ci_high"], got["iqm"]) == pytest.approx((expected.mean, expected.sd, *expected.ci, expected.iqm))
+    assert spread([None, float("nan")]) is None
+    assert spread([2.0, None]).n == 1
 
 
 def _faulting(monkeypatch):
@@ -122,7 +120,7 @@ def test_a_physics_fault_is_exit_3_with_the_outputs_written(tmp_path, monkeypatc
     assert err.count("\n") == 1 and "mecanum-sim rollout: physics_fault: non_finite at t = 6 s (seed 0)" in err
     assert json.loads((tmp_path / "m.json").read_text())["termination_reason"] == "physics_fault: non_finite"
     assert (tmp_path / "run.rrd").stat().st_size > 0
-    assert main([*KINEMATIC, "--seeds", "2", "--workers", "1"]) == 3
+    assert main([*KINEMATIC, "--seeds", "2", "--engine", "serial"]) == 3
     assert "physics fault in 2 of 2 seeds (0, 1)" in capsys.readouterr().err
 
 
