@@ -105,6 +105,9 @@ class KinematicBackend:
         place_chassis(self.model, self.data, self.robot, self.state.pose)
         self.data.qpos[self.robot.index.wheel_qpos] = self.state.wheel_angles
         mujoco.mj_kinematics(self.model, self.data)
+        # Cameras and lights too, so a render is lit as on the mujoco backend (mj_step computes them there).
+        mujoco.mj_comPos(self.model, self.data)
+        mujoco.mj_camlight(self.model, self.data)
         return self.data.xpos.copy(), self.data.xquat.copy()
 
     def get_state(self) -> _Snapshot:

@@ -11,7 +11,7 @@ from pathlib import Path as FilePath
 
 from mecanum_sim.cli.args import add_scenario_options, file_name, mpc_overrides, progress_enabled, refuse_same_files
 from mecanum_sim.cli.limits import check_scenario_size
-from mecanum_sim.cli.report import finite_or_none, write_json, write_text
+from mecanum_sim.cli.report import write_json, write_text
 from mecanum_sim.engine import ENGINES
 from mecanum_sim.errors import ConfigError
 from mecanum_sim.files import check_output_file, probe_folder
