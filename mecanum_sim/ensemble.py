@@ -187,8 +187,9 @@ def _cell_report(results: dict, cell: Cell, seeds: list[int]) -> CellReport:
     grid = [l for l in labels if l.startswith("q=") and ",rho=" not in l]
     retuned = [l for l in labels if ",rho=" in l]
     best_q, best_rt = _select(results, cell, grid, seeds), _select(results, cell, retuned, seeds)
-    shown = ["anfis-mpc", "mpc", best_q.best, best_rt.best]
-    summaries = {l: {m: summarize(_values(results, cell, l, seeds, m)) for m in ENSEMBLE_METRICS} for l in shown}
+    # The selected arms are summarised on the seeds they were not chosen on (no selection bias).
+    shown = {"anfis-mpc": seeds, "mpc": seeds, best_q.best: list(best_q.report_seeds), best_rt.best: list(best_rt.report_seeds)}
+    summaries = {l: {m: summarize(_values(results, cell, l, s, m)) for m in ENSEMBLE_METRICS} for l, s in shown.items()}
     versus = {
         "mpc": {m: paired_comparison(_values(results, cell, "mpc", seeds, m), _values(results, cell, "anfis-mpc", seeds, m)) for m in ENSEMBLE_METRICS}
     }

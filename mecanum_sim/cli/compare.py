@@ -185,7 +185,7 @@ def markdown_table(report) -> str:
         names = {"anfis-mpc": "anfis-mpc", "mpc": "mpc (paper q)", cell.best_q: f"best fixed {cell.best_q}", cell.best_retuned: f"best retuned {cell.best_retuned}"}
         for label, summaries in cell.summaries.items():
             cols = " | ".join(_summary(summaries[m]) for m in _METRIC_COLUMNS)
-            lines.append(f"| {c.backend} | {c.path} | {push} | {names[label]} | {cell.n} | {cols} |")
+            lines.append(f"| {c.backend} | {c.path} | {push} | {names[label]} | {summaries['dl_peak'].n} | {cols} |")
         for baseline, verdicts in cell.versus.items():
             cols = " | ".join(_versus(verdicts[m]) for m in _METRIC_COLUMNS)
             lines.append(f"| {c.backend} | {c.path} | {push} | anfis-mpc vs {baseline} | {verdicts['dl_peak'].n} | {cols} |")
