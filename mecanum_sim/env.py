@@ -132,7 +132,9 @@ class MecanumTrackEnv(gym.Env):
       :class:`~mecanum_sim.disturbance.Disturbance` fields or a ``Disturbance``
       (it must complete within the episode: a pulse must end by its end).
     - ``variant``: model variant registered in ``mecanum_sim.registry.VARIANTS``
-      (``"default"``, ``"low_friction"``).
+      (``"default"``, ``"low_friction"``, ``"fast"``: 8 rollers at a 4 ms step,
+      2.4x cheaper, for throughput; its control period must be a multiple of
+      4 ms and its tracking numbers differ from the default's, models/README.md).
     - ``xml_file``: a scene file of your own (a chassis body and free joint
       named ``chassis`` with wheel actuators); overrides ``variant``.
     - ``floor_friction``: override of the floor's sliding friction [-].

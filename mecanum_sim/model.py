@@ -36,6 +36,12 @@ VARIANTS = _VARIANTS
 if "default" not in VARIANTS:
     VARIANTS.register("default", "scene.xml", "the chassis on a rubber-on-concrete floor (friction 1.0)")
     VARIANTS.register("low_friction", "scene_low_friction.xml", "the same on a low-friction floor (0.3)")
+    VARIANTS.register(
+        "fast",
+        "scene_fast.xml",
+        "8 rollers per wheel, 4 ms step (control periods must be multiples of 4 ms): 2.4x cheaper, for sweeps, "
+        "training and throughput; its closed-loop tracking differs from the default's (models/README.md)",
+    )
 
 #: Floor sliding-friction coefficients the chassis model is valid for [-]. Rubber on
 #: floors is 0.3-1.5; above 2 the soft contacts let the chassis sink (1.0 mm at 2,

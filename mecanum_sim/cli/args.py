@@ -169,10 +169,10 @@ def add_scenario_options(p: argparse.ArgumentParser, *, single: bool) -> None:
             help="push of the chassis: 'paper' (0.2 m on circle, 0.1 m on infinity, in +X at t = 10 s; none on a CSV path), 'none', "
             "metres in +X at 10 s (e.g. 0.3), or 'METRES,TIME[,DX,DY]' (direction DX,DY in the world frame) (default: paper)",
         )
-    p.add_argument("--variant", default="default", help="model variant: 'default' (floor friction 1.0) or 'low_friction' (0.3) (default: default)")
+    p.add_argument("--variant", default="default", help="model variant: 'default' (10 rollers per wheel, 2 ms step, floor friction 1.0), 'low_friction' (the same on a 0.3 floor) or 'fast' (8 rollers, 4 ms step: 2.4x cheaper for sweeps and training; its tracking numbers differ from the default's, see models/README.md) (default: default)")
     p.add_argument("--floor-friction", type=positive("floor friction"), default=None, help="override the floor's sliding friction coefficient [-] (default: the variant's)")
     p.add_argument("--duration", type=positive("duration"), default=30.0, help="simulated time [s] (default: 30, the paper's)")
-    p.add_argument("--control-period", type=positive("control period"), default=0.5, help="MPC sampling period T [s], a multiple of the 2 ms physics step (default: 0.5, the paper's)")
+    p.add_argument("--control-period", type=positive("control period"), default=0.5, help="MPC sampling period T [s], a multiple of the physics step (2 ms; 4 ms with --variant fast, which refuses e.g. 0.25) (default: 0.5, the paper's)")
     p.add_argument("--horizon", type=int, default=None, metavar="N_P", help="MPC prediction horizon N_p [control periods] (default: 15)")
     p.add_argument("--control-horizon", type=int, default=None, metavar="N_C", help="MPC control horizon N_c [control periods], < N_p (default: 2)")
     p.add_argument("--quiet", action="store_true", help="no progress output (also off when stdout is not a terminal)")

@@ -38,7 +38,7 @@ def add_output_options(r: argparse.ArgumentParser) -> None:
                       help=f"also serve the recording: a gRPC server on 127.0.0.1:PORT (default {DEFAULT_SERVE_PORT}; `rerun --connect` to it) "
                       "and a web viewer on --web-port; after the run it keeps serving until Ctrl-C (exit code 0)")
     r.add_argument("--web-port", type=port, default=DEFAULT_WEB_PORT, metavar="PORT", help=f"port of the web viewer of --serve (default: {DEFAULT_WEB_PORT})")
-    r.add_argument("--frame-rate", type=positive("frame rate"), default=30.0, help="rate the chassis and roller poses are recorded at [Hz], rounded to a multiple of the 2 ms physics step (default: 30)")
+    r.add_argument("--frame-rate", type=positive("frame rate"), default=30.0, help="rate the chassis and roller poses are recorded at [Hz], rounded to a multiple of the physics step (2 ms; 4 ms with --variant fast) (default: 30)")
     r.add_argument("--video", type=file_name, default=None, metavar="FILE.mp4",
                    help="also write an H.264 video of the run as env.render() draws it (camera following the chassis, reference path drawn); "
                    "needs pip install 'mecanum-sim[video]' and headless OpenGL (EGL or OSMesa)")
