@@ -2,11 +2,15 @@
 
 These drive the wheels with the inverse kinematics of a commanded body twist
 and measure what the physics does. The tests assert on them and
-``benchmarks/chassis_report.py`` prints them for the README.
+``benchmarks/chassis_report.py`` prints them for the README. Also: a scene
+under pseudo-random wheel commands (:func:`random_drive`, warnings and
+penetration) and the physics speed of several models measured interleaved in
+one process (:func:`interleaved_speed`, ``benchmarks/physics_options.py``).
 """
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 
 import mujoco
@@ -16,7 +20,17 @@ from mecanum_sim.kinematics import ChassisKinematics
 from mecanum_sim.model import ChassisIndex
 from mecanum_sim.robot import ChassisState, read_state
 
-__all__ = ["ChassisState", "read_state", "TwistResponse", "drive_twist", "REFERENCE_TWISTS"]
+__all__ = [
+    "ChassisState",
+    "read_state",
+    "TwistResponse",
+    "drive_twist",
+    "REFERENCE_TWISTS",
+    "RandomDriveReport",
+    "random_drive",
+    "SpeedRatio",
+    "interleaved_speed",
+]
 
 #: The open-loop test cases of the chassis [vx m/s, vy m/s, omega rad/s] (tests and README).
 REFERENCE_TWISTS = {
@@ -99,3 +113,129 @@ def drive_twist(
         yaw_rate_ripple=float(np.ptp(measured[:, 2])),
         warnings=int(data.warning.number.sum()),
     )
+
+
+@dataclass(frozen=True)
+class RandomDriveReport:
+    """What a scene did under pseudo-random wheel commands (a Menagerie-style stability check).
+
+    Attributes:
+        seconds: Simulated time [s].
+        warnings: MuJoCo warning counts by name (only the non-zero ones).
+        finite: Whether qpos and qvel stayed finite.
+        min_up: Lowest z component of the chassis z axis seen (1 = level) [-].
+        max_penetration: Deepest contact penetration seen [m].
+    """
+
+    seconds: float
+    warnings: dict[str, int]
+    finite: bool
+    min_up: float
+    max_penetration: float
+
+    @property
+    def ok(self) -> bool:
+        return not self.warnings and self.finite
+
+
+def random_drive(
+    model: mujoco.MjModel,
+    *,
+    seed: int = 0,
+    seconds: float = 10.0,
+    hold_s: float = 0.25,
+    amplitude: float | None = None,
+    sample_every: int = 5,
+) -> RandomDriveReport:
+    """Drive the wheels with uniform random commands held for ``hold_s`` and watch for faults.
+
+    ``amplitude`` defaults to the actuators' full control range. The commands
+    are drawn from ``numpy.random.default_rng(seed)``, one set per hold.
+    """
+    index = ChassisIndex(model)
+    data = mujoco.MjData(model)
+    rng = np.random.default_rng(seed)
+    lo, hi = index.ctrl_range[:, 0], index.ctrl_range[:, 1]
+    if amplitude is not None:
+        lo, hi = np.maximum(lo, -amplitude), np.minimum(hi, amplitude)
+    dt = model.opt.timestep
+    n = int(round(seconds / dt))
+    hold = max(1, int(round(hold_s / dt)))
+    min_up, max_pen, finite = 1.0, 0.0, True
+    for i in range(n):
+        if i % hold == 0:
+            data.ctrl[index.actuators] = rng.uniform(lo, hi)
+        mujoco.mj_step(model, data)
+        if i % sample_every == 0:
+            min_up = min(min_up, float(data.xmat[index.body][8]))
+            if data.ncon:
+                max_pen = max(max_pen, float(-data.contact.dist[: data.ncon].min()))
+            if not (np.all(np.isfinite(data.qpos)) and np.all(np.isfinite(data.qvel))):
+                finite = False
+                break
+    warnings = {mujoco.mjtWarning(i).name: int(n) for i, n in enumerate(data.warning.number) if n}
+    return RandomDriveReport(seconds=n * dt, warnings=warnings, finite=finite, min_up=min_up, max_penetration=max_pen)
+
+
+@dataclass(frozen=True)
+class SpeedRatio:
+    """Physics speed of one model relative to the first of an interleaved measurement.
+
+    Attributes:
+        sim_per_cpu: Simulated seconds per CPU second over all rounds [-].
+        ratio: Median over rounds of (CPU time of the first model / this model's) for the same simulated time.
+        q25, q75: Interquartile range of that per-round ratio.
+        warnings: MuJoCo warnings counted over the whole measurement.
+    """
+
+    sim_per_cpu: float
+    ratio: float
+    q25: float
+    q75: float
+    warnings: int
+
+
+def interleaved_speed(
+    models: dict[str, mujoco.MjModel], *, rounds: int = 200, chunk_s: float = 0.5, amplitude: float = 5.0
+) -> dict[str, SpeedRatio]:
+    """Time every model in the same process, interleaved, under pseudo-random wheel commands.
+
+    Each model keeps one simulation going; a round gives every model one
+    ``chunk_s`` chunk of simulated time (a new uniform command in
+    +-``amplitude`` rad/s per chunk) in a shuffled order, timed with
+    ``time.process_time``. Ratios are paired per round, so load from other
+    processes on a shared machine hits both sides of each ratio alike.
+    """
+    class _Stepper:
+        def __init__(self, model: mujoco.MjModel):
+            self.model, self.data, self.index = model, mujoco.MjData(model), ChassisIndex(model)
+            self.rng = np.random.default_rng(0)
+            self.n = int(round(chunk_s / model.opt.timestep))
+
+        def chunk(self) -> float:
+            c0 = time.process_time()
+            self.data.ctrl[self.index.actuators] = self.rng.uniform(-amplitude, amplitude, size=len(self.index.actuators))
+            mujoco.mj_step(self.model, self.data, nstep=self.n)
+            return time.process_time() - c0
+
+    steppers = {k: _Stepper(m) for k, m in models.items()}
+    cpu: dict[str, list[float]] = {k: [] for k in steppers}
+    order_rng = np.random.default_rng(1)
+    for _ in range(rounds):
+        order = list(steppers)
+        order_rng.shuffle(order)
+        for k in order:
+            cpu[k].append(steppers[k].chunk())
+    base = np.array(cpu[next(iter(cpu))])
+    out = {}
+    for k, t in cpu.items():
+        t = np.array(t)
+        ratio = base / np.maximum(t, 1e-12)
+        out[k] = SpeedRatio(
+            sim_per_cpu=float(chunk_s * len(t) / t.sum()),
+            ratio=float(np.median(ratio)),
+            q25=float(np.percentile(ratio, 25)),
+            q75=float(np.percentile(ratio, 75)),
+            warnings=int(steppers[k].data.warning.number.sum()),
+        )
+    return out

@@ -216,6 +216,19 @@ def test_runner_refuses_a_controller_built_for_another_period():
         run_episode(env, MPCController(env.unwrapped.wheel_to_body, MPCConfig()))
 
 
+@pytest.mark.parametrize("backend", ["mujoco", "kinematic"])
+def test_fast_variant_runs_periods_of_whole_4ms_steps(backend):
+    """models/README.md, "The fast variant": 4 ms steps, so 0.25 s is refused naming the timestep; 0.2 s runs."""
+    with pytest.raises(ConfigError, match=r"multiple of the physics timestep 0.004 s"):
+        gym.make("MecanumTrack-v1", variant="fast", backend=backend, control_period=0.25)
+    env = gym.make("MecanumTrack-v1", variant="fast", backend=backend, control_period=0.2, duration=1.0, disturbance=None)
+    base = env.unwrapped
+    assert base.robot.timestep_s == 0.004 and base.dt == pytest.approx(0.2)
+    result = run_episode(env, FeedForwardController(base.wheel_to_body, base.control_period), seed=0)
+    assert result.termination_reason == "duration" and result.t[-1] == pytest.approx(1.0)
+    assert np.all(np.isfinite(result.pose))
+
+
 def test_v0_keeps_its_reward_and_deterministic_start():
     import warnings
 

@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import re
+
 import mujoco
 import numpy as np
 import pytest
 
 from mecanum_sim import ModelError
-from mecanum_sim.chassis_report import REFERENCE_TWISTS, drive_twist, read_state
+from mecanum_sim.chassis_report import REFERENCE_TWISTS, drive_twist, random_drive, read_state
 from mecanum_sim.kinematics import ChassisKinematics, default_chassis_table, integrate_pose, paper_table, rotation
 from mecanum_sim.model import VARIANTS, ChassisIndex, kinematics_from_model, load_model, model_dir, plain_wheel_model
 
@@ -28,6 +30,47 @@ def test_model_geometry_matches_design(default_model):
     np.testing.assert_allclose(geo.rolling_radius, 0.127, rtol=2e-3)
     assert np.all(geo.hull_ripple < 0.5e-3)
     assert 30.0 < default_model.body_subtreemass[ChassisIndex(default_model).body] < 60.0
+
+
+def _rollers_per_wheel(model):
+    index = ChassisIndex(model)
+    wheels = model.jnt_bodyid[index.wheel_joints]
+    return [int(np.sum(model.body_parentid == w)) for w in wheels]
+
+
+@pytest.fixture(scope="module")
+def fast_model():
+    return load_model("fast")
+
+
+def test_default_is_the_reference_and_fast_the_cheap_model(default_model, fast_model):
+    """models/README.md, "The fast variant": the 10-roller 2 ms model by default, 8 rollers at 4 ms (sparse) as 'fast'."""
+    fast = fast_model
+    assert _rollers_per_wheel(default_model) == [10] * 4 and _rollers_per_wheel(fast) == [8] * 4
+    assert default_model.opt.timestep == 0.002 and fast.opt.timestep == 0.004
+    # <replicate> numbers the rollers with as many digits as the count needs: roller_fl_00 .. 09, roller_fl_0 .. 7.
+    for model, digits in ((default_model, 2), (fast, 1)):
+        wheels = set(model.jnt_bodyid[ChassisIndex(model).wheel_joints])
+        names = [model.body(b).name for b in range(model.nbody) if model.body_parentid[b] in wheels]
+        assert all(re.fullmatch(rf"roller_(fl|rl|rr|fr)_\d{{{digits}}}", n) for n in names), names
+    assert default_model.opt.jacobian == mujoco.mjtJacobian.mjJAC_AUTO
+    assert fast.opt.jacobian == mujoco.mjtJacobian.mjJAC_SPARSE
+    for model in (default_model, fast, load_model("low_friction")):
+        steps = 0.5 / model.opt.timestep  # the paper's control period is a whole number of physics steps
+        assert steps == round(steps)
+        # The contact time constant is >= 2 steps as written (MuJoCo would silently raise it otherwise).
+        colliding = (model.geom_contype != 0) | (model.geom_conaffinity != 0)
+        assert np.all(model.geom_solref[colliding, 0] >= 2 * model.opt.timestep - 1e-12)
+    # Same wheel, coarser discretisation: the same masses and a rolling radius within 0.02 % of the default hull's,
+    # so the kinematics the controller uses hardly move.
+    np.testing.assert_allclose(fast.body_subtreemass[1], default_model.body_subtreemass[1], rtol=1e-12)
+    kin, geo = kinematics_from_model(default_model)
+    kin_fast, geo_fast = kinematics_from_model(fast)
+    np.testing.assert_allclose(geo_fast.rolling_radius, geo.rolling_radius, rtol=2e-4)
+    np.testing.assert_allclose(kin_fast.wheel_from_body, kin.wheel_from_body, rtol=2e-4)
+    np.testing.assert_allclose(geo_fast.roller_axes, geo.roller_axes, atol=1e-9)
+    # The 8-roller chain is spaced for a rounder hull than the 10-roller one (0.32 vs 0.38 mm).
+    assert np.all(geo_fast.hull_ripple < geo.hull_ripple)
 
 
 def test_model_kinematics_equal_table(default_model):
@@ -91,9 +134,12 @@ def test_exact_pose_integration_matches_fine_euler():
         np.testing.assert_allclose(integrate_pose(pose, twist, 0.5), fine, atol=2e-5)
 
 
+@pytest.mark.parametrize("variant", ["default", "fast"])
 @pytest.mark.parametrize("name", list(TWISTS))
-def test_twist_tracking_under_slip(default_model, default_kinematics, name):
-    r = drive_twist(default_model, default_kinematics, TWISTS[name])
+def test_twist_tracking_under_slip(default_model, default_kinematics, fast_model, name, variant):
+    model = default_model if variant == "default" else fast_model
+    kinematics = default_kinematics if variant == "default" else kinematics_from_model(model)[0]
+    r = drive_twist(model, kinematics, TWISTS[name])
     cmd = np.array(TWISTS[name])
     err = np.abs(r.measured - cmd)
     scale = np.linalg.norm(cmd[:2]) + 0.291 * abs(cmd[2])  # speed of the fastest wheel centre
@@ -116,10 +162,14 @@ def test_low_friction_slips_more(default_model, low_friction_model):
     assert slips[1] > 1.5 * slips[0]
 
 
-def test_strafe_ride_ripple_small(default_model, default_kinematics):
-    r = drive_twist(default_model, default_kinematics, [0.0, 0.3, 0.0])
-    print(f"strafe 0.3 m/s: height ripple {r.height_ripple * 1e3:.3f} mm, yaw-rate ripple {r.yaw_rate_ripple:.4f} rad/s")
-    assert r.height_ripple < 1.0e-3
+@pytest.mark.parametrize("variant", ["default", "fast"])
+def test_strafe_ride_ripple_small(default_model, default_kinematics, fast_model, variant):
+    model = default_model if variant == "default" else fast_model
+    kinematics = default_kinematics if variant == "default" else kinematics_from_model(model)[0]
+    r = drive_twist(model, kinematics, [0.0, 0.3, 0.0])
+    print(f"{variant}, strafe 0.3 m/s: height ripple {r.height_ripple * 1e3:.3f} mm, yaw-rate ripple {r.yaw_rate_ripple:.4f} rad/s")
+    # Measured: 0.38 mm (default, 10 rollers, 2 ms), 0.26 mm (fast, 8 rollers, 4 ms); the design bound is 0.5 mm.
+    assert r.height_ripple < 0.5e-3
     assert r.yaw_rate_ripple < 0.02
 
 
@@ -150,6 +200,18 @@ def test_random_wheel_commands_are_stable_and_deterministic(default_model):
     np.testing.assert_array_equal(traj[: len(traj2)], traj2)
 
 
+@pytest.mark.parametrize("variant", list(VARIANTS))
+def test_every_scene_survives_random_control_without_warnings(variant):
+    """Menagerie-style: every shipped scene for some seconds under pseudo-random commands over the whole
+    +-7 rad/s range (a new one every 0.25 s); any MuJoCo warning fails."""
+    model = load_model(variant)
+    for seed in range(3):
+        r = random_drive(model, seed=seed, seconds=10.0, hold_s=0.25)
+        assert r.ok, (variant, seed, r.warnings, r.finite)
+        assert r.min_up > 0.98  # stays upright
+        assert r.max_penetration < 2e-3  # measured: 0.38 mm default, 0.35 mm low_friction, 0.77 mm fast
+
+
 def test_every_variant_loads_and_plain_wheels_compile():
     for variant in VARIANTS:
         ChassisIndex(load_model(variant))
@@ -158,7 +220,7 @@ def test_every_variant_loads_and_plain_wheels_compile():
 
 
 def test_bad_model_inputs_raise_project_error(tmp_path):
-    with pytest.raises(ModelError, match="Available: default, low_friction"):
+    with pytest.raises(ModelError, match="Available: default, low_friction, fast"):
         load_model("slippery")
     with pytest.raises(ModelError, match="does not exist"):
         load_model(xml_path=tmp_path / "missing.xml")
@@ -185,4 +247,4 @@ def test_model_files_found_from_another_folder(tmp_path):
         "m = load_model('low_friction'); print(m.nbody, anfis_file('circle').is_file(), model_dir())"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=tmp_path, check=True).stdout.split()
-    assert out[1] == "True" and int(out[0]) > 40
+    assert out[1] == "True" and int(out[0]) == load_model("low_friction").nbody

@@ -90,6 +90,15 @@ def _column(chunks, name):
     return t[order], [values[i] for i in order]
 
 
+def _rollers(model, w):
+    """Roller body names of wheel ``w`` (their count and index suffix come from the MJCF's ``<replicate>``:
+    ``roller_fl_00`` .. ``roller_fl_09`` on the default chassis, ``roller_fl_0`` .. ``roller_fl_7`` on ``fast``)."""
+    wheel = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, f"wheel_{w}")
+    names = [model.body(b).name for b in range(model.nbody) if model.body_parentid[b] == wheel]
+    assert names, f"wheel_{w} has no rollers"
+    return names
+
+
 def _static_value(chunks, name):
     return chunks[0].to_record_batch().column(name).to_pylist()[0]
 
@@ -107,14 +116,14 @@ def test_recording_holds_every_entity(runs, backend):
         "solver/solve_time_ms", "solver/iterations", "solver/ok", "solver/status",
         *(f"wheels/{kind}/{w}" for kind in ("command", "measured") for w in WHEELS),
         *(f"world/chassis/wheel_{w}" for w in WHEELS),
-        *(f"world/chassis/wheel_{w}/roller_{w}_{i:02d}" for w in WHEELS for i in range(10)),
+        *(f"world/chassis/wheel_{w}/{r}" for w in WHEELS for r in _rollers(model, w)),
     }
     expected_static = {
         "world", "world/floor", "world/reference", "run/metadata",
         "world/chassis/visual/box", "world/chassis/collision/box",
         *(f"world/chassis/wheel_{w}/visual/cylinder" for w in WHEELS),
-        *(f"world/chassis/wheel_{w}/roller_{w}_{i:02d}/visual/ellipsoid" for w in WHEELS for i in range(10)),
-        *(f"world/chassis/wheel_{w}/roller_{w}_{i:02d}/collision/sphere" for w in WHEELS for i in range(10)),
+        *(f"world/chassis/wheel_{w}/{r}/visual/ellipsoid" for w in WHEELS for r in _rollers(model, w)),
+        *(f"world/chassis/wheel_{w}/{r}/collision/sphere" for w in WHEELS for r in _rollers(model, w)),
     }
     assert expected_temporal <= temporal, sorted(expected_temporal - temporal)
     assert expected_static <= static, sorted(expected_static - static)
@@ -147,7 +156,7 @@ def test_time_range_is_the_rollouts(runs, backend):
 
 
 def test_blueprint_is_stored(runs):
-    _, _, path = runs["kinematic"]
+    _, model, path = runs["kinematic"]
     reader = RrdReader(path)
     assert len(reader.recordings()) == 1
     (blueprint,) = reader.blueprints()
@@ -156,7 +165,7 @@ def test_blueprint_is_stored(runs):
     assert sum(p.startswith("/view/") and p.count("/") == 2 for p in paths) >= 10  # 3D view, plots, logs, document
     # Collision spheres and boxes are there to toggle on, hidden by default behind the visual geoms.
     hidden = {p.split("/overrides/")[1].removesuffix("/visualizers") for p in paths if "/overrides/" in p}
-    assert "world/chassis/collision" in hidden and "world/chassis/wheel_rr/roller_rr_09/collision" in hidden
+    assert "world/chassis/collision" in hidden and f"world/chassis/wheel_rr/{_rollers(model, 'rr')[-1]}/collision" in hidden
     assert not any("visual/" in p or p.endswith("/visual") for p in hidden)
 
 
@@ -193,7 +202,7 @@ def _pose_chain(entities, model, body, frame):
 def test_body_transforms_compose_to_the_simulated_poses(runs, backend):
     result, model, path = runs[backend]
     entities = _chunks(path)
-    roller = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "roller_rr_07")
+    roller = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, _rollers(model, "rr")[-1])
     frames = result.frames
     for frame in (0, len(frames.t) // 2, len(frames.t) - 1):
         pos, quat = _pose_chain(entities, model, roller, frame)
@@ -208,7 +217,7 @@ def test_geometry_is_the_models(runs):
     chassis_box = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "chassis_visual")
     half_sizes = _static_value(entities["world/chassis/visual/box"]["static"], "Boxes3D:half_sizes")
     assert any(np.allclose(h, model.geom_size[chassis_box]) for h in half_sizes)
-    spheres = _static_value(entities["world/chassis/wheel_fl/roller_fl_00/collision/sphere"]["static"],
+    spheres = _static_value(entities[f"world/chassis/wheel_fl/{_rollers(model, 'fl')[0]}/collision/sphere"]["static"],
                             "Ellipsoids3D:half_sizes")
     assert len(spheres) == 5
     hub = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "hub_fl")
