@@ -1,23 +1,36 @@
 """Print the open-loop chassis measurements quoted in README.md and models/README.md.
 
-    python benchmarks/chassis_report.py
+    python benchmarks/chassis_report.py [--variant fast]
 
 For each reference twist: commanded vs measured body twist (after a 2 s
 transient, mean over 2 s) and their ratio; the transient slip on the default
 and the low-friction floor; the ride ripple while strafing at 0.3 m/s; the
-effective rolling radius and hull ripple of the roller chain.
+effective rolling radius and hull ripple of the roller chain. ``--variant``
+picks the chassis (``default``: the 10-roller 2 ms chassis; ``fast``: the
+8-roller 4 ms one); the low-friction column is the same chassis with the
+floor friction set to 0.3 (for the default chassis that is exactly the
+``low_friction`` scene).
 """
 
 from __future__ import annotations
 
+import argparse
+
+import mujoco
 import numpy as np
 
 from mecanum_sim.chassis_report import REFERENCE_TWISTS, drive_twist
-from mecanum_sim.model import kinematics_from_model, load_model
+from mecanum_sim.model import VARIANTS, kinematics_from_model, load_model
 
 
 def main() -> None:
-    models = {v: load_model(v) for v in ("default", "low_friction")}
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--variant", default="default", choices=[v for v in VARIANTS if v != "low_friction"],
+                        help="chassis variant (default: default)")
+    args = parser.parse_args()
+    models = {"default": load_model(args.variant), "low_friction": load_model(args.variant, floor_friction=0.3)}
+    m = models["default"]
+    print(f"variant {args.variant}: timestep {m.opt.timestep * 1e3:g} ms, {m.nbody - 6} rollers, mujoco {mujoco.__version__}")
     kin = {v: kinematics_from_model(m) for v, m in models.items()}
     geo = kin["default"][1]
     print(f"effective rolling radius {np.mean(geo.rolling_radius):.5f} m, hull ripple {np.max(geo.hull_ripple) * 1e3:.2f} mm")
