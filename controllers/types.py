@@ -13,11 +13,12 @@ fields and attributes instead of guessing.
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
 from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-__all__ = ["ControllerError", "ControllerConfigError", "StepReport", "Controller"]
+__all__ = ["ControllerError", "ControllerConfigError", "StepReport", "BasicStep", "Controller"]
 
 
 class ControllerError(ValueError):
@@ -72,3 +73,22 @@ class Controller(Protocol):
 
     def step(self, k: int, pose: np.ndarray) -> StepReport:
         """The command for step ``k`` (time k T) from the measured pose [x, y, phi] [m, m, rad]."""
+
+
+@dataclass(frozen=True)
+class BasicStep:
+    """A :class:`StepReport` for controllers without a solver (baselines, learned policies).
+
+    Attributes:
+        u: Wheel-speed command [rad/s], (n_wheels,).
+        status: What the controller did.
+    """
+
+    u: np.ndarray
+    status: str = "ok"
+    q: float = float("nan")
+    ok: bool = True
+    iterations: int = 0
+    solve_time_s: float = 0.0
+    predicted_poses: np.ndarray | None = field(default=None, repr=False)
+

@@ -6,26 +6,12 @@ A lower bound for any tracking controller and a trivial policy a task's
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-
 import numpy as np
 
 from controllers import paper
+from controllers.types import BasicStep
 
-__all__ = ["ZeroController", "ZeroStep"]
-
-
-@dataclass(frozen=True)
-class ZeroStep:
-    """The report of a zero step (the :class:`~controllers.types.StepReport` fields)."""
-
-    u: np.ndarray
-    q: float = float("nan")
-    ok: bool = True
-    status: str = "zero"
-    iterations: int = 0
-    solve_time_s: float = 0.0
-    predicted_poses: np.ndarray | None = field(default=None, repr=False)
+__all__ = ["ZeroController"]
 
 
 class ZeroController:
@@ -45,5 +31,5 @@ class ZeroController:
     def reset(self, reference_poses) -> None:
         """Nothing to prepare."""
 
-    def step(self, k: int, pose=None) -> ZeroStep:
-        return ZeroStep(np.zeros(self.n_wheels))
+    def step(self, k: int, pose=None) -> BasicStep:
+        return BasicStep(np.zeros(self.n_wheels), status="zero")

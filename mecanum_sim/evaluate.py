@@ -28,6 +28,7 @@ from typing import Any
 
 import numpy as np
 
+from controllers.types import BasicStep
 from mecanum_sim.errors import ConfigError
 from mecanum_sim.stats import Summary, summarize
 
@@ -45,17 +46,6 @@ class EvalJob:
     agent: str
     seed: int
     record_dir: str | None = None
-
-
-@dataclass(frozen=True)
-class _PolicyStep:
-    u: np.ndarray
-    q: float = float("nan")
-    ok: bool = True
-    status: str = "policy"
-    iterations: int = 0
-    solve_time_s: float = 0.0
-    predicted_poses: np.ndarray | None = None
 
 
 class PolicyController:
@@ -78,8 +68,8 @@ class PolicyController:
     def observe(self, observation: np.ndarray) -> None:
         self._obs = observation
 
-    def step(self, k: int, pose) -> _PolicyStep:
-        return _PolicyStep(self.scale * np.asarray(self.policy(self._obs), dtype=float).reshape(-1))
+    def step(self, k: int, pose) -> BasicStep:
+        return BasicStep(self.scale * np.asarray(self.policy(self._obs), dtype=float).reshape(-1), status="policy")
 
 
 def _load(target: str, what: str):
