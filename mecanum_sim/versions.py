@@ -29,7 +29,9 @@ def _source_digest() -> str:
         spec = find_spec(package)
         return Path(next(iter(spec.submodule_search_locations)))
 
-    models = folder("mecanum_sim.models")
+    # A source checkout keeps the models beside the package, an installed one as mecanum_sim.models.
+    source_models = Path(__file__).resolve().parent.parent / "models"
+    models = source_models if (source_models / "scene.xml").is_file() else folder("mecanum_sim.models")
     roots = [(Path(__file__).parent, "*.py"), (folder("controllers"), "*.py"), (models, "*.xml"), (models, "*.json")]
     digest = hashlib.sha256()
     for root, pattern in roots:
