@@ -169,8 +169,17 @@ def _wait_for(condition, timeout_s: float = 60.0, what: str = "condition") -> No
         time.sleep(0.05)
 
 
+def _default_sigint() -> None:
+    # A shell that runs the tests in the background (nohup, `&`) ignores SIGINT, and children inherit
+    # that; give the CLI the default so Ctrl-C reaches it as it would from a terminal.
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _cli(args: list[str], cwd: Path) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-m", "mecanum_sim.cli", *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=cwd)
+    return subprocess.Popen(
+        [sys.executable, "-m", "mecanum_sim.cli", *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=cwd,
+        preexec_fn=_default_sigint,
+    )
 
 
 def _wait_for_stderr(proc: subprocess.Popen, fragment: str, timeout_s: float = 60.0) -> str:
