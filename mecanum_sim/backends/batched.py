@@ -1,0 +1,341 @@
+"""B MuJoCo worlds of one chassis stepped together, one control period at a time (CPU).
+
+:class:`BatchedMuJoCoBackend` holds B :class:`BatchWorld` s, each a full
+single-world backend (its own ``MjModel`` copy, so per-world physics
+parameters can differ, and its own ``MjData``). One :meth:`BatchedMuJoCoBackend.step`
+advances every active world by one control period:
+
+* worlds with the command held over the whole period (no push starting, no
+  pulse in progress, no frame observer) run the period's ``n_sub`` physics
+  steps in one ``mujoco.rollout`` call each, dispatched on a thread pool of
+  ``nthread`` threads. The call runs natively with the GIL released, so the
+  worlds step in parallel;
+* worlds whose push starts in the period, or whose pulse is still running,
+  take the single-world path of :class:`~mecanum_sim.backends.mujoco_backend.MuJoCoBackend`
+  (:mod:`mecanum_sim.push`: plan, then one physics step at a time) on the
+  calling thread while the pool runs the others.
+
+Every world then reads its planar state and checks for faults with the
+unchanged code of ``MuJoCoBackend.step`` (pose from the free joint with phi
+kept continuous, mean wheel speeds from the hinge-angle change, ``twist_between``,
+slip, :class:`~mecanum_sim.backends.faults.FaultMonitor`), so a batch's
+trajectories are bitwise those of B single ``MuJoCoBackend`` episodes
+(``tests/test_batched.py`` asserts exact equality).
+
+Why one rollout call per world and not one call over all B worlds with one
+``MjData`` per thread: a rollout takes and returns mjSTATE_FULLPHYSICS states,
+which leave out ``qacc_warmstart``; the constraint solver starts from it, so
+restarting each period from a FULLPHYSICS state changes the trajectory
+(measured on this chassis under random commands: 2e-13 after one period,
+3e-12 after three, metres after 15 s; closed-loop runs are chaotic). A world
+that keeps its own ``MjData`` keeps its warmstart, and
+``initial_warmstart`` hands it to the rollout.
+
+Differences from ``MuJoCoBackend`` that only show in a faulted period: a
+rollout stops stepping at the first MuJoCo warning (``mj_step`` would go on);
+the warning counters the rollout clears are added back, so the fault reported
+is the same ``mujoco_warning``.
+"""
+
+from __future__ import annotations
+
+import copy
+import threading
+from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import replace
+
+import mujoco
+import mujoco.rollout
+import numpy as np
+
+from mecanum_sim.backends.base import PhysicsParameters, PlanarState, PushEvent, StepOutcome
+from mecanum_sim.backends.faults import FaultLimits
+from mecanum_sim.backends.mujoco_backend import MuJoCoBackend
+from mecanum_sim.errors import ConfigError
+from mecanum_sim.frames import FrameSampler
+from mecanum_sim.robot import RobotSpec
+
+__all__ = ["BatchWorld", "BatchedMuJoCoBackend"]
+
+_FULL = mujoco.mjtState.mjSTATE_FULLPHYSICS
+_CTRL = int(mujoco.mjtState.mjSTATE_CTRL)
+_LOCAL = threading.local()
+
+
+def _rollout_engine() -> mujoco.rollout.Rollout:
+    """This thread's ``mujoco.rollout.Rollout`` without a pool of its own (it runs on the calling thread)."""
+    engine = getattr(_LOCAL, "engine", None)
+    if engine is None:
+        engine = _LOCAL.engine = mujoco.rollout.Rollout(nthread=0)
+    return engine
+
+
+class BatchWorld(MuJoCoBackend):
+    """One world of a batch: the ``mujoco`` backend's physics, held-command periods run by ``mujoco.rollout``.
+
+    Used on its own (``MecanumTrackEnv(backend="mujoco-batched")``) it gives
+    the ``mujoco`` backend's trajectories bit for bit. In a batch,
+    :meth:`BatchedMuJoCoBackend.step` advances it and can hand the outcome over
+    (:meth:`hand_over`) to the env's next :meth:`step`, which then returns it
+    without stepping again; that is how :func:`mecanum_sim.batch.run_batch`
+    keeps the env's task logic while the physics runs batched.
+
+    Args:
+        model: The chassis scene (this world's own; ``configure`` edits it).
+        robot: The chassis spec of ``model``.
+        control_period_s: Length of one :meth:`step` [s], a multiple of the timestep.
+        fault_limits: Thresholds of the physics fault checks.
+    """
+
+    name = "mujoco-batched"
+
+    def __init__(
+        self, model: mujoco.MjModel, robot: RobotSpec, control_period_s: float, fault_limits: FaultLimits = FaultLimits()
+    ) -> None:
+        super().__init__(model, robot, control_period_s, fault_limits)
+        self._state0 = np.empty((1, mujoco.mj_stateSize(model, _FULL)))
+        self._warmstart = np.empty((1, model.nv))
+        self._control = np.empty((1, self.n_sub, model.nu))
+        self._handed: tuple[np.ndarray, StepOutcome] | None = None
+
+    @property
+    def pulsing(self) -> bool:
+        """True while a push pulse started in an earlier period is still being applied."""
+        return self._pulse is not None
+
+    def advance(self, command: np.ndarray, events: tuple[PushEvent, ...] = ()) -> StepOutcome:
+        """One control period of physics (``MuJoCoBackend.step``), ignoring any handed-over outcome."""
+        return MuJoCoBackend.step(self, command, events, None)
+
+    def hand_over(self, command: np.ndarray, events: tuple[PushEvent, ...], outcome: StepOutcome) -> None:
+        """Keep ``outcome`` (of :meth:`advance` with ``command`` [rad/s] and ``events``) for the next :meth:`step`."""
+        self._handed = (np.array(command, dtype=float), tuple(events), outcome)
+
+    def step(
+        self, command: np.ndarray, events: tuple[PushEvent, ...] = (), observer: FrameSampler | None = None
+    ) -> StepOutcome:
+        """As ``MuJoCoBackend.step``; returns a handed-over outcome instead if there is one.
+
+        Raises:
+            RuntimeError: a handed-over outcome was computed for another command
+                or other events, or an observer is attached (the batch fed none).
+        """
+        handed, self._handed = self._handed, None
+        if handed is None:
+            return super().step(command, events, observer)
+        done_command, done_events, outcome = handed
+        if observer is not None or tuple(events) != done_events or not np.array_equal(done_command, np.asarray(command, dtype=float)):
+            raise RuntimeError(
+                "the batch advanced this world with another command or other push events than the env's step "
+                f"(batch {done_command}, {done_events}; env {command}, {tuple(events)}; observer {observer is not None})."
+            )
+        return outcome
+
+    def _run(self, base: int, events: tuple[PushEvent, ...], observer: FrameSampler | None):
+        """The period's physics: one ``mujoco.rollout`` call when the command is simply held, else the single-world path."""
+        if events or observer is not None or self._pulse is not None:
+            return super()._run(base, events, observer)
+        m, d = self.model, self.data
+        mujoco.mj_getState(m, d, self._state0[0], _FULL)
+        self._warmstart[0] = d.qacc_warmstart
+        self._control[0] = d.ctrl
+        counts = [w.number for w in d.warning]
+        _rollout_engine().rollout(
+            [m], [d], self._state0, self._control, control_spec=_CTRL, skip_checks=True, nstep=self.n_sub,
+            initial_warmstart=self._warmstart, state=None, sensordata=None, chunk_size=None,
+        )
+        for warning, count in zip(d.warning, counts):  # the rollout clears the counters; FaultMonitor counts from the episode start
+            warning.number += count
+        return None
+
+    def set_state(self, state) -> None:
+        """Restore a snapshot of this backend or of a ``mujoco`` backend on the same model (same physics)."""
+        if getattr(state, "backend", None) == MuJoCoBackend.name:
+            state = replace(state, backend=self.name)
+        super().set_state(state)
+
+
+class BatchedMuJoCoBackend:
+    """B worlds of one chassis model stepped together (see the module docstring).
+
+    Args:
+        model: The chassis scene; each world gets its own copy.
+        robot: The chassis spec of ``model``.
+        control_period_s: Length of one :meth:`step` [s], a multiple of the timestep.
+        n_worlds: B, >= 1.
+        nthread: Threads that run the worlds' rollouts, >= 1 (1: on the calling thread).
+        fault_limits: Thresholds of the physics fault checks.
+
+    Raises:
+        ConfigError: ``n_worlds`` or ``nthread`` is not a positive integer, or a bad period.
+    """
+
+    name = "mujoco-batched"
+
+    def __init__(
+        self,
+        model: mujoco.MjModel,
+        robot: RobotSpec,
+        control_period_s: float,
+        n_worlds: int,
+        *,
+        nthread: int = 2,
+        fault_limits: FaultLimits = FaultLimits(),
+    ) -> None:
+        _positive_int(n_worlds, "n_worlds")
+        worlds = [BatchWorld(copy.copy(model), robot, control_period_s, fault_limits) for _ in range(n_worlds)]
+        self._init(worlds, nthread)
+
+    @classmethod
+    def from_worlds(cls, worlds: Sequence[BatchWorld], *, nthread: int = 2) -> BatchedMuJoCoBackend:
+        """A batch of existing worlds (e.g. the backends of envs made with ``backend="mujoco-batched"``).
+
+        Raises:
+            ConfigError: no worlds, one that is not a :class:`BatchWorld`, the same
+                world twice, or worlds with different periods or wheel counts.
+        """
+        worlds = list(worlds)
+        if not worlds or not all(isinstance(w, BatchWorld) for w in worlds):
+            raise ConfigError("a batch needs one or more BatchWorld backends (envs made with backend='mujoco-batched').")
+        if len({id(w) for w in worlds}) != len(worlds) or len({id(w.data) for w in worlds}) != len(worlds):
+            raise ConfigError("a batch cannot hold the same world twice.")
+        if len({(w.n_sub, w.control_period_s, w.robot.n_wheels) for w in worlds}) != 1:
+            raise ConfigError("the worlds of a batch need the same control period, timestep and wheel count.")
+        batch = cls.__new__(cls)
+        batch._init(worlds, nthread)
+        return batch
+
+    def _init(self, worlds: list[BatchWorld], nthread: int) -> None:
+        _positive_int(nthread, "nthread")
+        self.worlds: tuple[BatchWorld, ...] = tuple(worlds)
+        self.robot = worlds[0].robot
+        self.n_sub = worlds[0].n_sub
+        self.control_period_s = worlds[0].control_period_s
+        self.nthread = int(nthread)
+        self._pool = ThreadPoolExecutor(self.nthread, thread_name_prefix="batch") if self.nthread > 1 else None
+
+    @property
+    def n_worlds(self) -> int:
+        """B, the number of worlds."""
+        return len(self.worlds)
+
+    @property
+    def states(self) -> list[PlanarState]:
+        """The planar state of every world after its latest period."""
+        return [w.state for w in self.worlds]
+
+    def configure(self, physics: PhysicsParameters | Sequence[PhysicsParameters]) -> None:
+        """Apply one set of physical parameters to every world, or one per world (before :meth:`reset`)."""
+        for world, p in zip(self.worlds, self._per_world(physics, PhysicsParameters, "physics")):
+            world.configure(p)
+
+    def reset(self, poses: np.ndarray) -> None:
+        """Put world b at rest at ``poses[b]`` [m, m, rad] (one pose of shape (3,) for all, or shape (B, 3))."""
+        poses = np.asarray(poses, dtype=float)
+        if poses.shape == (3,):
+            poses = np.tile(poses, (self.n_worlds, 1))
+        if poses.shape != (self.n_worlds, 3) or not np.all(np.isfinite(poses)):
+            raise ConfigError(f"poses must be finite [x, y, phi] of shape (3,) or ({self.n_worlds}, 3), got shape {poses.shape}.")
+        for world, pose in zip(self.worlds, poses):
+            world.reset(pose)
+
+    def step(
+        self,
+        commands: np.ndarray,
+        events: Sequence[tuple[PushEvent, ...]] | None = None,
+        active: Sequence[bool] | None = None,
+        *,
+        hand_over: bool = False,
+    ) -> list[StepOutcome | None]:
+        """Advance every active world by one control period with its command held.
+
+        Args:
+            commands: Wheel-speed commands [rad/s], shape (B, n_wheels); rows of
+                inactive worlds are ignored.
+            events: Push events of each world in this period (None: none).
+            active: Which worlds to step (None: all).
+            hand_over: Keep each outcome for the world's next ``step`` call (how
+                an env that owns the world picks it up, see :meth:`BatchWorld.hand_over`).
+
+        Returns:
+            The outcome of each world, None for inactive ones.
+
+        Raises:
+            ConfigError: wrong shapes or non-finite commands.
+        """
+        commands, events, active = self._check_step(commands, events, active)
+        batched = [b for b in range(self.n_worlds) if active[b] and not events[b] and not self.worlds[b].pulsing]
+        single = [b for b in range(self.n_worlds) if active[b] and b not in batched]
+        outcomes: list[StepOutcome | None] = [None] * self.n_worlds
+        if self._pool is None:
+            for b in batched:
+                outcomes[b] = self.worlds[b].advance(commands[b])
+        else:
+            futures = {b: self._pool.submit(self.worlds[b].advance, commands[b]) for b in batched}
+        for b in single:  # pushes run here, one physics step at a time, while the pool runs the rest
+            outcomes[b] = self.worlds[b].advance(commands[b], events[b])
+        if self._pool is not None:
+            for b, future in futures.items():
+                outcomes[b] = future.result()
+        if hand_over:
+            for b in batched + single:
+                self.worlds[b].hand_over(commands[b], events[b], outcomes[b])
+        return outcomes
+
+    def _check_step(self, commands, events, active):
+        n, nw = self.n_worlds, self.robot.n_wheels
+        commands = np.asarray(commands, dtype=float)
+        if commands.shape != (n, nw):
+            raise ConfigError(f"commands must be wheel speeds [rad/s] of shape ({n}, {nw}), got shape {commands.shape}.")
+        active = [True] * n if active is None else [bool(a) for a in active]
+        events = [()] * n if events is None else [tuple(e) for e in events]
+        if len(active) != n or len(events) != n:
+            raise ConfigError(f"events and active need one entry per world ({n}), got {len(events)} and {len(active)}.")
+        if not np.all(np.isfinite(commands[np.asarray(active, dtype=bool)])):
+            raise ConfigError("commands of active worlds must be finite.")
+        return commands, events, active
+
+    def _per_world(self, value, kind, what: str) -> list:
+        if isinstance(value, kind):
+            return [value] * self.n_worlds
+        values = list(value)
+        if len(values) != self.n_worlds or not all(isinstance(v, kind) for v in values):
+            raise ConfigError(f"{what} must be one {kind.__name__} or one per world ({self.n_worlds}).")
+        return values
+
+    def get_state(self) -> list:
+        """A snapshot of every world (see ``MuJoCoBackend.get_state``)."""
+        return [w.get_state() for w in self.worlds]
+
+    def set_state(self, states: Sequence) -> None:
+        """Restore one snapshot per world (from :meth:`get_state`, a ``BatchWorld`` or a ``mujoco`` backend)."""
+        states = list(states)
+        if len(states) != self.n_worlds:
+            raise ConfigError(f"set_state needs one snapshot per world ({self.n_worlds}), got {len(states)}.")
+        for world, state in zip(self.worlds, states):
+            world.set_state(state)
+
+    def physics_states(self) -> np.ndarray:
+        """The mjSTATE_FULLPHYSICS state of every world, shape (B, nstate) (time, qpos, qvel, act, ...)."""
+        out = np.empty((self.n_worlds, mujoco.mj_stateSize(self.worlds[0].model, _FULL)))
+        for world, row in zip(self.worlds, out):
+            mujoco.mj_getState(world.model, world.data, row, _FULL)
+        return out
+
+    def close(self) -> None:
+        """Stop the thread pool (the worlds stay usable on the calling thread)."""
+        if self._pool is not None:
+            self._pool.shutdown(wait=True)
+            self._pool = None
+
+    def __enter__(self) -> BatchedMuJoCoBackend:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def _positive_int(value, what: str) -> None:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+        raise ConfigError(f"{what} must be a positive integer, got {value!r}.")
