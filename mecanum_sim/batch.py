@@ -33,7 +33,7 @@ from mecanum_sim.experiments import RolloutSpec, make_controller, make_env
 from mecanum_sim.metrics import SettleRule
 from mecanum_sim.runner import REFERENCE_MARGIN_STEPS, ObservationPolicy, RolloutResult, _assemble, _check_controller, _check_report
 
-__all__ = ["BatchRun", "BatchTiming", "run_batch", "BATCHABLE_BACKENDS"]
+__all__ = ["BatchRun", "BatchTiming", "run_batch", "BATCHABLE_BACKENDS", "ENGINES"]
 
 #: Spec backends :func:`run_batch` accepts; they run on ``mujoco-batched`` (the same physics, bit for bit).
 BATCHABLE_BACKENDS = ("mujoco", "mujoco-batched")
@@ -141,6 +141,8 @@ def run_batch(
     *,
     seeds: Sequence[int | None] | None = None,
     nthread: int = 2,
+    engine: str = "cpu",
+    device: str | None = None,
     settle: SettleRule = SettleRule(),
 ) -> BatchRun:
     """Run B episodes in lock-step on one :class:`~mecanum_sim.backends.batched.BatchedMuJoCoBackend`.
@@ -153,7 +155,11 @@ def run_batch(
             ``frame_rate``.
         controllers: One controller per env (only with envs; specs build their own).
         seeds: One reset seed per env (only with envs; default None each).
-        nthread: Threads of the batched physics, >= 1.
+        nthread: Threads of the batched physics on the CPU, >= 1.
+        engine: ``"cpu"`` (:class:`~mecanum_sim.backends.batched.BatchedMuJoCoBackend`,
+            bitwise the single backend) or ``"warp"`` (:class:`~mecanum_sim.backends.batched_warp.BatchedWarpBackend`,
+            float32, the ``warp`` extra; one set of physical parameters for all worlds).
+        device: Warp device for ``engine="warp"`` (``"cuda:0"``, ``"cpu"``; None: Warp's default).
         settle: When the error counts as settled, for the metrics.
 
     Returns:
@@ -163,8 +169,10 @@ def run_batch(
         ConfigError: mixed or unsupported items, a wrong number of controllers
             or seeds, an env on another backend or with frames, a bad controller.
     """
+    if engine not in ENGINES:
+        raise ConfigError(f"unknown batch engine {engine!r}; valid: {', '.join(ENGINES)}.")
     episodes, metas = _episodes(list(items), controllers, seeds)
-    batch = BatchedMuJoCoBackend.from_worlds([e.env.unwrapped.physics for e in episodes], nthread=nthread)
+    batch = _batch([e.env.unwrapped.physics for e in episodes], engine, nthread, device)
     t_ctrl = t_phys = 0.0
     t_start = time.perf_counter()
     try:
@@ -193,7 +201,21 @@ def run_batch(
     return BatchRun([e.result(settle, m) for e, m in zip(episodes, metas)], timing)
 
 
-def _physics(batch: BatchedMuJoCoBackend, episodes: list[_Episode]) -> None:
+#: Batched physics engines of :func:`run_batch`.
+ENGINES = ("cpu", "warp")
+
+
+def _batch(worlds: list[BatchWorld], engine: str, nthread: int, device: str | None):
+    if engine == "cpu":
+        return BatchedMuJoCoBackend.from_worlds(worlds, nthread=nthread)
+    if engine == "warp":
+        from mecanum_sim.backends.batched_warp import BatchedWarpBackend
+
+        return BatchedWarpBackend.from_worlds(worlds, device=device)
+    raise ConfigError(f"unknown batch engine {engine!r}; valid: {', '.join(ENGINES)}.")  # pragma: no cover (checked up front)
+
+
+def _physics(batch, episodes: list[_Episode]) -> None:
     """One batched period for the live episodes, handed over to their envs' next step."""
     n_wheels = batch.robot.n_wheels
     commands = np.zeros((len(episodes), n_wheels))

@@ -176,3 +176,58 @@ def test_bad_input_is_refused(chassis):
     with pytest.raises(ConfigError, match="same world twice"):
         world = BatchWorld(model, robot, 0.5)
         BatchedMuJoCoBackend.from_worlds([world, world])
+
+
+def _warp_or_skip():
+    """``mujoco_warp`` or a skip that says why (the optional ``warp`` extra; CI installs only ``test``)."""
+    try:
+        import mujoco_warp  # noqa: F401
+        import warp  # noqa: F401
+    except ImportError as exc:
+        pytest.skip(f"MuJoCo Warp is not installed ({exc}); pip install -e '.[warp]' to run the Warp tests")
+
+
+#: Largest pose gap [m] accepted between Warp (float32, solver tolerance 1e-6) and C MuJoCo (float64) over 1.5 s
+#: without a push; measured <= 1e-6 m under random commands, 4e-7 m and 1.2e-6 rad closed loop (MPC).
+WARP_POSE_TOL_M = 1e-5
+#: The same for a world in the 0.5 s after a 0.1 m push: measured 2.5e-3 m (C MuJoCo itself moves by 1e-7 m for a
+#: 1e-7 m change of that state, so the gap is Warp's physics there, not chaos).
+WARP_PUSHED_POSE_TOL_M = 1e-2
+
+
+def test_warp_backend_tracks_the_single_backend_on_warps_cpu_device(chassis):
+    _warp_or_skip()
+    from mecanum_sim.backends.batched_warp import BatchedWarpBackend
+
+    model, robot = chassis
+    commands = np.random.default_rng(5).uniform(-5.0, 5.0, (3, 2, robot.n_wheels))
+    push = PushEvent(300, Disturbance(0.1, time_s=0.6))  # the default 0.3 s pulse, within period 1
+    singles = [MuJoCoBackend(load_model("default"), robot, 0.5) for _ in range(2)]
+    with BatchedWarpBackend(model, robot, 0.5, 2, device="cpu") as batch:
+        batch.reset(POSES[:2])
+        for s, pose in zip(singles, POSES[:2]):
+            s.reset(pose)
+        gaps = []
+        for k, cmd in enumerate(commands):
+            events = [(push,) if (b, k) == (1, 1) else () for b in range(2)]
+            outcomes = batch.step(cmd, events)
+            expected = [s.step(cmd[b], events[b]) for b, s in enumerate(singles)]
+            assert [o.fault for o in outcomes] == [None, None] == [o.fault for o in expected]
+            assert [o.push is not None for o in outcomes] == [False, k == 1]
+            gaps.append([np.abs(w.state.pose - s.state.pose).max() for w, s in zip(batch.worlds, singles)])
+        gaps = np.array(gaps)
+        assert 0.0 < gaps[:, 0].max() < WARP_POSE_TOL_M  # close, and not bitwise (float32): the device really ran
+        assert gaps[:2, 1].max() < WARP_POSE_TOL_M and gaps[2, 1] < WARP_PUSHED_POSE_TOL_M
+        with pytest.raises(ConfigError, match="one PhysicsParameters"):
+            batch.configure([PhysicsParameters(), PhysicsParameters(payload_kg=1.0)])
+
+
+def test_run_batch_on_warp_follows_run_spec():
+    _warp_or_skip()
+    spec = RolloutSpec(path="circle", controller="mpc", duration=1.5, seed=1, disturbance=None)
+    got = run_batch([spec], engine="warp", device="cpu").results[0]
+    want = run_spec(spec)
+    assert 0.0 < np.abs(got.pose - want.pose).max() < WARP_POSE_TOL_M
+    assert got.termination_reason == want.termination_reason == "duration"
+    with pytest.raises(ConfigError, match="unknown batch engine"):
+        run_batch([spec], engine="tpu")

@@ -41,7 +41,7 @@ from __future__ import annotations
 
 import copy
 import threading
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import replace
 
@@ -97,16 +97,32 @@ class BatchWorld(MuJoCoBackend):
         self._state0 = np.empty((1, mujoco.mj_stateSize(model, _FULL)))
         self._warmstart = np.empty((1, model.nv))
         self._control = np.empty((1, self.n_sub, model.nu))
-        self._handed: tuple[np.ndarray, StepOutcome] | None = None
+        self._handed: tuple[np.ndarray, tuple, StepOutcome] | None = None
+        self._external: Callable[[BatchWorld], None] | None = None
 
     @property
     def pulsing(self) -> bool:
         """True while a push pulse started in an earlier period is still being applied."""
         return self._pulse is not None
 
-    def advance(self, command: np.ndarray, events: tuple[PushEvent, ...] = ()) -> StepOutcome:
-        """One control period of physics (``MuJoCoBackend.step``), ignoring any handed-over outcome."""
-        return MuJoCoBackend.step(self, command, events, None)
+    def advance(
+        self, command: np.ndarray, events: tuple[PushEvent, ...] = (), physics: Callable[[BatchWorld], None] | None = None
+    ) -> StepOutcome:
+        """One control period (``MuJoCoBackend.step``), ignoring any handed-over outcome.
+
+        Args:
+            command: Wheel speeds to hold [rad/s], (n_wheels,).
+            events: Push events of this period (they take the single-world path).
+            physics: For a held period (no events, no pulse): a function that
+                writes the period's final state into ``self.data`` instead of the
+                rollout (how a batch stepped elsewhere, e.g. on a GPU, hands its
+                result in); the planar state and faults are then read as always.
+        """
+        self._external = physics
+        try:
+            return MuJoCoBackend.step(self, command, events, None)
+        finally:
+            self._external = None
 
     def hand_over(self, command: np.ndarray, events: tuple[PushEvent, ...], outcome: StepOutcome) -> None:
         """Keep ``outcome`` (of :meth:`advance` with ``command`` [rad/s] and ``events``) for the next :meth:`step`."""
@@ -136,6 +152,9 @@ class BatchWorld(MuJoCoBackend):
         """The period's physics: one ``mujoco.rollout`` call when the command is simply held, else the single-world path."""
         if events or observer is not None or self._pulse is not None:
             return super()._run(base, events, observer)
+        if self._external is not None:
+            self._external(self)
+            return None
         m, d = self.model, self.data
         mujoco.mj_getState(m, d, self._state0[0], _FULL)
         self._warmstart[0] = d.qacc_warmstart
@@ -264,7 +283,7 @@ class BatchedMuJoCoBackend:
         Raises:
             ConfigError: wrong shapes or non-finite commands.
         """
-        commands, events, active = self._check_step(commands, events, active)
+        commands, events, active = _check_step(self, commands, events, active)
         batched = [b for b in range(self.n_worlds) if active[b] and not events[b] and not self.worlds[b].pulsing]
         single = [b for b in range(self.n_worlds) if active[b] and b not in batched]
         outcomes: list[StepOutcome | None] = [None] * self.n_worlds
@@ -282,19 +301,6 @@ class BatchedMuJoCoBackend:
             for b in batched + single:
                 self.worlds[b].hand_over(commands[b], events[b], outcomes[b])
         return outcomes
-
-    def _check_step(self, commands, events, active):
-        n, nw = self.n_worlds, self.robot.n_wheels
-        commands = np.asarray(commands, dtype=float)
-        if commands.shape != (n, nw):
-            raise ConfigError(f"commands must be wheel speeds [rad/s] of shape ({n}, {nw}), got shape {commands.shape}.")
-        active = [True] * n if active is None else [bool(a) for a in active]
-        events = [()] * n if events is None else [tuple(e) for e in events]
-        if len(active) != n or len(events) != n:
-            raise ConfigError(f"events and active need one entry per world ({n}), got {len(events)} and {len(active)}.")
-        if not np.all(np.isfinite(commands[np.asarray(active, dtype=bool)])):
-            raise ConfigError("commands of active worlds must be finite.")
-        return commands, events, active
 
     def _per_world(self, value, kind, what: str) -> list:
         if isinstance(value, kind):
@@ -334,6 +340,25 @@ class BatchedMuJoCoBackend:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+def _check_step(batch, commands, events, active):
+    """A batch step's inputs as (commands (B, n_wheels), events per world, active per world).
+
+    Raises:
+        ConfigError: wrong shapes or lengths, or non-finite commands of active worlds.
+    """
+    n, nw = batch.n_worlds, batch.robot.n_wheels
+    commands = np.asarray(commands, dtype=float)
+    if commands.shape != (n, nw):
+        raise ConfigError(f"commands must be wheel speeds [rad/s] of shape ({n}, {nw}), got shape {commands.shape}.")
+    active = [True] * n if active is None else [bool(a) for a in active]
+    events = [()] * n if events is None else [tuple(e) for e in events]
+    if len(active) != n or len(events) != n:
+        raise ConfigError(f"events and active need one entry per world ({n}), got {len(events)} and {len(active)}.")
+    if not np.all(np.isfinite(commands[np.asarray(active, dtype=bool)])):
+        raise ConfigError("commands of active worlds must be finite.")
+    return commands, events, active
 
 
 def _positive_int(value, what: str) -> None:

@@ -1,0 +1,174 @@
+"""Batched rollouts per second: B worlds on one batched backend against one env at a time, in one run.
+
+For each B in 1, 2, 4, 8, 16, 32, 64 (``--quick``: 1, 2, 4, 8 and 12 s episodes):
+
+* **physics only**: B worlds replay the wheel commands of the sequential
+  closed-loop episodes (paper push included) on
+  :class:`~mecanum_sim.backends.batched.BatchedMuJoCoBackend` with ``--threads``
+  threads, against the same commands on one ``MuJoCoBackend`` after another;
+* **closed loop**: :func:`mecanum_sim.batch.run_batch` on B specs (MPC with the
+  path's q, the paper's 30 s episodes with the push at 10 s, alternating circle
+  and infinity, seeds 0..B-1 drawing the start noise), env and controller
+  construction included, against :func:`~mecanum_sim.experiments.run_spec`
+  one after another; with the split of the batch's wall time into physics,
+  controller and task.
+
+Each ratio is batched rollouts/s over the sequential rate measured in the same
+run (the sequential rates are measured before and after the batches and
+averaged, which evens out load changes on a shared machine). With
+``mujoco_warp`` and a CUDA device present the physics-only rate of
+:class:`~mecanum_sim.backends.batched_warp.BatchedWarpBackend` is printed too;
+otherwise the reason it is skipped.
+
+Run: python benchmarks/bench_batch.py [--quick] [--threads N] [--sizes 1,2,4] [--duration S] [--sequential N]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import numpy as np  # noqa: E402
+
+from mecanum_sim.backends import MuJoCoBackend, PushEvent  # noqa: E402
+from mecanum_sim.backends.batched import BatchedMuJoCoBackend  # noqa: E402
+from mecanum_sim.batch import run_batch  # noqa: E402
+from mecanum_sim.experiments import RolloutSpec, make_env, run_spec  # noqa: E402
+from mecanum_sim.versions import versions  # noqa: E402
+
+
+def specs(n: int, duration: float) -> list[RolloutSpec]:
+    """``n`` MPC rollouts of the paper's episodes with the push, alternating the two paths."""
+    return [RolloutSpec(path=("circle", "infinity")[i % 2], controller="mpc", disturbance="paper", duration=duration, seed=i) for i in range(n)]
+
+
+class Replay:
+    """What physics-only runs replay: per stream its model, start pose, push event and commands."""
+
+    def __init__(self, spec: RolloutSpec, commands: np.ndarray):
+        env = make_env(spec)
+        env.reset(seed=spec.seed)
+        self.model, self.robot = env.model, env.robot
+        self.pose = np.array(env.scenario.initial_pose)
+        d = env.disturbance
+        self.push = None if d is None else PushEvent(int(round(d.time_s / env.robot.timestep_s)), d)
+        self.commands = commands
+        self.n_sub = env.physics.n_sub
+
+    def events(self, k: int) -> tuple:
+        if self.push is not None and k * self.n_sub <= self.push.step < (k + 1) * self.n_sub:
+            return (self.push,)
+        return ()
+
+
+def physics_sequential(replays: list[Replay]) -> float:
+    """Wall time [s] of the replays on one MuJoCoBackend after another."""
+    t0 = time.perf_counter()
+    for r in replays:
+        backend = MuJoCoBackend(r.model, r.robot, 0.5)
+        backend.reset(r.pose)
+        for k, u in enumerate(r.commands):
+            backend.step(u, r.events(k))
+    return time.perf_counter() - t0
+
+
+def physics_batched(replays: list[Replay], b: int, threads: int) -> float:
+    """Wall time [s] of ``b`` worlds (replay streams reused in turn) on one batched backend."""
+    streams = [replays[i % len(replays)] for i in range(b)]
+    with BatchedMuJoCoBackend(streams[0].model, streams[0].robot, 0.5, b, nthread=threads) as batch:
+        batch.reset(np.array([s.pose for s in streams]))
+        n = min(len(s.commands) for s in streams)
+        t0 = time.perf_counter()
+        for k in range(n):
+            batch.step(np.array([s.commands[k] for s in streams]), [s.events(k) for s in streams])
+        return time.perf_counter() - t0
+
+
+def closed_sequential(items: list[RolloutSpec]) -> tuple[float, list]:
+    t0 = time.perf_counter()
+    results = [run_spec(s) for s in items]
+    return time.perf_counter() - t0, results
+
+
+def warp_section(replays: list[Replay], sizes: list[int]) -> None:
+    """The GPU rates, or the reason there are none."""
+    try:
+        import warp as wp
+
+        from mecanum_sim.backends.batched_warp import BatchedWarpBackend
+    except ImportError as exc:
+        print(f"GPU (MuJoCo Warp): skipped, {exc} (pip install -e '.[warp]')")
+        return
+    wp.config.log_level = max(wp.config.log_level, wp.LOG_WARNING)
+    wp.init()
+    if not wp.is_cuda_available():
+        print("GPU (MuJoCo Warp): skipped, warp finds no CUDA device on this machine (devices: "
+              + ", ".join(str(d) for d in wp.get_devices()) + ")")
+        return
+    r = replays[0]
+    for b in sizes:
+        with BatchedWarpBackend(r.model, r.robot, 0.5, b, device="cuda:0") as batch:
+            batch.reset(np.tile(r.pose, (b, 1)))
+            batch.step(np.tile(r.commands[0], (b, 1)))  # compile and warm up
+            t0 = time.perf_counter()
+            for u in r.commands:
+                batch.step(np.tile(u, (b, 1)))
+            wall = time.perf_counter() - t0
+        print(f"  GPU B={b:3d}  physics only {b / wall:8.2f} rollouts/s")
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="B = 1, 2, 4, 8; 12 s episodes (the push at 10 s included)")
+    parser.add_argument("--threads", type=int, default=2, help="threads of the batched physics (default 2)")
+    parser.add_argument("--sizes", default=None, help="comma-separated B values (default 1,2,4,8,16,32,64)")
+    parser.add_argument("--duration", type=float, default=None, help="episode length [s] (default 30, --quick 12)")
+    parser.add_argument("--sequential", type=int, default=None, help="sequential rollouts per measurement (default 4, --quick 2)")
+    parser.add_argument("--no-closed-loop", action="store_true", help="physics only")
+    args = parser.parse_args(argv)
+    sizes = [int(s) for s in args.sizes.split(",")] if args.sizes else ([1, 2, 4, 8] if args.quick else [1, 2, 4, 8, 16, 32, 64])
+    duration = args.duration or (12.0 if args.quick else 30.0)
+    n_seq = args.sequential or (2 if args.quick else 4)
+    v = versions()
+    print(f"bench_batch: {duration:g} s MPC episodes with the paper push, {args.threads} threads, {os.cpu_count()} CPUs; "
+          f"mujoco {v.get('mujoco')}, numpy {v.get('numpy')}, osqp {v.get('osqp')}")
+
+    seq_specs = specs(n_seq, duration)
+    wall_a, seq_results = closed_sequential(seq_specs)
+    replays = [Replay(s, r.commands) for s, r in zip(seq_specs, seq_results)]
+    phys_a = physics_sequential(replays)
+    rows = []
+    for b in sizes:
+        phys = physics_batched(replays, b, args.threads)
+        closed = None
+        if not args.no_closed_loop:
+            t0 = time.perf_counter()
+            run = run_batch(specs(b, duration), nthread=args.threads)
+            closed = (time.perf_counter() - t0, run.timing)
+        rows.append((b, phys, closed))
+        print(f"  measured B={b}", file=sys.stderr, flush=True)
+    wall_b, _ = closed_sequential(seq_specs)
+    phys_b = physics_sequential(replays)
+    seq_phys = n_seq / (0.5 * (phys_a + phys_b))
+    seq_closed = n_seq / (0.5 * (wall_a + wall_b))
+    print(f"sequential: physics only {seq_phys:.2f} rollouts/s (runs {n_seq / phys_a:.2f}, {n_seq / phys_b:.2f}); "
+          f"closed loop {seq_closed:.2f} rollouts/s (runs {n_seq / wall_a:.2f}, {n_seq / wall_b:.2f})")
+    print(f"{'B':>4} {'physics/s':>10} {'x seq':>6} {'closed/s':>9} {'x seq':>6}  split of the batch's wall (physics / controller / task)")
+    for b, phys, closed in rows:
+        line = f"{b:4d} {b / phys:10.2f} {b / phys / seq_phys:6.2f}"
+        if closed is not None:
+            wall, t = closed
+            line += (f" {b / wall:9.2f} {b / wall / seq_closed:6.2f}  {100 * t.physics_s / t.wall_s:.0f} / "
+                     f"{100 * t.controller_s / t.wall_s:.0f} / {100 * t.task_s / t.wall_s:.0f} %  "
+                     f"(controller {1e3 * t.controller_s / (t.periods * b):.2f} ms per world-period; build {wall - t.wall_s:.2f} s)")
+        print(line)
+    warp_section(replays, sizes)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
