@@ -65,33 +65,34 @@ class Replay:
         return ()
 
 
-def physics_sequential(replays: list[Replay]) -> float:
-    """Wall time [s] of the replays on one MuJoCoBackend after another."""
-    t0 = time.perf_counter()
+def physics_sequential(replays: list[Replay]) -> tuple[float, float]:
+    """Wall and process CPU time [s] of the replays on one MuJoCoBackend after another."""
+    t0, c0 = time.perf_counter(), time.process_time()
     for r in replays:
         backend = MuJoCoBackend(r.model, r.robot, 0.5)
         backend.reset(r.pose)
         for k, u in enumerate(r.commands):
             backend.step(u, r.events(k))
-    return time.perf_counter() - t0
+    return time.perf_counter() - t0, time.process_time() - c0
 
 
-def physics_batched(replays: list[Replay], b: int, threads: int) -> float:
-    """Wall time [s] of ``b`` worlds (replay streams reused in turn) on one batched backend."""
+def physics_batched(replays: list[Replay], b: int, threads: int) -> tuple[float, float]:
+    """Wall and process CPU time [s] of ``b`` worlds (replay streams reused in turn) on one batched backend."""
     streams = [replays[i % len(replays)] for i in range(b)]
     with BatchedMuJoCoBackend(streams[0].model, streams[0].robot, 0.5, b, nthread=threads) as batch:
         batch.reset(np.array([s.pose for s in streams]))
         n = min(len(s.commands) for s in streams)
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         for k in range(n):
             batch.step(np.array([s.commands[k] for s in streams]), [s.events(k) for s in streams])
-        return time.perf_counter() - t0
+        return time.perf_counter() - t0, time.process_time() - c0
 
 
-def closed_sequential(items: list[RolloutSpec]) -> tuple[float, list]:
-    t0 = time.perf_counter()
+def closed_sequential(items: list[RolloutSpec]) -> tuple[float, float, list]:
+    """Wall and process CPU time [s] of ``run_spec`` on each item in turn, and the results."""
+    t0, c0 = time.perf_counter(), time.process_time()
     results = [run_spec(s) for s in items]
-    return time.perf_counter() - t0, results
+    return time.perf_counter() - t0, time.process_time() - c0, results
 
 
 def warp_section(replays: list[Replay], sizes: list[int]) -> None:
@@ -121,6 +122,26 @@ def warp_section(replays: list[Replay], sizes: list[int]) -> None:
         print(f"  GPU B={b:3d}  physics only {b / wall:8.2f} rollouts/s")
 
 
+def _report(n_seq: int, seq_phys_runs, seq_closed_runs, rows) -> None:
+    """The table: rollouts/s, ratio to the sequential rate, CPU-s per rollout and CPU use (process CPU / wall)."""
+    seq_phys = n_seq / np.mean([w for w, _ in seq_phys_runs])
+    seq_closed = n_seq / np.mean([w for w, _ in seq_closed_runs])
+    cpu_phys = np.mean([c for _, c in seq_phys_runs]) / n_seq
+    cpu_closed = np.mean([c for _, c in seq_closed_runs]) / n_seq
+    print(f"sequential: physics only {seq_phys:.2f} rollouts/s ({cpu_phys:.2f} CPU-s each; runs "
+          + ", ".join(f"{n_seq / w:.2f}" for w, _ in seq_phys_runs) + f"); closed loop {seq_closed:.2f} rollouts/s ({cpu_closed:.2f} CPU-s each; runs "
+          + ", ".join(f"{n_seq / w:.2f}" for w, _ in seq_closed_runs) + ")")
+    print(f"{'B':>4} | {'phys/s':>7} {'x seq':>6} {'CPU-s':>6} {'CPU use':>7} | {'closed/s':>8} {'x seq':>6} {'CPU-s':>6} {'CPU use':>7} | batch wall: physics / controller / task")
+    for b, (pw, pc), closed in rows:
+        line = f"{b:4d} | {b / pw:7.2f} {b / pw / seq_phys:6.2f} {pc / b:6.2f} {pc / pw:7.2f}"
+        if closed is not None:
+            wall, cpu, t = closed
+            line += (f" | {b / wall:8.2f} {b / wall / seq_closed:6.2f} {cpu / b:6.2f} {cpu / wall:7.2f} | "
+                     f"{100 * t.physics_s / t.wall_s:.0f} / {100 * t.controller_s / t.wall_s:.0f} / {100 * t.task_s / t.wall_s:.0f} % "
+                     f"(controller {1e3 * t.controller_s / (t.periods * b):.2f} ms per world-period; build {wall - t.wall_s:.2f} s)")
+        print(line)
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="B = 1, 2, 4, 8; 12 s episodes (the push at 10 s included)")
@@ -135,10 +156,10 @@ def main(argv=None) -> int:
     n_seq = args.sequential or (2 if args.quick else 4)
     v = versions()
     print(f"bench_batch: {duration:g} s MPC episodes with the paper push, {args.threads} threads, {os.cpu_count()} CPUs; "
-          f"mujoco {v.get('mujoco')}, numpy {v.get('numpy')}, osqp {v.get('osqp')}")
+          f"mujoco {v.get('mujoco')}, numpy {v.get('numpy')}, osqp {v.get('osqp')}; load average {os.getloadavg()[0]:.2f} at the start")
 
     seq_specs = specs(n_seq, duration)
-    wall_a, seq_results = closed_sequential(seq_specs)
+    wall_a, cpu_a, seq_results = closed_sequential(seq_specs)
     replays = [Replay(s, r.commands) for s, r in zip(seq_specs, seq_results)]
     phys_a = physics_sequential(replays)
     rows = []
@@ -146,26 +167,15 @@ def main(argv=None) -> int:
         phys = physics_batched(replays, b, args.threads)
         closed = None
         if not args.no_closed_loop:
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             run = run_batch(specs(b, duration), nthread=args.threads)
-            closed = (time.perf_counter() - t0, run.timing)
+            closed = (time.perf_counter() - t0, time.process_time() - c0, run.timing)
         rows.append((b, phys, closed))
         print(f"  measured B={b}", file=sys.stderr, flush=True)
-    wall_b, _ = closed_sequential(seq_specs)
+    wall_b, cpu_b, _ = closed_sequential(seq_specs)
     phys_b = physics_sequential(replays)
-    seq_phys = n_seq / (0.5 * (phys_a + phys_b))
-    seq_closed = n_seq / (0.5 * (wall_a + wall_b))
-    print(f"sequential: physics only {seq_phys:.2f} rollouts/s (runs {n_seq / phys_a:.2f}, {n_seq / phys_b:.2f}); "
-          f"closed loop {seq_closed:.2f} rollouts/s (runs {n_seq / wall_a:.2f}, {n_seq / wall_b:.2f})")
-    print(f"{'B':>4} {'physics/s':>10} {'x seq':>6} {'closed/s':>9} {'x seq':>6}  split of the batch's wall (physics / controller / task)")
-    for b, phys, closed in rows:
-        line = f"{b:4d} {b / phys:10.2f} {b / phys / seq_phys:6.2f}"
-        if closed is not None:
-            wall, t = closed
-            line += (f" {b / wall:9.2f} {b / wall / seq_closed:6.2f}  {100 * t.physics_s / t.wall_s:.0f} / "
-                     f"{100 * t.controller_s / t.wall_s:.0f} / {100 * t.task_s / t.wall_s:.0f} %  "
-                     f"(controller {1e3 * t.controller_s / (t.periods * b):.2f} ms per world-period; build {wall - t.wall_s:.2f} s)")
-        print(line)
+    _report(n_seq, (phys_a, phys_b), ((wall_a, cpu_a), (wall_b, cpu_b)), rows)
+    print(f"load average {os.getloadavg()[0]:.2f} at the end (other processes share the CPUs: ratios, not absolute rates, carry over)")
     warp_section(replays, sizes)
     return 0
 

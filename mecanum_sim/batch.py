@@ -16,7 +16,9 @@ The env is the same ``MecanumTrackEnv`` and the results are assembled by the
 runner's own code, so each :class:`~mecanum_sim.runner.RolloutResult` is the
 one :func:`~mecanum_sim.runner.run_episode` gives for that env, controller and
 seed, bit for bit (``tests/test_batched.py``). Episodes that end early leave
-the batch; the others go on.
+the batch; the others go on. ``engine="warp"`` steps the held periods on
+:class:`~mecanum_sim.backends.batched_warp.BatchedWarpBackend` instead (float32:
+close to, not equal to, the single backend).
 """
 
 from __future__ import annotations
@@ -145,7 +147,7 @@ def run_batch(
     device: str | None = None,
     settle: SettleRule = SettleRule(),
 ) -> BatchRun:
-    """Run B episodes in lock-step on one :class:`~mecanum_sim.backends.batched.BatchedMuJoCoBackend`.
+    """Run B episodes in lock-step on one batched physics backend (CPU threads, or MuJoCo Warp).
 
     Args:
         items: :class:`~mecanum_sim.experiments.RolloutSpec` s (backend ``mujoco``
@@ -173,32 +175,38 @@ def run_batch(
         raise ConfigError(f"unknown batch engine {engine!r}; valid: {', '.join(ENGINES)}.")
     episodes, metas = _episodes(list(items), controllers, seeds)
     batch = _batch([e.env.unwrapped.physics for e in episodes], engine, nthread, device)
-    t_ctrl = t_phys = 0.0
     t_start = time.perf_counter()
     try:
-        for e in episodes:
-            e.start()
-        t_task = time.perf_counter() - t_start
-        periods = max(e.env.unwrapped.n_steps for e in episodes)
-        for k in range(periods):
-            live = [e for e in episodes if not e.done]
-            if not live:
-                periods = k
-                break
-            t0 = time.perf_counter()
-            for e in live:
-                e.control(k)
-            t1 = time.perf_counter()
-            _physics(batch, episodes)
-            t2 = time.perf_counter()
-            for e in live:
-                e.finish_step()
-            t_ctrl, t_phys, t_task = t_ctrl + t1 - t0, t_phys + t2 - t1, t_task + time.perf_counter() - t2
+        periods, t_ctrl, t_phys, t_task = _lockstep(batch, episodes)
     finally:
         batch.close()
-    wall = time.perf_counter() - t_start
-    timing = BatchTiming(len(episodes), periods, t_ctrl, t_phys, t_task, wall)
+    timing = BatchTiming(len(episodes), periods, t_ctrl, t_phys, t_task, time.perf_counter() - t_start)
     return BatchRun([e.result(settle, m) for e, m in zip(episodes, metas)], timing)
+
+
+def _lockstep(batch, episodes: list[_Episode]) -> tuple[int, float, float, float]:
+    """Reset, then step every live episode per period; returns (periods, controller, physics, task wall times [s])."""
+    t_ctrl = t_phys = 0.0
+    t0 = time.perf_counter()
+    for e in episodes:
+        e.start()
+    t_task = time.perf_counter() - t0
+    periods = 0
+    for k in range(max(e.env.unwrapped.n_steps for e in episodes)):
+        live = [e for e in episodes if not e.done]
+        if not live:
+            break
+        t0 = time.perf_counter()
+        for e in live:
+            e.control(k)
+        t1 = time.perf_counter()
+        _physics(batch, episodes)
+        t2 = time.perf_counter()
+        for e in live:
+            e.finish_step()
+        t_ctrl, t_phys, t_task = t_ctrl + t1 - t0, t_phys + t2 - t1, t_task + time.perf_counter() - t2
+        periods = k + 1
+    return periods, t_ctrl, t_phys, t_task
 
 
 #: Batched physics engines of :func:`run_batch`.

@@ -173,9 +173,11 @@ def test_bad_input_is_refused(chassis):
         run_batch([env], [make_controller(RolloutSpec(controller="mpc"), env)])
     with pytest.raises(ConfigError, match="one controller per env"):
         run_batch([MecanumTrackEnv(backend="mujoco-batched", duration=1.0)], [])
+    world = BatchWorld(model, robot, 0.5)
     with pytest.raises(ConfigError, match="same world twice"):
-        world = BatchWorld(model, robot, 0.5)
         BatchedMuJoCoBackend.from_worlds([world, world])
+    with pytest.raises(ConfigError, match="one MjModel"):
+        BatchedMuJoCoBackend.from_worlds([world, BatchWorld(model, robot, 0.5)])
 
 
 def _warp_or_skip():

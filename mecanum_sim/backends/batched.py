@@ -13,7 +13,8 @@ advances every active world by one control period:
 * worlds whose push starts in the period, or whose pulse is still running,
   take the single-world path of :class:`~mecanum_sim.backends.mujoco_backend.MuJoCoBackend`
   (:mod:`mecanum_sim.push`: plan, then one physics step at a time) on the
-  calling thread while the pool runs the others.
+  same pool, first (``mj_step`` releases the GIL too; each world has its own
+  ``MjModel``, so the push's per-model scratch data is never shared).
 
 Every world then reads its planar state and checks for faults with the
 unchanged code of ``MuJoCoBackend.step`` (pose from the free joint with phi
@@ -217,8 +218,8 @@ class BatchedMuJoCoBackend:
         worlds = list(worlds)
         if not worlds or not all(isinstance(w, BatchWorld) for w in worlds):
             raise ConfigError("a batch needs one or more BatchWorld backends (envs made with backend='mujoco-batched').")
-        if len({id(w) for w in worlds}) != len(worlds) or len({id(w.data) for w in worlds}) != len(worlds):
-            raise ConfigError("a batch cannot hold the same world twice.")
+        if len({id(w) for w in worlds}) != len(worlds) or len({id(w.model) for w in worlds}) != len(worlds):
+            raise ConfigError("a batch cannot hold the same world twice, nor two worlds on one MjModel (each steps on its own threads).")
         if len({(w.n_sub, w.control_period_s, w.robot.n_wheels) for w in worlds}) != 1:
             raise ConfigError("the worlds of a batch need the same control period, timestep and wheel count.")
         batch = cls.__new__(cls)
@@ -287,15 +288,13 @@ class BatchedMuJoCoBackend:
         batched = [b for b in range(self.n_worlds) if active[b] and not events[b] and not self.worlds[b].pulsing]
         single = [b for b in range(self.n_worlds) if active[b] and b not in batched]
         outcomes: list[StepOutcome | None] = [None] * self.n_worlds
+        order = single + batched  # the push periods first: they take longest (planning, then one step at a time)
         if self._pool is None:
-            for b in batched:
-                outcomes[b] = self.worlds[b].advance(commands[b])
-        else:
-            futures = {b: self._pool.submit(self.worlds[b].advance, commands[b]) for b in batched}
-        for b in single:  # pushes run here, one physics step at a time, while the pool runs the rest
-            outcomes[b] = self.worlds[b].advance(commands[b], events[b])
-        if self._pool is not None:
-            for b, future in futures.items():
+            for b in order:
+                outcomes[b] = self.worlds[b].advance(commands[b], events[b])
+        else:  # mj_step and mujoco.rollout release the GIL, so pushes run in parallel too
+            futures = [(b, self._pool.submit(self.worlds[b].advance, commands[b], events[b])) for b in order]
+            for b, future in futures:
                 outcomes[b] = future.result()
         if hand_over:
             for b in batched + single:
