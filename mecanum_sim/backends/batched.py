@@ -160,13 +160,12 @@ class BatchWorld(MuJoCoBackend):
         mujoco.mj_getState(m, d, self._state0[0], _FULL)
         self._warmstart[0] = d.qacc_warmstart
         self._control[0] = d.ctrl
-        counts = [w.number for w in d.warning]
+        counts = d.warning.number.copy()  # a view of the counters: 5 us, against 100 us for a loop over d.warning
         _rollout_engine().rollout(
             [m], [d], self._state0, self._control, control_spec=_CTRL, skip_checks=True, nstep=self.n_sub,
             initial_warmstart=self._warmstart, state=None, sensordata=None, chunk_size=None,
         )
-        for warning, count in zip(d.warning, counts):  # the rollout clears the counters; FaultMonitor counts from the episode start
-            warning.number += count
+        d.warning.number[:] += counts  # the rollout clears the counters; FaultMonitor counts from the episode start
         return None
 
     def set_state(self, state) -> None:
