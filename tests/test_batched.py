@@ -148,6 +148,24 @@ def test_a_mujoco_snapshot_restores_on_a_batch_world(chassis):
     assert np.array_equal(world.state.pose, single.state.pose)
 
 
+def test_candidates_from_one_snapshot_are_the_single_what_ifs(chassis):
+    """The ANFIS-labelling pattern: B candidate commands from one state, as one batch."""
+    model, robot = chassis
+    single = MuJoCoBackend(load_model("default"), robot, 0.5)
+    single.reset(POSES[2])
+    single.step(np.array([2.0, 2.0, 2.0, 2.0]))
+    snapshot = single.get_state()
+    candidates = np.random.default_rng(9).uniform(-6.0, 6.0, (3, robot.n_wheels))
+    with BatchedMuJoCoBackend(model, robot, 0.5, 3, nthread=2) as batch:
+        batch.set_state([snapshot] * 3)
+        batch.step(candidates)
+        for u, world in zip(candidates, batch.worlds):
+            single.set_state(snapshot)
+            single.step(u)
+            assert np.array_equal(world.state.pose, single.state.pose)
+        assert len({tuple(w.state.pose) for w in batch.worlds}) == 3
+
+
 def test_bad_input_is_refused(chassis):
     model, robot = chassis
     for bad in ({"n_worlds": 0}, {"n_worlds": 2, "nthread": 0}, {"n_worlds": 1.5}):
