@@ -288,7 +288,7 @@ class BatchedMuJoCoBackend:
         single = [b for b in range(self.n_worlds) if active[b] and b not in batched]
         outcomes: list[StepOutcome | None] = [None] * self.n_worlds
         order = single + batched  # the push periods first: they take longest (planning, then one step at a time)
-        if self._pool is None:
+        if self._pool is None or len(order) == 1:
             for b in order:
                 outcomes[b] = self.worlds[b].advance(commands[b], events[b])
         else:  # mj_step and mujoco.rollout release the GIL, so pushes run in parallel too
