@@ -10,14 +10,16 @@ run (and closes it after), :func:`recorder` makes the run's recorder and
 from __future__ import annotations
 
 import argparse
+import importlib
 import math
+import threading
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path as FilePath
 
 from mecanum_sim.cli.args import file_name, port, positive, refuse_same_files
-from mecanum_sim.errors import ConfigError
+from mecanum_sim.errors import ConfigError, RecordingError
 from mecanum_sim.files import check_output_file
 from mecanum_sim.recording_live import DEFAULT_CONNECT_URL, DEFAULT_SERVE_PORT, DEFAULT_WEB_PORT
 
@@ -178,11 +180,31 @@ def recorder(args: argparse.Namespace, env, live):
     refuse_same_files({"--out" if args.out else "the default recording": target, "--metrics-json": args.metrics_json, "--video": args.video})
     if target is None and live is None:
         return None, None
-    from mecanum_sim.recording import Recorder
-
     if target is not None:
         target.parent.mkdir(parents=True, exist_ok=True)
-    return Recorder(target, live=live), target
+        if target.suffix != ".rrd":
+            raise RecordingError(f"Recording file {str(target)!r} must end in .rrd.")
+        check_output_file(target, "recording", RecordingError)  # before the run, as the Recorder would
+    return _DeferredRecorder(target, live), target
+
+
+class _DeferredRecorder:
+    """A recorder whose Rerun import runs on a thread while the physics runs (rerun-sdk costs ~0.4 s to import).
+
+    MuJoCo releases the GIL inside ``mj_step``, so the import overlaps the rollout
+    on a second core; :meth:`record` waits for it and writes as ``Recorder`` does.
+    """
+
+    def __init__(self, target, live) -> None:
+        self.target, self.live = target, live
+        self._imported = threading.Thread(target=importlib.import_module, args=("mecanum_sim.recording",), daemon=True)
+        self._imported.start()
+
+    def record(self, result, model):
+        self._imported.join()
+        from mecanum_sim.recording import Recorder
+
+        return Recorder(self.target, live=self.live).record(result, model)
 
 
 def write_video_of(args: argparse.Namespace, env, result, say) -> None:
