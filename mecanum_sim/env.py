@@ -185,29 +185,9 @@ class MecanumTrackEnv(gym.Env):
         width: int = 480,
         height: int = 480,
     ):
-        backend_cls = BACKENDS.get(backend)
-        self.backend = backend
         self.path = get_path(path)
-        self.variant = variant
-        self.floor_friction = floor_friction
-        self.xml_file = xml_file
-        # Compiled once per process and copied (the hull kinematics cost ~50 ms; a copy ~1.5 ms).
-        chassis = load_chassis(variant, xml_path=xml_file, floor_friction=floor_friction)
-        self.model = chassis.model
-        self.robot = RobotSpec.from_derived(chassis.model, chassis.kinematics, chassis.geometry)
-        self.kinematics = self.robot.kinematics
-        #: The 3 x n_wheels wheel-to-body matrix of the loaded model (body twist = M @ u).
-        self.wheel_to_body = self.robot.wheel_to_body
-        self.ctrl_low = self.robot.wheel_speed_low.copy()
-        self.ctrl_high = self.robot.wheel_speed_high.copy()
-
-        control_period = real_number(control_period, "control_period", "s")
-        if control_period <= 0.0:
-            raise ConfigError(f"control_period must be a positive time [s], got {control_period!r}.")
-        self.physics: PhysicsBackend = backend_cls(self.model, self.robot, control_period)
-        self.data = self.physics.data
-        self.control_period = control_period
-        self._n_sub = self.physics.n_sub
+        self._build_physics(backend, variant, floor_friction, xml_file, control_period)
+        control_period = self.control_period
         self.duration = episode_duration(real_number(duration, "duration", "s"), control_period, self.path)
         self.n_steps = int(np.floor(self.duration / control_period + 1e-9))
         self.nominal_disturbance = episode_disturbance(
@@ -225,15 +205,7 @@ class MecanumTrackEnv(gym.Env):
         if not isinstance(preview_steps, (int, np.integer)) or preview_steps < 0:
             raise ConfigError(f"preview_steps must be an integer >= 0, got {preview_steps!r}.")
         self.preview_steps = int(preview_steps)
-        self.reward = TrackingReward(
-            reward, real_number(distance_weight, "distance_weight", "1/m"), real_number(heading_weight, "heading_weight", "1/rad")
-        )
-        self.reward_range = self.reward.bounds
-        self.success_distance_m = real_number(success_distance_m, "success_distance_m", "m")
-        self.success_heading_rad = real_number(success_heading_rad, "success_heading_rad", "rad")
-        #: Success is judged on the last quarter of the episode (after any start transient or push).
-        self._success_from = int(np.ceil(0.75 * self.n_steps))
-        self._tail_error = (0.0, 0.0)
+        self._build_reward(reward, distance_weight, heading_weight, success_distance_m, success_heading_rad)
         self._sampler = self._frame_sampler(frame_rate)
 
         self.action_space = spaces.Box(
@@ -256,6 +228,38 @@ class MecanumTrackEnv(gym.Env):
         self.physics.reset(self._initial_pose)
 
     # ------------------------------------------------------------------ construction helpers
+    def _build_physics(self, backend: str, variant: str, floor_friction, xml_file, control_period) -> None:
+        """The model (through the per-process cache), its RobotSpec and the physics backend."""
+        backend_cls = BACKENDS.get(backend)
+        self.backend, self.variant, self.floor_friction, self.xml_file = backend, variant, floor_friction, xml_file
+        # Compiled once per process and copied (the hull kinematics cost ~50 ms; a copy ~1.5 ms).
+        chassis = load_chassis(variant, xml_path=xml_file, floor_friction=floor_friction)
+        self.model = chassis.model
+        self.robot = RobotSpec.from_derived(chassis.model, chassis.kinematics, chassis.geometry)
+        self.kinematics = self.robot.kinematics
+        #: The 3 x n_wheels wheel-to-body matrix of the loaded model (body twist = M @ u).
+        self.wheel_to_body = self.robot.wheel_to_body
+        self.ctrl_low = self.robot.wheel_speed_low.copy()
+        self.ctrl_high = self.robot.wheel_speed_high.copy()
+        control_period = real_number(control_period, "control_period", "s")
+        if control_period <= 0.0:
+            raise ConfigError(f"control_period must be a positive time [s], got {control_period!r}.")
+        self.physics: PhysicsBackend = backend_cls(self.model, self.robot, control_period)
+        self.data = self.physics.data
+        self.control_period = control_period
+        self._n_sub = self.physics.n_sub
+
+    def _build_reward(self, reward, distance_weight, heading_weight, success_distance_m, success_heading_rad) -> None:
+        self.reward = TrackingReward(
+            reward, real_number(distance_weight, "distance_weight", "1/m"), real_number(heading_weight, "heading_weight", "1/rad")
+        )
+        self.reward_range = self.reward.bounds
+        self.success_distance_m = real_number(success_distance_m, "success_distance_m", "m")
+        self.success_heading_rad = real_number(success_heading_rad, "success_heading_rad", "rad")
+        #: Success is judged on the last quarter of the episode (after any start transient or push).
+        self._success_from = int(np.ceil(0.75 * self.n_steps))
+        self._tail_error = (0.0, 0.0)
+
     def _check_push_times(self) -> None:
         window = self.randomization.push_time_s
         pulse = (self.nominal_disturbance or Disturbance(0.2)).duration_s  # the drawn push keeps the nominal pulse_s
