@@ -61,6 +61,7 @@ from mecanum_sim.errors import ConfigError
 from mecanum_sim.files import atomic_output
 from mecanum_sim.kinematics import integrate_pose
 from mecanum_sim.paths import PAPER_PATHS, get_path
+from mecanum_sim.versions import versions
 from mecanum_sim.workers import worker_pool
 
 __all__ = ["KinematicPlant", "MuJoCoPlant", "train_single_threaded", "LabelConfig", "TrainConfig", "TrainingData", "collect", "train", "train_and_save", "anfis_file", "label_step"]
@@ -385,6 +386,8 @@ def train_and_save(
         "data_size": int(len(data.q)),
         "training": summary,
         "mecanum_sim_version": mecanum_sim.__version__,
+        # What the labels depend on; the source digest is left out so an unrelated edit does not change the file.
+        "versions": {k: v for k, v in versions().items() if k != "source"},
         "command": f"mecanum-sim train-anfis --path {path_name} --seed {label_cfg.seed} --backend {label_cfg.backend}",
     }
     with atomic_output(target, "ANFIS file") as tmp:
