@@ -251,12 +251,7 @@ class BatchedMuJoCoBackend:
 
     def reset(self, poses: np.ndarray) -> None:
         """Put world b at rest at ``poses[b]`` [m, m, rad] (one pose of shape (3,) for all, or shape (B, 3))."""
-        poses = np.asarray(poses, dtype=float)
-        if poses.shape == (3,):
-            poses = np.tile(poses, (self.n_worlds, 1))
-        if poses.shape != (self.n_worlds, 3) or not np.all(np.isfinite(poses)):
-            raise ConfigError(f"poses must be finite [x, y, phi] of shape (3,) or ({self.n_worlds}, 3), got shape {poses.shape}.")
-        for world, pose in zip(self.worlds, poses):
+        for world, pose in zip(self.worlds, batch_poses(poses, self.n_worlds)):
             world.reset(pose)
 
     def step(
@@ -362,3 +357,13 @@ def _check_step(batch, commands, events, active):
 def _positive_int(value, what: str) -> None:
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
         raise ConfigError(f"{what} must be a positive integer, got {value!r}.")
+
+
+def batch_poses(poses: np.ndarray, n_worlds: int) -> np.ndarray:
+    """``poses`` as (n_worlds, 3) finite [x, y, phi]: one pose of shape (3,) for all worlds, or one per world."""
+    poses = np.asarray(poses, dtype=float)
+    if poses.shape == (3,):
+        poses = np.tile(poses, (n_worlds, 1))
+    if poses.shape != (n_worlds, 3) or not np.all(np.isfinite(poses)):
+        raise ConfigError(f"poses must be finite [x, y, phi] of shape (3,) or ({n_worlds}, 3), got shape {poses.shape}.")
+    return poses

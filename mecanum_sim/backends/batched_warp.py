@@ -50,7 +50,7 @@ import mujoco
 import numpy as np
 
 from mecanum_sim.backends.base import PhysicsParameters, PlanarState, PushEvent, StepOutcome
-from mecanum_sim.backends.batched import BatchedMuJoCoBackend, BatchWorld, _check_step, _positive_int
+from mecanum_sim.backends.batched import BatchedMuJoCoBackend, BatchWorld, _check_step, _positive_int, batch_poses
 from mecanum_sim.backends.faults import Fault, FaultLimits
 from mecanum_sim.errors import ConfigError
 from mecanum_sim.robot import RobotSpec
@@ -178,12 +178,7 @@ class BatchedWarpBackend:
 
     def reset(self, poses: np.ndarray) -> None:
         """Put world b at rest at ``poses[b]`` [m, m, rad] (shape (3,) for all, or (B, 3))."""
-        poses = np.asarray(poses, dtype=float)
-        if poses.shape == (3,):
-            poses = np.tile(poses, (self.n_worlds, 1))
-        if poses.shape != (self.n_worlds, 3) or not np.all(np.isfinite(poses)):
-            raise ConfigError(f"poses must be finite [x, y, phi] of shape (3,) or ({self.n_worlds}, 3), got shape {poses.shape}.")
-        for world, pose in zip(self.worlds, poses):
+        for world, pose in zip(self.worlds, batch_poses(poses, self.n_worlds)):
             world.reset(pose)
 
     def step(
