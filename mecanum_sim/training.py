@@ -139,17 +139,10 @@ def train_single_threaded(data: TrainingData, cfg: TrainConfig = TrainConfig()) 
     in the last digits), so the committed files are reproducible byte for byte
     only with the thread count fixed.
     """
-    saved = {k: os.environ.get(k) for k in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")}
-    os.environ.update({k: "1" for k in saved})
-    try:
-        with worker_pool(1) as pool:
-            return pool.apply(train, (data, cfg))
-    finally:
-        for k, v in saved.items():
-            if v is None:
-                os.environ.pop(k, None)
-            else:
-                os.environ[k] = v
+    from mecanum_sim.engine.worker import one_blas_thread
+
+    with one_blas_thread(), worker_pool(1) as pool:
+        return pool.apply(train, (data, cfg))
 
 
 def anfis_file(path_name: str, folder: str | os.PathLike | None = None) -> FilePath:
