@@ -191,3 +191,13 @@ def mpc_overrides(args: argparse.Namespace) -> dict:
 def progress_enabled(args: argparse.Namespace) -> bool:
     """Progress lines only for a person: not with ``--quiet``, not when stdout is not a terminal."""
     return not args.quiet and sys.stdout.isatty()
+
+
+def add_engine_options(p: argparse.ArgumentParser, runs: str) -> None:
+    """``--engine``, ``--ray-address`` and ``--workers``: where the command's ``runs`` (e.g. "rollouts") run."""
+    from mecanum_sim.engine import ENGINES
+
+    p.add_argument("--engine", choices=tuple(ENGINES), default="local", help=f"where the {runs} run: 'local' process pool (default), 'ray' (pip install 'mecanum-sim[ray]'), 'serial'")
+    p.add_argument("--ray-address", default=None, metavar="auto|HOST:PORT", help="join this Ray cluster (--engine ray; default: start Ray locally)")
+    p.add_argument("--workers", type=count("worker count", 256), default=None, help=f"parallel {runs} (default: one per core)")
+

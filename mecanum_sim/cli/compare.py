@@ -9,16 +9,14 @@ import time
 from dataclasses import replace
 from pathlib import Path as FilePath
 
-from mecanum_sim.cli.args import add_scenario_options, file_name, mpc_overrides, progress_enabled, refuse_same_files
+from mecanum_sim.cli.args import add_engine_options, add_scenario_options, file_name, mpc_overrides, progress_enabled, refuse_same_files
 from mecanum_sim.cli.limits import check_scenario_size
 from mecanum_sim.cli.report import write_json, write_text
-from mecanum_sim.engine import ENGINES
 from mecanum_sim.errors import ConfigError
 from mecanum_sim.files import check_output_file, probe_folder
 
 __all__ = ["DEFAULT_SEEDS", "add_parser", "json_document", "markdown_table", "run"]
 
-ENGINE_CHOICES = tuple(ENGINES)
 
 _HEADER = [
     "| backend | path | push | arm | N | dl peak | dphi peak | dl max-min | dphi max-min |",
@@ -47,9 +45,7 @@ def add_parser(sub) -> None:
     c.add_argument("--paths", default="circle,infinity", help="comma-separated paper paths (default: circle,infinity)")
     c.add_argument("--seeds", type=_seed_count, default=DEFAULT_SEEDS, metavar="N", help=f"seeds per arm and cell, paired across arms (default: {DEFAULT_SEEDS}: the mean dl peak's CI half-width is within +-10 %% of the mean in the MuJoCo cells)")
     c.add_argument("--anfis-tag", default=None, metavar="TAG", help="ANFIS-MPC uses models/anfis_<path>_<TAG>.json, e.g. 'mujoco' for the files of `train-anfis --backend mujoco` (default: models/anfis_<path>.json)")
-    c.add_argument("--engine", choices=ENGINE_CHOICES, default="local", help="where the rollouts run: 'local' process pool (default), 'ray' (pip install 'mecanum-sim[ray]'), 'serial'")
-    c.add_argument("--ray-address", default=None, metavar="auto|HOST:PORT", help="join this Ray cluster (--engine ray; default: start Ray locally)")
-    c.add_argument("--workers", type=int, default=None, help="parallel rollouts (default: one per core)")
+    add_engine_options(c, "rollouts")
     c.add_argument("--store", type=file_name, default=None, metavar="FILE.jsonl", help="append every finished rollout to this JSON Lines result store (spec hash, seed, versions, metrics)")
     c.add_argument("--resume", action="store_true", help="continue the sweep in --store: stored rollouts are not run again")
     c.add_argument("--figures", type=file_name, default=None, metavar="DIR", help="also write the paper-style figures (trajectory, dl(t), dphi(t); its Figs. 9-20) of seed 0 as PNG files into DIR (needs matplotlib: pip install 'mecanum-sim[plot]')")

@@ -6,9 +6,8 @@ import argparse
 import math
 import time
 
-from mecanum_sim.cli.args import file_name, progress_enabled, refuse_same_files
+from mecanum_sim.cli.args import add_engine_options, file_name, progress_enabled, refuse_same_files
 from mecanum_sim.cli.report import write_json, write_text
-from mecanum_sim.engine import ENGINES
 from mecanum_sim.errors import ConfigError
 from mecanum_sim.files import check_output_file
 
@@ -31,9 +30,7 @@ def add_parser(sub) -> None:
     e.add_argument("agents", nargs="+", metavar="AGENT", help="controllers or policies to score")
     e.add_argument("--tasks", default="benchmarking", help="'benchmarking' (the MuJoCo tasks, default), 'all', 'kinematic' or comma-separated task names / ids")
     e.add_argument("--seeds", type=int, default=5, metavar="N", help="episodes per agent and task, seeds 0..N-1 (default: 5)")
-    e.add_argument("--engine", choices=tuple(ENGINES), default="local", help="where the episodes run (default: local process pool)")
-    e.add_argument("--ray-address", default=None, metavar="auto|HOST:PORT", help="join this Ray cluster (--engine ray)")
-    e.add_argument("--workers", type=int, default=None, help="parallel episodes (default: one per core)")
+    add_engine_options(e, "episodes")
     e.add_argument("--record", type=file_name, default=None, metavar="DIR", help="also write one Rerun .rrd per episode into DIR")
     e.add_argument("--json", type=file_name, default=None, metavar="FILE", help="write the leaderboard as JSON")
     e.add_argument("--markdown", type=file_name, default=None, metavar="FILE", help="write the leaderboard as Markdown")

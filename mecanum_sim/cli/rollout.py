@@ -15,12 +15,11 @@ import time
 from contextlib import nullcontext
 
 from mecanum_sim.cli import outputs
-from mecanum_sim.cli.args import EXIT_CODES, EXIT_PHYSICS_FAULT, add_scenario_options, count, file_name, mpc_overrides, pose, positive, progress_enabled, q_range, seed
+from mecanum_sim.cli.args import EXIT_CODES, EXIT_PHYSICS_FAULT, add_engine_options, add_scenario_options, count, file_name, mpc_overrides, pose, positive, progress_enabled, q_range, seed
 from mecanum_sim.cli.limits import check_scenario_size
 from mecanum_sim.cli.outputs import add_output_options, check_outputs, frame_rate, keep_serving, live_viewer
 from mecanum_sim.cli.report import finite_or_none, metrics_table, say_error, stdout_to_stderr, write_json
 from mecanum_sim.cli.seeds import run_seeds
-from mecanum_sim.engine import ENGINES
 from mecanum_sim.experiments import CONTROLLERS
 from mecanum_sim.files import check_output_file
 
@@ -50,9 +49,7 @@ def add_parser(sub) -> None:
     r.add_argument("--seed", type=seed, default=0, help="seed passed to env.reset (it draws the scenario), an integer >= 0 (default: 0)")
     r.add_argument("--seeds", type=count("seed count", MAX_SEEDS), default=1, metavar="N",
                    help=f"run seeds SEED..SEED+N-1 and print each metric's mean +- sd and 95 %% bootstrap CI instead of one run's metrics; no recording (at most {MAX_SEEDS}; default: 1)")
-    r.add_argument("--engine", choices=tuple(ENGINES), default="local", help="where the runs of --seeds N run: 'local' process pool (default), 'ray' (pip install 'mecanum-sim[ray]'), 'serial'")
-    r.add_argument("--ray-address", default=None, metavar="auto|HOST:PORT", help="join this Ray cluster (--engine ray; default: start Ray locally)")
-    r.add_argument("--workers", type=count("worker count", 256), default=None, help="parallel runs of --seeds N (default: one per core, at most N)")
+    add_engine_options(r, "runs of --seeds N")
     add_output_options(r)
     r.add_argument("--metrics-json", type=file_name, default=None, metavar="FILE", help="also write the metrics (plus termination_reason, end_time_s; with --seeds, every run and the summary) as JSON to FILE; '-' = stdout, the table then goes to stderr")
     r.set_defaults(run=run)
