@@ -118,7 +118,7 @@ class _Episode:
     def physics_inputs(self) -> tuple[np.ndarray, tuple]:
         """The command and push events the env's next ``step`` hands its backend (the env's own checks)."""
         base = self.env.unwrapped
-        return base._check_action(np.asarray(self.report.u, dtype=float)), base._push_events()
+        return base.check_action(np.asarray(self.report.u, dtype=float)), base.push_events()
 
     def finish_step(self) -> None:
         self.obs, reward, terminated, truncated, info = self.env.step(np.asarray(self.report.u, dtype=float))

@@ -27,7 +27,7 @@ from mecanum_sim.reward import TrackingReward
 from mecanum_sim.reference import ReferenceWindow
 from mecanum_sim.robot import RobotSpec
 from mecanum_sim.scenario import Randomization, Scenario, draw_scenario, parse_randomization
-from mecanum_sim.validation import MAX_EPISODE_STEPS, PAPER_DISTURBANCE, episode_disturbance, episode_duration, pose3, real_number
+from mecanum_sim.validation import MAX_EPISODE_STEPS, PAPER_DISTURBANCE, episode_disturbance, episode_duration, pose3, real_number, wheel_command
 
 __all__ = ["MecanumTrackEnv", "EnvState", "Frames", "MAX_EPISODE_STEPS", "PAPER_DISTURBANCE"]
 
@@ -195,7 +195,9 @@ class MecanumTrackEnv(gym.Env):
         )
         self.disturbance = self.nominal_disturbance
         self.randomization = parse_randomization(randomization)
-        self._check_push_times()
+        self.randomization.check_push_window(
+            self.n_steps * control_period, (self.nominal_disturbance or Disturbance(0.2)).duration_s  # drawn pushes keep the nominal pulse_s
+        )
         self.scenario: Scenario | None = None
 
         self._initial_pose = pose3(self.path.start_pose if initial_pose is None else initial_pose, "initial_pose")
@@ -206,7 +208,7 @@ class MecanumTrackEnv(gym.Env):
             raise ConfigError(f"preview_steps must be an integer >= 0, got {preview_steps!r}.")
         self.preview_steps = int(preview_steps)
         self._build_reward(reward, distance_weight, heading_weight, success_distance_m, success_heading_rad)
-        self._sampler = self._frame_sampler(frame_rate)
+        self._sampler = FrameSampler.for_rate(frame_rate, self.robot.timestep_s)
 
         self.action_space = spaces.Box(
             low=self.ctrl_low.astype(np.float32), high=self.ctrl_high.astype(np.float32), dtype=np.float32
@@ -260,24 +262,6 @@ class MecanumTrackEnv(gym.Env):
         self._success_from = int(np.ceil(0.75 * self.n_steps))
         self._tail_error = (0.0, 0.0)
 
-    def _check_push_times(self) -> None:
-        window = self.randomization.push_time_s
-        pulse = (self.nominal_disturbance or Disturbance(0.2)).duration_s  # the drawn push keeps the nominal pulse_s
-        end = self.n_steps * self.control_period
-        if window is not None and window[1] + pulse > end + 1e-9:
-            raise ConfigError(
-                f"randomization push_time_s {window} reaches past the {end:g} s episode (a {pulse:g} s pulse must end by then); "
-                f"give times up to {end - pulse:g} s."
-            )
-
-    def _frame_sampler(self, frame_rate: float | None) -> FrameSampler | None:
-        if frame_rate is None:
-            return None
-        dt = self.robot.timestep_s
-        if not np.isfinite(frame_rate) or frame_rate <= 0 or frame_rate > 1.0 / dt + 1e-9:
-            raise ConfigError(f"frame_rate must be a rate in (0, {1.0 / dt:g}] Hz (at most one frame per physics step) or None, got {frame_rate!r}.")
-        return FrameSampler(max(1, int(round(1.0 / (frame_rate * dt)))))
-
     # ------------------------------------------------------------------ properties
     @property
     def frame_period(self) -> float | None:
@@ -328,7 +312,8 @@ class MecanumTrackEnv(gym.Env):
             **self.reward.terms(distance, heading),
         }
 
-    def _push_events(self) -> tuple[PushEvent, ...]:
+    def push_events(self) -> tuple[PushEvent, ...]:
+        """The pushes that start in the coming control period, as backend events."""
         d = self.disturbance
         if d is None:
             return ()
@@ -432,25 +417,15 @@ class MecanumTrackEnv(gym.Env):
             self.render()
         return self._observation(), info
 
-    def _check_action(self, action) -> np.ndarray:
-        n = self.robot.n_wheels
-        if np.iscomplexobj(action):
-            raise ValueError(f"Action must be {n} real wheel speeds [rad/s], got complex values {action!r}.")
-        try:
-            a = np.asarray(action, dtype=float)
-        except (TypeError, ValueError):
-            raise ValueError(f"Action must be {n} wheel speeds [rad/s], got {action!r}.") from None
-        if a.shape != (n,):
-            raise ValueError(f"Action must have shape ({n},) (wheel speeds [rad/s]), got shape {a.shape}.")
-        if not np.all(np.isfinite(a)):
-            raise ValueError(f"Action must be finite, got {a}.")
-        return np.clip(a, *self._limits)
+    def check_action(self, action) -> np.ndarray:
+        """``action`` as the wheel-speed command this episode applies (checked, clipped to the drawn limits)."""
+        return wheel_command(action, self.robot.n_wheels, *self._limits)
 
     def step(self, action):
         if self._done:
             raise RuntimeError("No episode is running (not reset yet, or it has ended): call reset() before step().")
-        command = self._check_action(action)
-        outcome = self.physics.step(command, self._push_events(), self._sampler)
+        command = self.check_action(action)
+        outcome = self.physics.step(command, self.push_events(), self._sampler)
         self._k += 1
         info = self._info()
         info["command"] = command

@@ -42,6 +42,21 @@ class FrameSampler:
         self._xpos: list[np.ndarray] = []
         self._xquat: list[np.ndarray] = []
 
+    @classmethod
+    def for_rate(cls, frame_rate: float | None, timestep_s: float) -> FrameSampler | None:
+        """A sampler at ``frame_rate`` [Hz] rounded to whole physics steps, or None for no frames.
+
+        Raises:
+            ConfigError: the rate is not in (0, 1 / timestep].
+        """
+        from mecanum_sim.errors import ConfigError
+
+        if frame_rate is None:
+            return None
+        if not np.isfinite(frame_rate) or frame_rate <= 0 or frame_rate > 1.0 / timestep_s + 1e-9:
+            raise ConfigError(f"frame_rate must be a rate in (0, {1.0 / timestep_s:g}] Hz (at most one frame per physics step) or None, got {frame_rate!r}.")
+        return cls(max(1, int(round(1.0 / (frame_rate * timestep_s)))))
+
     def clear(self) -> None:
         """Forget every sample (a new episode, or a restored state)."""
         self._t, self._xpos, self._xquat = [], [], []

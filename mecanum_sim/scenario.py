@@ -106,6 +106,15 @@ class Randomization:
         """No randomisation: the nominal (paper's) scenario for every seed."""
         return cls(start_position_m=0.0, start_heading_rad=0.0)
 
+    def check_push_window(self, episode_s: float, pulse_s: float) -> None:
+        """Refuse push times whose ``pulse_s`` [s] pulse would not end by ``episode_s`` [s], the episode's last sample."""
+        window = self.push_time_s
+        if window is not None and window[1] + pulse_s > episode_s + 1e-9:
+            raise ConfigError(
+                f"randomization push_time_s {window} reaches past the {episode_s:g} s episode (a {pulse_s:g} s pulse must end by then); "
+                f"give times up to {episode_s - pulse_s:g} s."
+            )
+
     @property
     def randomizes_push(self) -> bool:
         return any(r is not None for r in (self.push_magnitude_m, self.push_direction_rad, self.push_time_s))

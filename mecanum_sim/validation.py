@@ -10,7 +10,7 @@ from mecanum_sim.disturbance import Disturbance, check_push_fits, parse_disturba
 from mecanum_sim.errors import ConfigError
 from mecanum_sim.paths import Path
 
-__all__ = ["MAX_EPISODE_STEPS", "PAPER_DISTURBANCE", "episode_disturbance", "episode_duration", "pose3", "real_number"]
+__all__ = ["MAX_EPISODE_STEPS", "PAPER_DISTURBANCE", "episode_disturbance", "episode_duration", "pose3", "real_number", "wheel_command"]
 
 #: Sentinel default of ``disturbance``: the paper's push for the chosen path.
 PAPER_DISTURBANCE = "paper"
@@ -80,3 +80,19 @@ def episode_disturbance(disturbance: object, path: Path, duration: float, episod
         )
     check_push_fits(resolved, episode_s, timestep_s, control_period_s)
     return resolved
+
+
+def wheel_command(action: Any, n_wheels: int, low: np.ndarray, high: np.ndarray) -> np.ndarray:
+    """``action`` as ``n_wheels`` finite wheel speeds [rad/s] clipped to [low, high]; ValueError naming what is wrong."""
+    if np.iscomplexobj(action):
+        raise ValueError(f"Action must be {n_wheels} real wheel speeds [rad/s], got complex values {action!r}.")
+    try:
+        a = np.asarray(action, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"Action must be {n_wheels} wheel speeds [rad/s], got {action!r}.") from None
+    if a.shape != (n_wheels,):
+        raise ValueError(f"Action must have shape ({n_wheels},) (wheel speeds [rad/s]), got shape {a.shape}.")
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"Action must be finite, got {a}.")
+    return np.clip(a, low, high)
+
