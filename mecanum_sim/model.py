@@ -44,8 +44,8 @@ if "default" not in VARIANTS:
     )
 
 #: Floor sliding-friction coefficients the chassis model is valid for [-]. Rubber on
-#: floors is 0.3-1.5; above 2 the soft contacts let the chassis sink (1.0 mm at 2,
-#: 1.7 mm at 3, 4.7 mm at 5, 25 mm at 10, through the floor at 100: models/README.md).
+#: floors is 0.3-1.5; above 2 the soft contacts let the chassis sink ever deeper (largest drop
+#: under random commands: 0.9 mm at 1, 1.3 at 2, 2.2 at 3, 5.9 at 5, 40 at 10; benchmarks/floor_friction.py).
 FLOOR_FRICTION_RANGE: tuple[float, float] = (0.01, 2.0)
 
 #: Wheel (joint and actuator) names of the shipped chassis in the paper's order: alpha = 45, 135, -135, -45 deg.
@@ -127,7 +127,7 @@ def load_model(
         if not (low <= value <= high):
             raise ModelError(
                 f"floor_friction must be a sliding friction coefficient in [{low}, {high}], got {floor_friction!r} "
-                "(above it the soft contacts let the chassis sink into the floor: 4.7 mm at 5, 25 mm at 10; "
+                "(above it the soft contacts let the chassis sink into the floor: 5.9 mm at 5, 40 mm at 10; "
                 "see models/README.md)."
             )
         try:
