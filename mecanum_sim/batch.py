@@ -33,7 +33,7 @@ from mecanum_sim.backends.batched import BatchedMuJoCoBackend, BatchWorld
 from mecanum_sim.errors import ConfigError
 from mecanum_sim.experiments import RolloutSpec, make_controller, make_env
 from mecanum_sim.metrics import SettleRule
-from mecanum_sim.runner import REFERENCE_MARGIN_STEPS, ObservationPolicy, RolloutResult, _assemble, _check_controller, _check_report
+from mecanum_sim.runner import REFERENCE_MARGIN_STEPS, ObservationPolicy, RolloutResult, assemble_result, check_controller, check_report
 
 __all__ = ["BatchRun", "BatchTiming", "run_batch", "BATCHABLE_BACKENDS", "ENGINES"]
 
@@ -112,7 +112,7 @@ class _Episode:
         self.report = self.controller.step(k, self.infos[-1]["pose"])
         self.ctimes.append(time.perf_counter() - t0)
         if k == 0:
-            _check_report(self.report, self.controller)
+            check_report(self.report, self.controller)
         self.reports.append(self.report)
 
     def physics_inputs(self) -> tuple[np.ndarray, tuple]:
@@ -132,7 +132,7 @@ class _Episode:
         infos = self.infos
         push = next((i["push"] for i in infos if "push" in i), None)
         reason = infos[-1].get("termination_reason", "duration") if len(infos) > 1 else "duration"
-        out = _assemble(base, self.controller, self.seed, infos, self.commands, self.rewards, self.reports, self.ctimes, push, reason, settle)
+        out = assemble_result(base, self.controller, self.seed, infos, self.commands, self.rewards, self.reports, self.ctimes, push, reason, settle)
         out.metadata.update(metadata)
         return out
 
@@ -268,5 +268,5 @@ def _checked(episodes: list[_Episode]) -> list[_Episode]:
             raise ConfigError(f"run_batch needs MecanumTrackEnv s made with backend='mujoco-batched', got {type(e.env).__name__} on {getattr(base, 'backend', '?')!r}.")
         if base.frame_period is not None:
             raise ConfigError("run_batch records no body frames: make the envs without frame_rate.")
-        _check_controller(e.controller, base)
+        check_controller(e.controller, base)
     return episodes

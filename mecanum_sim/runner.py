@@ -23,7 +23,7 @@ from mecanum_sim.env import Frames, MecanumTrackEnv
 from mecanum_sim.versions import versions
 from mecanum_sim.metrics import Metrics, SettleRule, compute_metrics
 
-__all__ = ["Controller", "ObservationPolicy", "RolloutResult", "StepReport", "run_episode", "REFERENCE_MARGIN_STEPS"]
+__all__ = ["Controller", "ObservationPolicy", "RolloutResult", "StepReport", "assemble_result", "check_controller", "check_report", "run_episode", "REFERENCE_MARGIN_STEPS"]
 
 #: Reference rows handed to the controller beyond the episode end (covers any horizon up to this).
 REFERENCE_MARGIN_STEPS = 60
@@ -95,7 +95,8 @@ def _config_dict(controller) -> dict:
         return {"config": repr(config)}
 
 
-def _check_controller(controller, env) -> None:
+def check_controller(controller, env) -> None:
+    """Refuse an object that is not a controller, or one built for another control period than ``env``'s."""
     if not isinstance(controller, Controller):
         raise ConfigError(
             f"{type(controller).__name__} is not a controller: it needs reset(reference_poses), step(k, pose) "
@@ -109,7 +110,8 @@ def _check_controller(controller, env) -> None:
         )
 
 
-def _check_report(report, controller) -> None:
+def check_report(report, controller) -> None:
+    """Refuse a step report without the fields of ``controllers.types.StepReport``, naming the missing ones."""
     if not isinstance(report, StepReport):
         missing = [f for f in ("u", "q", "ok", "status", "iterations", "solve_time_s", "predicted_poses") if not hasattr(report, f)]
         raise ConfigError(
@@ -132,7 +134,7 @@ def _loop(env, controller, seed):
         report = controller.step(k, info["pose"])
         ctimes.append(time.perf_counter() - t0)
         if k == 0:
-            _check_report(report, controller)
+            check_report(report, controller)
         reports.append(report)
         obs, reward, terminated, truncated, info = env.step(np.asarray(report.u, dtype=float))
         infos.append(info)
@@ -164,18 +166,18 @@ def run_episode(
         metadata: Extra metadata to store with the result (and the recording).
     """
     base: MecanumTrackEnv = env.unwrapped
-    _check_controller(controller, base)
+    check_controller(controller, base)
     infos, commands, rewards, reports, ctimes = _loop(env, controller, seed)
     push = next((i["push"] for i in infos if "push" in i), None)
     reason = infos[-1].get("termination_reason", "duration") if len(infos) > 1 else "duration"
-    result = _assemble(base, controller, seed, infos, commands, rewards, reports, ctimes, push, reason, settle)
+    result = assemble_result(base, controller, seed, infos, commands, rewards, reports, ctimes, push, reason, settle)
     result.metadata.update(metadata or {})
     if recorder is not None:
         recorder.record(result, base.model)
     return result
 
 
-def _assemble(base, controller, seed, infos, commands, rewards, reports, ctimes, push, reason, settle) -> RolloutResult:
+def assemble_result(base, controller, seed, infos, commands, rewards, reports, ctimes, push, reason, settle) -> RolloutResult:
     """The :class:`RolloutResult` of one finished episode."""
 
     def series(key: str) -> np.ndarray:
