@@ -9,9 +9,8 @@ can farm rollouts out to worker processes.
 from __future__ import annotations
 
 import math
-import time
 from collections.abc import Callable, Sequence
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, field
 from pathlib import Path as FilePath
 from typing import Any
 
@@ -174,33 +173,27 @@ def run_specs(specs: Sequence[RolloutSpec], workers: int = 1, on_result: OnResul
 
     Args:
         specs: The rollouts.
-        workers: Worker processes, >= 1 (1: in this process).
+        workers: Worker processes, >= 1 (1: in this process), on a
+            :class:`~mecanum_sim.engine.LocalEngine`.
         on_result: Called after each rollout, in the order they finish.
     """
+    from mecanum_sim.engine.local import LocalEngine
+    from mecanum_sim.engine.serial import SerialEngine
+
     results: list = [None] * len(specs)
-    if workers <= 1:
-        finished = (_run_indexed(item) for item in enumerate(specs))
-        return _collect(finished, specs, results, on_result)
-    from mecanum_sim.workers import worker_pool
-
-    with worker_pool(workers) as pool:
-        return _collect(pool.imap_unordered(_run_indexed, enumerate(specs)), specs, results, on_result)
-
-
-def _collect(finished, specs, results: list, on_result: OnResult | None) -> list:
-    for done, (i, result, wall) in enumerate(finished, start=1):
-        results[i] = result
-        if on_result is not None:
-            on_result(done, len(specs), specs[i], result, wall)
+    with SerialEngine() if workers <= 1 else LocalEngine(workers) as engine:
+        finished = engine.imap_unordered(_run_without_frames, specs, progress=False)
+        for done, item in enumerate(finished, start=1):
+            results[item.index] = item.result
+            if on_result is not None:
+                on_result(done, len(specs), specs[item.index], item.result, item.wall_time_s)
     return results
 
 
-def _run_indexed(item: tuple[int, RolloutSpec]) -> tuple[int, Any, float]:
-    i, spec = item
-    t0 = time.perf_counter()
+def _run_without_frames(spec: RolloutSpec):
     result = run_spec(spec)
     result.frames = None
-    return i, result, time.perf_counter() - t0
+    return result
 
 
 def rescore(result, settle_time_s: float):

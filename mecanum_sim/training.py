@@ -48,7 +48,6 @@ from __future__ import annotations
 import csv
 import math
 import os
-from collections.abc import Callable
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path as FilePath
 
@@ -62,9 +61,8 @@ from mecanum_sim.files import atomic_output
 from mecanum_sim.kinematics import integrate_pose
 from mecanum_sim.paths import PAPER_PATHS, get_path
 from mecanum_sim.versions import versions
-from mecanum_sim.workers import worker_pool
 
-__all__ = ["KinematicPlant", "MuJoCoPlant", "train_single_threaded", "LabelConfig", "TrainConfig", "TrainingData", "collect", "train", "train_and_save", "anfis_file", "label_step"]
+__all__ = ["KinematicPlant", "BatchedMuJoCoPlant", "train_single_threaded", "LabelConfig", "TrainConfig", "TrainingData", "collect", "train", "train_and_save", "anfis_file", "label_step", "label_step_batched"]
 
 
 @dataclass(frozen=True)
@@ -132,17 +130,23 @@ class TrainingData:
 
 
 def train_single_threaded(data: TrainingData, cfg: TrainConfig = TrainConfig()) -> tuple[ANFIS, dict]:
-    """:func:`train` in a fresh process with exactly one BLAS thread.
+    """:func:`train` in a fresh worker process with exactly one BLAS thread.
 
     The least squares' floating-point sums depend on how many threads BLAS
     splits them over (measured: 1 vs 2 OpenBLAS threads give files that differ
     in the last digits), so the committed files are reproducible byte for byte
-    only with the thread count fixed.
+    only with the thread count fixed. The worker is a one-process
+    :class:`~mecanum_sim.engine.LocalEngine`, whose workers start with one BLAS thread.
     """
-    from mecanum_sim.engine.worker import one_blas_thread
+    from mecanum_sim.engine.local import LocalEngine
 
-    with one_blas_thread(), worker_pool(1) as pool:
-        return pool.apply(train, (data, cfg))
+    with LocalEngine(workers=1) as engine:
+        (result,) = engine.map(_train_job, [(data, cfg)], progress=False, desc="training")
+    return result
+
+
+def _train_job(job: tuple[TrainingData, TrainConfig]) -> tuple[ANFIS, dict]:
+    return train(*job)
 
 
 def anfis_file(path_name: str, folder: str | os.PathLike | None = None) -> FilePath:
@@ -174,22 +178,47 @@ class KinematicPlant:
         return self._pose
 
 
-class MuJoCoPlant:
-    """The lookahead plant in MuJoCo: a shadow env set to the real env's state before each candidate."""
+class BatchedMuJoCoPlant:
+    """The lookahead plant in MuJoCo: one world per candidate, all set to the real env's state and stepped as one batch.
 
-    def __init__(self, real_env, shadow_env) -> None:
-        self.real, self.shadow = real_env, shadow_env
-        self._state = None
+    The worlds are a :class:`~mecanum_sim.backends.batched.BatchedMuJoCoBackend`
+    on the real env's model; :meth:`begin` restores the real env's physics
+    snapshot (pose, velocities, contact warm start, a push pulse in progress)
+    into every world, and :meth:`advance` runs one control period of every
+    candidate still going, ``nthread`` worlds at a time in parallel. A world
+    steps exactly as a single ``mujoco`` env would (bitwise; ``tests/test_batched.py``).
 
-    def begin(self, pose: np.ndarray) -> None:
-        self._state = self.real.get_state()
-        self.shadow.set_state(self._state)
+    Args:
+        real_env: The labelled run's :class:`~mecanum_sim.env.MecanumTrackEnv` (``backend="mujoco"``).
+        n_worlds: One world per candidate q.
+        nthread: Threads stepping the worlds (1: on the calling thread).
+    """
 
-    def advance(self, u: np.ndarray) -> np.ndarray | None:
-        if self.shadow.done:
-            return None
-        _, _, terminated, _, info = self.shadow.step(u)
-        return None if terminated else info["pose"]
+    def __init__(self, real_env, n_worlds: int, nthread: int = 1) -> None:
+        from mecanum_sim.backends.batched import BatchedMuJoCoBackend
+
+        self.real = real_env
+        self.batch = BatchedMuJoCoBackend(real_env.model, real_env.robot, real_env.control_period, n_worlds,
+                                          nthread=nthread, fault_limits=real_env.physics.faults.limits)
+        # The real run's episode end: the lookahead is not run past it (as a shadow env's would not be).
+        self.end_step = real_env.n_steps
+
+    def begin(self) -> None:
+        """Every world to the real env's current physics state."""
+        snapshot = self.real.physics.get_state()
+        self.batch.set_state([snapshot] * self.batch.n_worlds)
+
+    def advance(self, commands: np.ndarray, active: np.ndarray) -> np.ndarray:
+        """One control period of the active worlds: their poses (n, 3), NaN rows for faulted or inactive worlds."""
+        outcomes = self.batch.step(commands, active=active)
+        poses = np.full((self.batch.n_worlds, 3), np.nan)
+        for b, outcome in enumerate(outcomes):
+            if outcome is not None and outcome.fault is None:
+                poses[b] = self.batch.worlds[b].state.pose
+        return poses
+
+    def close(self) -> None:
+        self.batch.close()
 
 
 def label_step(
@@ -233,10 +262,67 @@ def label_step(
             cost += dl * dl + heading_weight * dphi * dphi
         costs[j] = cost
     mpc.restore(state)
+    return tie_label(candidates, costs, tie_relative, tie_absolute), costs
+
+
+def label_step_batched(
+    mpc: MPCController,
+    reference: np.ndarray,
+    k: int,
+    pose: np.ndarray,
+    candidates: np.ndarray,
+    lookahead: int,
+    plant: BatchedMuJoCoPlant,
+    heading_weight: float = 1.0,
+    tie_relative: float = 0.02,
+    tie_absolute: float = 0.05,
+) -> tuple[float, np.ndarray]:
+    """:func:`label_step` with every candidate's lookahead run in lockstep, one batched plant period at a time.
+
+    Each lookahead period first runs the MPC of every candidate still going
+    (one controller, its state saved and restored per candidate: the B QPs of
+    a control step solved in a loop), then advances all their worlds in one
+    :meth:`BatchedMuJoCoPlant.advance`. The rule is :func:`label_step`'s:
+    same costs, same tie-aware label; a candidate whose world faults in its
+    first period costs infinity. (The labels are not bitwise those of the
+    sequential order, only because OSQP's re-scaling remembers the rounding
+    of the previous solve, which is another candidate's here.)
+    """
+    start = mpc.snapshot()
+    n = len(candidates)
+    states = [start] * n
+    poses = np.tile(np.asarray(pose, dtype=float), (n, 1))
+    costs = np.zeros(n)
+    going = np.ones(n, dtype=bool)
+    commands = np.zeros((n, plant.batch.robot.n_wheels))
+    end = min(reference.shape[0] - 1, plant.end_step)
+    plant.begin()
+    for i in range(lookahead):
+        if k + i >= end or not going.any():
+            break
+        for j in np.flatnonzero(going):
+            mpc.restore(states[j])
+            commands[j] = mpc.step(k + i, poses[j], q=float(candidates[j])).u
+            states[j] = mpc.snapshot()
+        poses = plant.advance(commands, going)
+        for j in np.flatnonzero(going):
+            if not np.isfinite(poses[j, 0]):
+                going[j] = False
+                if i == 0:
+                    costs[j] = math.inf
+                continue
+            dl, dphi = paper_errors(poses[j], reference[k + i + 1])
+            costs[j] += dl * dl + heading_weight * dphi * dphi
+    mpc.restore(start)
+    return tie_label(candidates, costs, tie_relative, tie_absolute), costs
+
+
+def tie_label(candidates: np.ndarray, costs: np.ndarray, tie_relative: float, tie_absolute: float) -> float:
+    """The label: geometric mean of the candidates within tie tolerance of the lowest cost (all of them if none is finite)."""
     if not np.isfinite(costs.min()):
-        return float(np.exp(np.mean(np.log(candidates)))), costs
+        return float(np.exp(np.mean(np.log(candidates))))
     tied = costs <= costs.min() * (1.0 + tie_relative) + tie_absolute
-    return float(np.exp(np.mean(np.log(candidates[tied])))), costs
+    return float(np.exp(np.mean(np.log(candidates[tied]))))
 
 
 def _run_variation(cfg: LabelConfig, path_name: str, run: int) -> tuple[np.ndarray, dict]:
@@ -253,8 +339,9 @@ def _run_variation(cfg: LabelConfig, path_name: str, run: int) -> tuple[np.ndarr
     return offset, {"disturbance": disturbance}
 
 
-def _collect_run(args: tuple[LabelConfig, str, int, MPCConfig]) -> tuple[np.ndarray, np.ndarray]:
-    cfg, path_name, run, mpc_config = args
+def _collect_run(job: tuple[LabelConfig, str, int, MPCConfig, int]) -> tuple[np.ndarray, np.ndarray]:
+    """One labelled run: ``(X (n, 2), q (n,))``; ``job`` = (config, path, run index, MPC config, lookahead threads)."""
+    cfg, path_name, run, mpc_config, threads = job
     from mecanum_sim.env import MecanumTrackEnv
     from mecanum_sim.runner import REFERENCE_MARGIN_STEPS
 
@@ -264,23 +351,37 @@ def _collect_run(args: tuple[LabelConfig, str, int, MPCConfig]) -> tuple[np.ndar
     common = dict(path=path, backend=cfg.backend, control_period=cfg.control_period_s, duration=cfg.duration_s, max_distance_error=None, randomization="none")
     env = MecanumTrackEnv(initial_pose=np.asarray(path.start_pose) + offset, **common, **extra)
     M = env.wheel_to_body
-    # The lookahead never sees a push (the controller cannot know one is coming).
-    plant = MuJoCoPlant(env, MecanumTrackEnv(disturbance=None, **common)) if cfg.backend == "mujoco" else KinematicPlant(M, cfg.control_period_s)
     mpc = MPCController(M, replace(mpc_config, control_period_s=cfg.control_period_s))
     reference = env.reference_samples(REFERENCE_MARGIN_STEPS)
     mpc.reset(reference)
     candidates = candidate_grid(path.q_range, cfg.candidates)
+    rule = (cfg.heading_weight, cfg.tie_relative, cfg.tie_absolute)
+    if cfg.backend == "mujoco":
+        # The lookahead never sees a push that has not started (the controller cannot know one is coming).
+        plant = BatchedMuJoCoPlant(env, len(candidates), nthread=threads)
+
+        def label(k, pose):
+            return label_step_batched(mpc, reference, k, pose, candidates, cfg.lookahead_steps, plant, *rule)
+    else:
+        plant = KinematicPlant(M, cfg.control_period_s)
+
+        def label(k, pose):
+            return label_step(mpc, reference, k, pose, candidates, cfg.lookahead_steps, M, cfg.control_period_s, *rule, plant)
     _, info = env.reset()
     X, y = [], []
-    for k in range(env.n_steps):
-        pose = info["pose"]
-        q, _ = label_step(mpc, reference, k, pose, candidates, cfg.lookahead_steps, M, cfg.control_period_s, cfg.heading_weight, cfg.tie_relative, cfg.tie_absolute, plant)
-        X.append(paper_errors(pose, reference[k]))
-        y.append(q)
-        s = mpc.step(k, pose, q=q)
-        _, _, terminated, truncated, info = env.step(s.u)
-        if terminated or truncated:
-            break
+    try:
+        for k in range(env.n_steps):
+            pose = info["pose"]
+            q, _ = label(k, pose)
+            X.append(paper_errors(pose, reference[k]))
+            y.append(q)
+            s = mpc.step(k, pose, q=q)
+            _, _, terminated, truncated, info = env.step(s.u)
+            if terminated or truncated:
+                break
+    finally:
+        if isinstance(plant, BatchedMuJoCoPlant):
+            plant.close()
     return np.array(X), np.array(y)
 
 
@@ -288,25 +389,29 @@ def collect(
     path_name: str,
     cfg: LabelConfig = LabelConfig(),
     mpc_config: MPCConfig = MPCConfig(),
-    workers: int = 1,
-    progress: Callable[[int, int], None] | None = None,
+    engine=None,
+    progress: bool = False,
 ) -> TrainingData:
-    """Collect labelled (dl, dphi) -> q samples on a paper path (deterministic for a given ``cfg.seed``)."""
+    """Collect labelled (dl, dphi) -> q samples on a paper path (deterministic for a given ``cfg.seed``).
+
+    Args:
+        path_name: ``"circle"`` or ``"infinity"``.
+        cfg: The labelling runs.
+        mpc_config: The MPC the runs and the lookahead use.
+        engine: The :class:`~mecanum_sim.engine.Engine` the runs go to, one job
+            per run (None: this process). The data are the same on every engine.
+        progress: Draw a progress bar of the runs (on a terminal).
+    """
+    from mecanum_sim.engine.base import default_workers
+    from mecanum_sim.engine.serial import SerialEngine
+
     if path_name not in PAPER_PATHS:
         raise ConfigError(f"training data is collected on the paper's paths; got {path_name!r}, valid: {', '.join(PAPER_PATHS)}")
-    jobs = [(cfg, path_name, run, mpc_config) for run in range(cfg.runs)]
-    results: list[tuple[np.ndarray, np.ndarray]] = []
-    if workers > 1:
-        with worker_pool(workers) as pool:
-            for i, res in enumerate(pool.imap(_collect_run, jobs)):
-                results.append(res)
-                if progress:
-                    progress(i + 1, len(jobs))
-    else:
-        for i, job in enumerate(jobs):
-            results.append(_collect_run(job))
-            if progress:
-                progress(i + 1, len(jobs))
+    engine = engine if engine is not None else SerialEngine()
+    # The cores one worker may use for its lookahead batch (the worlds are stepped on threads).
+    threads = max(1, default_workers() // engine.workers)
+    jobs = [(cfg, path_name, run, mpc_config, threads) for run in range(cfg.runs)]
+    results = engine.map(_collect_run, jobs, progress=progress, desc=f"{path_name} labelled runs")
     X = np.concatenate([r[0] for r in results])
     q = np.concatenate([r[1] for r in results])
     run = np.concatenate([np.full(len(r[1]), i) for i, r in enumerate(results)])
@@ -345,8 +450,8 @@ def train_and_save(
     label_cfg: LabelConfig = LabelConfig(),
     train_cfg: TrainConfig = TrainConfig(),
     mpc_config: MPCConfig = MPCConfig(),
-    workers: int = 1,
-    progress: Callable[[int, int], None] | None = None,
+    engine=None,
+    progress: bool = False,
     data_csv: str | os.PathLike | None = None,
 ) -> tuple[FilePath, dict]:
     """Collect, train and write the ANFIS file ``out`` (and optionally the data as CSV). Same seed, same file.
@@ -358,8 +463,8 @@ def train_and_save(
         label_cfg: The labelling runs.
         train_cfg: The training.
         mpc_config: The MPC the runs and the lookahead use.
-        workers: Worker processes for the labelled runs.
-        progress: Called with (runs done, runs in all) as runs finish.
+        engine: The :class:`~mecanum_sim.engine.Engine` the labelled runs go to (None: this process).
+        progress: Draw a progress bar of the runs (on a terminal).
         data_csv: Also write the labelled data to this CSV file.
 
     Returns:
@@ -368,7 +473,7 @@ def train_and_save(
     import mecanum_sim
 
     path = get_path(path_name)
-    data = collect(path_name, label_cfg, mpc_config, workers, progress)
+    data = collect(path_name, label_cfg, mpc_config, engine, progress)
     model, summary = train_single_threaded(data, train_cfg)
     target = FilePath(out)
     metadata = {

@@ -15,7 +15,7 @@ from controllers.types import ControllerConfigError
 from mecanum_sim.cli import main
 from mecanum_sim.kinematics import ChassisKinematics, default_chassis_table
 from mecanum_sim.paths import get_path
-from mecanum_sim.training import LabelConfig, TrainConfig, anfis_file, collect, label_step, train
+from mecanum_sim.training import BatchedMuJoCoPlant, LabelConfig, TrainConfig, anfis_file, collect, label_step, label_step_batched, train
 
 M = ChassisKinematics.from_table(default_chassis_table()).body_from_wheel
 REF = get_path("circle").sample(0.5 * np.arange(120))
@@ -102,6 +102,39 @@ def test_ties_give_the_geometric_centre():
     q, costs = label_step(mpc, ref, 0, ref[0], candidates, 4, M, 0.5)
     assert np.ptp(costs) < 1e-6
     assert q == pytest.approx(np.sqrt(13 * 50))
+
+
+def test_batched_mujoco_lookahead_runs_each_candidate_from_the_real_state():
+    """The lockstep batch gives every candidate the cost of its own sequential MuJoCo lookahead from the same state."""
+    from mecanum_sim.env import MecanumTrackEnv
+
+    kwargs = dict(path="circle", backend="mujoco", duration=6.0, randomization="none", disturbance=None, max_distance_error=None)
+    env, shadow = MecanumTrackEnv(initial_pose=[0.1, -0.1, 0.2], **kwargs), MecanumTrackEnv(initial_pose=[0.1, -0.1, 0.2], **kwargs)
+    ref = env.reference_samples(4)
+    mpc = MPCController(env.wheel_to_body, MPCConfig())
+    mpc.reset(ref)
+    _, info = env.reset()
+    for k in range(2):  # move off the start so the state has velocities and contacts in play
+        _, _, _, _, info = env.step(mpc.step(k, info["pose"]).u)
+    k, pose, candidates = 2, info["pose"], np.geomspace(13, 50, 4)
+    plant = BatchedMuJoCoPlant(env, len(candidates), nthread=2)
+    q, costs = label_step_batched(mpc, ref, k, pose, candidates, 3, plant)
+    plant.close()
+    expected = []
+    for c in candidates:  # the same lookahead, one candidate after the other on a shadow env
+        state = mpc.snapshot()
+        shadow.set_state(env.get_state())
+        p, cost = pose, 0.0
+        for i in range(3):
+            _, _, _, _, sinfo = shadow.step(mpc.step(k + i, p, q=float(c)).u)
+            p = sinfo["pose"]
+            dl, dphi = paper_errors(p, ref[k + i + 1])
+            cost += dl * dl + dphi * dphi
+        mpc.restore(state)
+        expected.append(cost)
+    np.testing.assert_allclose(costs, expected, rtol=1e-6)
+    assert np.ptp(costs) > 1e-3 * np.max(costs)  # the candidates really differ here
+    assert 13 <= q <= 50
 
 
 def test_collection_and_training_are_deterministic():

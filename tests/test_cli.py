@@ -302,12 +302,12 @@ def _unstable_step(_=None) -> int:
 
 def test_mujoco_warnings_go_to_stderr_not_to_a_log_file(tmp_path, monkeypatch, capfd):
     from mecanum_sim.cli import rollout as rollout_command
-    from mecanum_sim.workers import worker_pool
+    from mecanum_sim.engine import LocalEngine
 
     def warn_here_and_in_a_worker(args):
         assert _unstable_step() == 1
-        with worker_pool(1) as pool:
-            assert pool.apply(_unstable_step) == 1
+        with LocalEngine(workers=1) as engine:
+            assert engine.map(_unstable_step, [None], progress=False) == [1]
         return 0
 
     monkeypatch.setattr(rollout_command, "run", warn_here_and_in_a_worker)

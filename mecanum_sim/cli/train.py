@@ -10,12 +10,11 @@ checkout with ``--out-dir models``.
 from __future__ import annotations
 
 import argparse
-import os
 import shlex
 import time
 from pathlib import Path as FilePath
 
-from mecanum_sim.cli.args import file_name, progress_enabled, seed
+from mecanum_sim.cli.args import add_engine_options, file_name, progress_enabled, seed
 from mecanum_sim.cli.report import fmt
 from mecanum_sim.errors import ConfigError
 from mecanum_sim.files import probe_folder
@@ -28,7 +27,7 @@ DEFAULT_OUT_DIR = "anfis_out"
 
 def add_parser(sub) -> None:
     """Add the ``train-anfis`` command to the subparsers ``sub``."""
-    t = sub.add_parser("train-anfis", help="collect labelled data, train the ANFIS, write anfis_out/anfis_<path>.json", description="Collect (dl, dphi) -> q training data with the automatic labelling rule on the kinematic backend, train the 64-rule ANFIS and write it (see mecanum_sim/training.py).")
+    t = sub.add_parser("train-anfis", help="collect labelled data, train the ANFIS, write anfis_out/anfis_<path>.json", description="Collect (dl, dphi) -> q training data with the automatic labelling rule (on the kinematic backend by default), train the 64-rule ANFIS and write it (see mecanum_sim/training.py).")
     t.add_argument("--path", default="all", help="'circle', 'infinity' or 'all' (default: all)")
     t.add_argument("--seed", type=seed, default=0, help="seed of the run variations, an integer >= 0; same seed, same file (default: 0)")
     t.add_argument("--runs", type=int, default=None, help="labelled episodes per path (default: 20)")
@@ -39,8 +38,8 @@ def add_parser(sub) -> None:
     t.add_argument("--out-dir", type=file_name, default=None, metavar="DIR", help=f"existing folder anfis_<path>.json is written to (default: {DEFAULT_OUT_DIR}/ in the current folder, created; "
                    "never the installed package: regenerate the shipped files from a source checkout with --out-dir models)")
     t.add_argument("--data-csv", action="store_true", help="also write the labelled data as anfis_<path>_data.csv next to it")
-    t.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1), help="worker processes (default: 2)")
-    t.add_argument("--quiet", action="store_true", help="no progress output")
+    add_engine_options(t, "labelled runs")
+    t.add_argument("--quiet", action="store_true", help="no progress bar")
     t.set_defaults(run=run)
 
 
@@ -75,6 +74,7 @@ def _out_dir(args: argparse.Namespace) -> FilePath:
 
 def run(args: argparse.Namespace) -> int:
     """Run the ``train-anfis`` command; returns the exit code."""
+    from mecanum_sim.engine import make_engine
     from mecanum_sim.training import train_and_save
 
     paths = ["circle", "infinity"] if args.path == "all" else [args.path]
@@ -82,26 +82,21 @@ def run(args: argparse.Namespace) -> int:
         if p not in ("circle", "infinity"):
             raise ConfigError(f"--path must be circle, infinity or all; got {args.path!r}")
     label_cfg, train_cfg = _configs(args)
-    if args.workers < 1:
-        raise ConfigError(f"--workers must be >= 1, got {args.workers}")
     out_dir = _out_dir(args)
     out_dir.mkdir(exist_ok=True)
     probe_folder(out_dir, f"ANFIS files into {str(out_dir)!r}")
     progress = progress_enabled(args)
-    for p in paths:
-        t0 = time.perf_counter()
-
-        def show(done, total, p=p):
-            if progress:
-                print(f"  {p}: labelled run {done}/{total}", flush=True)
-
-        stem = f"anfis_{p}" if args.backend == "kinematic" else f"anfis_{p}_{args.backend}"
-        target = out_dir / f"{stem}.json"
-        data_csv = out_dir / f"{stem}_data.csv" if args.data_csv else None
-        file, summary = train_and_save(p, target, label_cfg, train_cfg, workers=args.workers, progress=show, data_csv=data_csv)
-        print(
-            f"{p}: {summary['data_size']} samples, train RMSE {summary['train_rmse']:.4g}, check RMSE {fmt(summary['check_rmse'])} "
-            f"(q label std {summary['label_std']:.3g}), {time.perf_counter() - t0:.1f} s -> {file}"
-        )
-        print(f"  use it: mecanum-sim rollout --path {p} --anfis {shlex.quote(str(file))}")
+    with make_engine(args.engine, workers=args.workers, address=args.ray_address) as engine:
+        for p in paths:
+            t0 = time.perf_counter()
+            stem = f"anfis_{p}" if args.backend == "kinematic" else f"anfis_{p}_{args.backend}"
+            target = out_dir / f"{stem}.json"
+            data_csv = out_dir / f"{stem}_data.csv" if args.data_csv else None
+            file, summary = train_and_save(p, target, label_cfg, train_cfg, engine=engine, progress=progress, data_csv=data_csv)
+            print(
+                f"{p}: {summary['data_size']} samples, train RMSE {summary['train_rmse']:.4g}, check RMSE {fmt(summary['check_rmse'])} "
+                f"(q label std {summary['label_std']:.3g}), {time.perf_counter() - t0:.1f} s on {engine.workers} worker(s) -> {file}",
+                flush=True,
+            )
+            print(f"  use it: mecanum-sim rollout --path {p} --anfis {shlex.quote(str(file))}", flush=True)
     return 0

@@ -1,7 +1,7 @@
 """The local engine: a pool of spawned worker processes on this machine, one per core by default.
 
 Workers are fresh interpreters (the ``spawn`` start method: no copied MuJoCo
-or thread state), each with one BLAS thread and SIGINT ignored; they live as
+or thread state), each with one BLAS thread, SIGINT ignored and MuJoCo messages logged where the parent logs them; they live as
 long as the engine, so the per-process model cache
 (:mod:`mecanum_sim.model_cache`) serves every job after a worker's first. On
 Ctrl-C, SIGTERM, a failed job or an abandoned iterator the parent cancels the
@@ -16,7 +16,7 @@ from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wai
 from concurrent.futures.process import BrokenProcessPool
 
 from mecanum_sim.engine.base import Engine, mark_job
-from mecanum_sim.engine.worker import Outcome, execute, init_worker, one_blas_thread, warm_up
+from mecanum_sim.engine.worker import Outcome, execute, init_worker, mujoco_log_settings, one_blas_thread, warm_up
 
 __all__ = ["LocalEngine"]
 
@@ -36,7 +36,8 @@ class LocalEngine(Engine):
 
     def _start(self) -> None:
         with one_blas_thread():
-            self._pool = ProcessPoolExecutor(max_workers=self.workers, mp_context=multiprocessing.get_context("spawn"), initializer=init_worker)
+            self._pool = ProcessPoolExecutor(max_workers=self.workers, mp_context=multiprocessing.get_context("spawn"), initializer=init_worker,
+                                             initargs=(mujoco_log_settings(),))
             # A spawn pool starts a worker per submit while none is idle: as many
             # warm-ups as workers start them all, inside the one-BLAS-thread environment.
             warm = [self._pool.submit(warm_up) for _ in range(self.workers)]

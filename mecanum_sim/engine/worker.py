@@ -16,7 +16,7 @@ import time
 from collections.abc import Callable, Iterator
 from typing import Any, NamedTuple
 
-__all__ = ["Outcome", "BLAS_ENV", "execute", "init_worker", "one_blas_thread", "warm_up"]
+__all__ = ["Outcome", "BLAS_ENV", "execute", "init_worker", "mujoco_log_settings", "one_blas_thread", "warm_up"]
 
 #: Environment that pins every BLAS / OpenMP library to one thread. Our matrices
 #: are tiny (QPs of ~10 variables): two BLAS threads per process on a 2-core
@@ -59,9 +59,29 @@ def execute(fn: Callable[[Any], Any], job: Any, want_versions: bool) -> Outcome:
     return Outcome(result, wall, cpu, None)
 
 
-def init_worker() -> None:
-    """Pool-worker initializer: ignore SIGINT (Ctrl-C goes to the whole process group; the parent cancels)."""
+def mujoco_log_settings() -> tuple[bool, bool, str]:
+    """This process's MuJoCo message settings (to console, to file, file name), for :func:`init_worker`."""
+    import mujoco
+
+    log = mujoco.MjLogConfig.get()
+    return bool(log.logto_console), bool(log.logto_file), str(log.logfile)
+
+
+def init_worker(log_settings: tuple[bool, bool, str] | None = None) -> None:
+    """Pool-worker initializer: ignore SIGINT (Ctrl-C goes to the whole process group; the parent cancels).
+
+    Args:
+        log_settings: The parent's :func:`mujoco_log_settings`, so that a
+            worker logs MuJoCo warnings where the parent does (the CLI: to
+            stderr, never to a ``MUJOCO_LOG.TXT`` in the current folder).
+    """
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if log_settings is not None:
+        import mujoco
+
+        log = mujoco.MjLogConfig.get()
+        log.logto_console, log.logto_file, log.logfile = log_settings
+        log.set()
 
 
 def warm_up() -> int:
