@@ -65,27 +65,42 @@ class Replay:
         return ()
 
 
-def physics_sequential(replays: list[Replay]) -> tuple[float, float]:
-    """Wall and process CPU time [s] of the replays on one MuJoCoBackend after another."""
+def physics_sequential(replays: list[Replay]) -> tuple[float, float, float]:
+    """Wall and process CPU time [s] of the replays on one MuJoCoBackend after another, and the wall of their push periods [s]."""
     t0, c0 = time.perf_counter(), time.process_time()
+    push_wall = 0.0
     for r in replays:
         backend = MuJoCoBackend(r.model, r.robot, 0.5)
         backend.reset(r.pose)
         for k, u in enumerate(r.commands):
-            backend.step(u, r.events(k))
-    return time.perf_counter() - t0, time.process_time() - c0
+            events = r.events(k)
+            t = time.perf_counter()
+            backend.step(u, events)
+            if events:
+                push_wall += time.perf_counter() - t
+    return time.perf_counter() - t0, time.process_time() - c0, push_wall
 
 
-def physics_batched(replays: list[Replay], b: int, threads: int) -> tuple[float, float]:
-    """Wall and process CPU time [s] of ``b`` worlds (replay streams reused in turn) on one batched backend."""
+def physics_batched(replays: list[Replay], b: int, threads: int) -> tuple[float, float, float]:
+    """Wall and process CPU time [s] of ``b`` worlds (replay streams reused in turn) on one batched backend, and the wall of the periods with pushes [s].
+
+    Every stream is pushed in the same period (the paper's push at 10 s), so
+    that period plans and applies B pushes at once on the batch's threads:
+    the batched push calibration.
+    """
     streams = [replays[i % len(replays)] for i in range(b)]
     with BatchedMuJoCoBackend(streams[0].model, streams[0].robot, 0.5, b, nthread=threads) as batch:
         batch.reset(np.array([s.pose for s in streams]))
         n = min(len(s.commands) for s in streams)
         t0, c0 = time.perf_counter(), time.process_time()
+        push_wall = 0.0
         for k in range(n):
-            batch.step(np.array([s.commands[k] for s in streams]), [s.events(k) for s in streams])
-        return time.perf_counter() - t0, time.process_time() - c0
+            events = [s.events(k) for s in streams]
+            t = time.perf_counter()
+            batch.step(np.array([s.commands[k] for s in streams]), events)
+            if any(events):
+                push_wall += time.perf_counter() - t
+        return time.perf_counter() - t0, time.process_time() - c0, push_wall
 
 
 def closed_sequential(items: list[RolloutSpec]) -> tuple[float, float, list]:
@@ -124,15 +139,16 @@ def warp_section(replays: list[Replay], sizes: list[int]) -> None:
 
 def _report(n_seq: int, seq_phys_runs, seq_closed_runs, rows) -> None:
     """The table: rollouts/s, ratio to the sequential rate, CPU-s per rollout and CPU use (process CPU / wall)."""
-    seq_phys = n_seq / np.mean([w for w, _ in seq_phys_runs])
+    seq_phys = n_seq / np.mean([w for w, _, _ in seq_phys_runs])
     seq_closed = n_seq / np.mean([w for w, _ in seq_closed_runs])
-    cpu_phys = np.mean([c for _, c in seq_phys_runs]) / n_seq
+    cpu_phys = np.mean([c for _, c, _ in seq_phys_runs]) / n_seq
+    seq_push = np.mean([p for _, _, p in seq_phys_runs]) / n_seq
     cpu_closed = np.mean([c for _, c in seq_closed_runs]) / n_seq
     print(f"sequential: physics only {seq_phys:.2f} rollouts/s ({cpu_phys:.2f} CPU-s each; runs "
-          + ", ".join(f"{n_seq / w:.2f}" for w, _ in seq_phys_runs) + f"); closed loop {seq_closed:.2f} rollouts/s ({cpu_closed:.2f} CPU-s each; runs "
+          + ", ".join(f"{n_seq / w:.2f}" for w, _, _ in seq_phys_runs) + f"); closed loop {seq_closed:.2f} rollouts/s ({cpu_closed:.2f} CPU-s each; runs "
           + ", ".join(f"{n_seq / w:.2f}" for w, _ in seq_closed_runs) + ")")
     print(f"{'B':>4} | {'phys/s':>7} {'x seq':>6} {'CPU-s':>6} {'CPU use':>7} | {'closed/s':>8} {'x seq':>6} {'CPU-s':>6} {'CPU use':>7} | batch wall: physics / controller / task")
-    for b, (pw, pc), closed in rows:
+    for b, (pw, pc, _), closed in rows:
         line = f"{b:4d} | {b / pw:7.2f} {b / pw / seq_phys:6.2f} {pc / b:6.2f} {pc / pw:7.2f}"
         if closed is not None:
             wall, cpu, t = closed
@@ -140,6 +156,9 @@ def _report(n_seq: int, seq_phys_runs, seq_closed_runs, rows) -> None:
                      f"{100 * t.physics_s / t.wall_s:.0f} / {100 * t.controller_s / t.wall_s:.0f} / {100 * t.task_s / t.wall_s:.0f} % "
                      f"(controller {1e3 * t.controller_s / (t.periods * b):.2f} ms per world-period; build {wall - t.wall_s:.2f} s)")
         print(line)
+    print(f"push period (the B pushes of one period planned and applied together on the batch's threads): sequential {1e3 * seq_push:.0f} ms per pushed world")
+    for b, (_, _, push), _ in rows:
+        print(f"{b:4d} | {1e3 * push / b:6.0f} ms per pushed world  {seq_push * b / push:5.2f}x sequential")
 
 
 def main(argv=None) -> int:

@@ -4,10 +4,15 @@
 2. Ray (a local instance, ``ray.init(num_cpus=2)``) over the 2-worker pool's wall.
    Target: <= 1.15x. Ray's fixed start cost (``ray.init`` plus one warm-up task
    per CPU) is reported separately, as is the pool's.
-3. Rollouts/s with and without the per-process model cache
-   (:mod:`mecanum_sim.model_cache`), 2 workers, and each backend's mean
-   rollout time in the workers.
-4. Whether every run gave bit-identical metrics (wall-clock metrics aside).
+3. Rollouts/s against the rate before this round's work ("today's pool rate"
+   of issue #11: the default model compiled afresh for every rollout), on
+   2 workers: with the per-process model cache (:mod:`mecanum_sim.model_cache`),
+   and with the cache plus the ``fast`` physics variant (8 rollers, 4 ms,
+   sparse Jacobian; see models/README.md). Target: >= 2x. Also each backend's
+   mean CPU time per rollout in the workers (independent of other load).
+4. Whether every run on the default model gave bit-identical metrics
+   (wall-clock metrics aside); the ``fast`` variant is other physics, so its
+   metrics differ by design.
 
 Each run also prints the cores it used: the jobs' CPU time over the wall. On
 a quiet 2-core machine the 2-worker runs use ~2; less means other load, and
@@ -30,6 +35,7 @@ import argparse
 import os
 import sys
 import time
+from dataclasses import replace
 
 import numpy as np
 
@@ -60,37 +66,13 @@ def scenarios(n: int, duration: float) -> list[RolloutSpec]:
     return specs
 
 
-def _route_env_through_cache(cached: bool) -> None:
-    """Make ``MecanumTrackEnv`` take its model and kinematics from the cache, or compile as it does today.
-
-    env.py does not call :func:`mecanum_sim.model_cache.load_chassis` yet; this
-    routes its two calls (``load_model`` then ``kinematics_from_model`` of that
-    model) through it, in the worker process that runs the rollout.
-    """
-    import mecanum_sim.env as env_module
-    from mecanum_sim import model, model_cache
-
-    if not cached:
-        env_module.load_model, env_module.kinematics_from_model = model.load_model, model.kinematics_from_model
-        return
-    loaded: dict[int, model_cache.Chassis] = {}
-
-    def load_model(variant="default", **kwargs):
-        chassis = model_cache.load_chassis(variant, **kwargs)
-        loaded[id(chassis.model)] = chassis
-        return chassis.model
-
-    def kinematics_from_model(m):
-        chassis = loaded.pop(id(m), None)
-        return model.kinematics_from_model(m) if chassis is None else (chassis.kinematics, chassis.geometry)
-
-    env_module.load_model, env_module.kinematics_from_model = load_model, kinematics_from_model
-
-
 def bench_job(job: tuple[RolloutSpec, bool]) -> dict:
-    """One rollout's metrics, with (True) or without the model cache."""
+    """One rollout's metrics, with (True) or without (False: compiled afresh, as before the cache) the model cache."""
     spec, cached = job
-    _route_env_through_cache(cached)
+    if not cached:
+        from mecanum_sim import model_cache
+
+        model_cache.cache_clear()
     return rollout_metrics(spec)
 
 
@@ -107,20 +89,21 @@ def timed(engine, jobs: list) -> tuple[float, list[dict], np.ndarray]:
 def run(specs: list[RolloutSpec], use_ray: bool) -> None:
     cached = [(s, True) for s in specs]
     uncached = [(s, False) for s in specs]
+    fast = [(replace(s, variant="fast"), True) for s in specs]
     n = len(specs)
     runs = {}
-    for label, workers, jobs in (("pool2", 2, cached), ("pool1", 1, cached), ("pool2_nocache", 2, uncached)):
+    for label, workers, jobs in (("pool2", 2, cached), ("pool1", 1, cached), ("pool2_nocache", 2, uncached), ("pool2_fast", 2, fast)):
         with LocalEngine(workers=workers) as engine:
-            wall, results, job_wall = timed(engine, jobs)
-            runs[label] = (wall, results, job_wall, engine.start_cost_s)
+            wall, results, job_cpu = timed(engine, jobs)
+            runs[label] = (wall, results, job_cpu, engine.start_cost_s)
     if use_ray:
         with make_engine("ray", workers=2) as engine:
-            wall, results, job_wall = timed(engine, cached)
-            runs["ray2"] = (wall, results, job_wall, engine.start_cost_s)
+            wall, results, job_cpu = timed(engine, cached)
+            runs["ray2"] = (wall, results, job_cpu, engine.start_cost_s)
 
     def line(label: str, name: str) -> None:
         wall, _, cpu, start = runs[label]
-        print(f"  {name:<26} wall {wall:6.1f} s  {n / wall:5.2f} rollouts/s  cores used {cpu.sum() / wall:4.2f}  (start cost {start:.2f} s, not in the wall)")
+        print(f"  {name:<34} wall {wall:6.1f} s  {n / wall:5.2f} rollouts/s  cores used {cpu.sum() / wall:4.2f}  (start cost {start:.2f} s, not in the wall)")
 
     print(f"rollouts: {n}")
     line("pool1", "local pool, 1 worker")
@@ -129,15 +112,20 @@ def run(specs: list[RolloutSpec], use_ray: bool) -> None:
     if use_ray:
         line("ray2", "ray, num_cpus=2")
         print(f"  -> ray wall / pool wall: {runs['ray2'][0] / runs['pool2'][0]:.2f}x   (target <= 1.15); ray start cost {runs['ray2'][3]:.2f} s")
-    line("pool2_nocache", "local pool, 2, no cache")
-    print(f"  -> model cache: {runs['pool2_nocache'][0] / runs['pool2'][0]:.2f}x rollouts/s ({n / runs['pool2_nocache'][0]:.2f} -> {n / runs['pool2'][0]:.2f})")
-    print("     CPU time per rollout in the workers, no cache -> cache (independent of other load):")
+    line("pool2_nocache", "local pool, 2, no cache (before)")
+    line("pool2_fast", "local pool, 2, cache + fast variant")
+    before = runs["pool2_nocache"][0]
+    print(f"  -> model cache: {before / runs['pool2'][0]:.2f}x rollouts/s ({n / before:.2f} -> {n / runs['pool2'][0]:.2f})")
+    print(f"  -> model cache + fast variant: {before / runs['pool2_fast'][0]:.2f}x rollouts/s ({n / before:.2f} -> {n / runs['pool2_fast'][0]:.2f})   (target >= 2)")
+    print("     CPU time per rollout in the workers, no cache -> cache -> cache + fast (independent of other load):")
     kinematic = np.array([s.backend == "kinematic" for s in specs])
     for backend, mask in (("all", np.ones(n, bool)), ("kinematic", kinematic), ("mujoco", ~kinematic)):
-        before, after = runs["pool2_nocache"][2][mask].mean(), runs["pool2"][2][mask].mean()
-        print(f"     {backend:<9} {before * 1e3:6.0f} -> {after * 1e3:6.0f} ms  ({before / after:.2f}x)")
+        b, c, f = (runs[k][2][mask].mean() for k in ("pool2_nocache", "pool2", "pool2_fast"))
+        print(f"     {backend:<9} {b * 1e3:6.0f} -> {c * 1e3:6.0f} -> {f * 1e3:6.0f} ms  ({b / c:.2f}x, {b / f:.2f}x)")
+    cpu_ratio = runs["pool2_nocache"][2].sum() / runs["pool2_fast"][2].sum()
+    print(f"     CPU per rollout, before over cache + fast: {cpu_ratio:.2f}x (the rate ratio a quiet machine would show)")
     reference = [reproducible(r) for r in runs["pool2"][1]]
-    same = {label: [reproducible(r) for r in res] == reference for label, (_, res, _, _) in runs.items()}
+    same = {label: [reproducible(r) for r in res] == reference for label, (_, res, _, _) in runs.items() if label != "pool2_fast"}
     print(f"bit-identical metrics (wall-clock metrics aside) across {', '.join(same)}: {'yes' if all(same.values()) else same}")
 
 

@@ -9,13 +9,14 @@ and the control period. A new controller is one more ``CONTROLLERS.register``.
 
 from __future__ import annotations
 
+import os
 from dataclasses import replace
 from pathlib import Path as FilePath
 
 from mecanum_sim.errors import ConfigError
 from mecanum_sim.registry import CONTROLLERS
 
-__all__ = ["CONTROLLERS", "default_anfis_file", "mpc_config"]
+__all__ = ["CONTROLLERS", "default_anfis_file", "file_sha256", "mpc_config"]
 
 
 def mpc_config(spec, env):
@@ -29,6 +30,13 @@ def mpc_config(spec, env):
         raise ConfigError(f"unknown MPC setting in {sorted(spec.mpc)}: {exc}") from None
     except ControllerError as exc:
         raise ConfigError(str(exc)) from None
+
+
+def file_sha256(file: str | os.PathLike) -> str:
+    """sha256 (hex) of a file's bytes (e.g. the ANFIS file a rollout reads)."""
+    import hashlib
+
+    return hashlib.sha256(FilePath(file).read_bytes()).hexdigest()
 
 
 def default_anfis_file(path_name: str) -> FilePath:
@@ -55,6 +63,12 @@ def _anfis_mpc(spec, env):
     file = FilePath(spec.anfis) if spec.anfis is not None else default_anfis_file(str(spec.path))
     if not file.is_file():
         raise ConfigError(f"ANFIS file {str(file)!r} does not exist; train one with `mecanum-sim train-anfis` or pass --anfis FILE")
+    expected = getattr(spec, "anfis_sha256", None)
+    if expected is not None and file_sha256(file) != expected:
+        raise ConfigError(
+            f"ANFIS file {str(file)!r} has changed since this rollout was specified (sha256 {file_sha256(file)[:12]}..., "
+            f"expected {expected[:12]}...); specify the rollouts again with the file as it is now"
+        )
     try:
         anfis = ANFIS.load(file)
     except ANFISFormatError as exc:

@@ -89,12 +89,14 @@ def arms_for(path: str) -> list[Arm]:
     return arms
 
 
-def _spec(cell: Cell, arm: Arm, seed: int, duration: float, anfis: dict[str, str]) -> RolloutSpec:
+def _spec(cell: Cell, arm: Arm, seed: int, duration: float, anfis: dict[str, str], digests: dict[str, str]) -> RolloutSpec:
+    is_anfis = arm.controller == "anfis-mpc"
     return RolloutSpec(
         path=cell.path,
         controller=arm.controller,
         q=arm.q,
-        anfis=anfis.get(cell.path) if arm.controller == "anfis-mpc" else None,
+        anfis=anfis.get(cell.path) if is_anfis else None,
+        anfis_sha256=digests[cell.path] if is_anfis else None,
         backend=cell.backend,
         disturbance="paper" if cell.pushed else None,
         duration=duration,
@@ -112,7 +114,8 @@ def ensemble_jobs(
         cells: The cells.
         seeds: Seeds of every arm (paired across arms).
         duration: Episode length [s]; the window t >= :data:`WINDOW_START_S` must leave >= 5 s.
-        anfis: ANFIS file per path for the ANFIS-MPC arm (default: the path's shipped file).
+        anfis: ANFIS file per path for the ANFIS-MPC arm (default: the path's shipped file);
+            the arm's specs carry the file's sha256 (``RolloutSpec.anfis_sha256``).
 
     Raises:
         ConfigError: ``duration`` leaves no evaluation window.
@@ -121,8 +124,12 @@ def ensemble_jobs(
         raise ConfigError(
             f"an ensemble comparison scores t >= {WINDOW_START_S:g} s; its duration must be >= {WINDOW_START_S + 5:g} s, got {duration:g} s"
         )
+    from mecanum_sim.controller_factories import default_anfis_file, file_sha256
+
     anfis = anfis or {}
-    return [(c, a, s, _spec(c, a, s, duration, anfis)) for c in cells for a in arms_for(c.path) for s in seeds]
+    # The ANFIS arm's identity is its file's content: a retrained file never reuses stored results.
+    digests = {p: file_sha256(anfis.get(p) or default_anfis_file(p)) for p in {c.path for c in cells}}
+    return [(c, a, s, _spec(c, a, s, duration, anfis, digests)) for c in cells for a in arms_for(c.path) for s in seeds]
 
 
 def window_metrics(spec: RolloutSpec) -> dict:

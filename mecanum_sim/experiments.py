@@ -18,6 +18,7 @@ import numpy as np
 
 from mecanum_sim.disturbance import check_push_fits
 from mecanum_sim.errors import ConfigError
+from mecanum_sim.store import OMIT_WHEN_NONE
 
 __all__ = ["check_push_completes", "rescore", "run_specs", "fixed_q_sweep", "CONTROLLERS", "PAPER_RESULTS", "RolloutSpec", "make_env", "make_controller", "run_spec", "paper_cases"]
 
@@ -69,6 +70,10 @@ class RolloutSpec:
         randomization: What the seed draws (``mecanum_sim.scenario``): ``"default"``
             (start noise), ``"none"`` (the paper's exact start) or a dict of ranges.
         mpc: Overrides of :class:`controllers.MPCConfig` fields.
+        anfis_sha256: sha256 (hex) of the ANFIS file's bytes, or None. When set,
+            the rollout refuses to run if the file now holds something else, and
+            the spec's identity in a result store is the file's content, not
+            only its name: a retrained file never reuses the old file's results.
     """
 
     path: str = "circle"
@@ -87,6 +92,7 @@ class RolloutSpec:
     initial_pose: tuple[float, float, float] | None = None
     mpc: dict = field(default_factory=dict)
     randomization: Any = "default"
+    anfis_sha256: str | None = field(default=None, metadata={OMIT_WHEN_NONE: True})
 
     def __post_init__(self) -> None:
         if self.controller not in CONTROLLERS:

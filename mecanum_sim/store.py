@@ -85,14 +85,26 @@ class StoreRecord:
         return (self.task, self.spec_hash)
 
 
+#: Field metadata key: a dataclass field marked ``{OMIT_WHEN_NONE: True}`` is left out of its
+#: plain form (and so of its spec hash) while it is None. A field added to a job
+#: spec after records exist is marked so: the records made before keep their identity.
+OMIT_WHEN_NONE = "mecanum_sim.omit_when_none"
+
+
 def plain(value: Any) -> Any:
     """``value`` as JSON values: dataclasses and NamedTuples as dicts, tuples as lists, numpy scalars and arrays as numbers and lists, paths as strings.
+
+    Dataclass fields marked with :data:`OMIT_WHEN_NONE` are left out while None.
 
     Raises:
         TypeError: A value has no plain form (say which type).
     """
     if dataclasses.is_dataclass(value) and not isinstance(value, type):
-        return {f.name: plain(getattr(value, f.name)) for f in dataclasses.fields(value)}
+        return {
+            f.name: plain(getattr(value, f.name))
+            for f in dataclasses.fields(value)
+            if not (f.metadata.get(OMIT_WHEN_NONE) and getattr(value, f.name) is None)
+        }
     if isinstance(value, tuple) and hasattr(value, "_asdict"):
         return {k: plain(v) for k, v in value._asdict().items()}
     if isinstance(value, Mapping):

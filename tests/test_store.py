@@ -34,8 +34,33 @@ def test_spec_hash_is_stable_and_canonical():
     assert spec_hash({"q": 25}) == spec_hash({"q": 25.0})
     assert spec_hash({"q": 25.0}) != spec_hash({"q": 25.000001})
     spec = RolloutSpec(controller="mpc", q=25.0, initial_pose=(0.0, 0.001, 0.0))
-    assert spec_hash(spec) == spec_hash(asdict(spec))
+    without_new_fields = {k: v for k, v in asdict(spec).items() if k != "anfis_sha256"}
+    assert spec_hash(spec) == spec_hash(without_new_fields)
     assert spec_hash(spec) != spec_hash(RolloutSpec(controller="mpc", q=25.0, initial_pose=(0.0, 0.002, 0.0)))
+
+
+def test_an_optional_identity_field_keeps_old_records_and_tells_files_apart():
+    """RolloutSpec.anfis_sha256 is hashed only when set: records made before it existed keep their keys."""
+    old = RolloutSpec(path="circle", anfis="models/anfis_circle_mujoco.json")
+    assert spec_hash(old) == spec_hash({k: v for k, v in asdict(old).items() if k != "anfis_sha256"})
+    a, b = (RolloutSpec(path="circle", anfis="models/anfis_circle_mujoco.json", anfis_sha256=d) for d in ("a" * 64, "b" * 64))
+    assert len({spec_hash(old), spec_hash(a), spec_hash(b)}) == 3
+
+
+def test_a_rollout_refuses_an_anfis_file_that_changed(tmp_path):
+    import shutil
+
+    from mecanum_sim.controller_factories import default_anfis_file, file_sha256
+    from mecanum_sim.errors import ConfigError
+    from mecanum_sim.experiments import run_spec
+
+    file = tmp_path / "a.json"
+    shutil.copy(default_anfis_file("circle"), file)
+    spec = RolloutSpec(path="circle", backend="kinematic", duration=1.0, disturbance=None, anfis=str(file), anfis_sha256=file_sha256(file))
+    assert run_spec(spec).t[-1] == 1.0
+    file.write_text(file.read_text().replace("{", "{ ", 1))
+    with pytest.raises(ConfigError, match="has changed since this rollout was specified"):
+        run_spec(spec)
 
 
 def test_spec_hash_same_in_a_fresh_interpreter():
