@@ -89,12 +89,16 @@ class StoreRecord:
 #: plain form (and so of its spec hash) while it is None. A field added to a job
 #: spec after records exist is marked so: the records made before keep their identity.
 OMIT_WHEN_NONE = "mecanum_sim.omit_when_none"
+#: Field metadata key: a field marked ``{NOT_IDENTITY: True}`` says how a job runs, not what
+#: it computes (e.g. its thread count), and is always left out of the plain form.
+NOT_IDENTITY = "mecanum_sim.not_identity"
 
 
 def plain(value: Any) -> Any:
     """``value`` as JSON values: dataclasses and NamedTuples as dicts, tuples as lists, numpy scalars and arrays as numbers and lists, paths as strings.
 
-    Dataclass fields marked with :data:`OMIT_WHEN_NONE` are left out while None.
+    Dataclass fields marked with :data:`OMIT_WHEN_NONE` are left out while None,
+    those marked with :data:`NOT_IDENTITY` always.
 
     Raises:
         TypeError: A value has no plain form (say which type).
@@ -103,7 +107,7 @@ def plain(value: Any) -> Any:
         return {
             f.name: plain(getattr(value, f.name))
             for f in dataclasses.fields(value)
-            if not (f.metadata.get(OMIT_WHEN_NONE) and getattr(value, f.name) is None)
+            if not f.metadata.get(NOT_IDENTITY) and not (f.metadata.get(OMIT_WHEN_NONE) and getattr(value, f.name) is None)
         }
     if isinstance(value, tuple) and hasattr(value, "_asdict"):
         return {k: plain(v) for k, v in value._asdict().items()}

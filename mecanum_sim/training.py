@@ -48,7 +48,7 @@ from __future__ import annotations
 import csv
 import math
 import os
-from dataclasses import asdict, dataclass, replace
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path as FilePath
 
 import numpy as np
@@ -60,9 +60,10 @@ from mecanum_sim.errors import ConfigError
 from mecanum_sim.files import atomic_output
 from mecanum_sim.kinematics import integrate_pose
 from mecanum_sim.paths import PAPER_PATHS, get_path
+from mecanum_sim.store import NOT_IDENTITY
 from mecanum_sim.versions import versions
 
-__all__ = ["KinematicPlant", "BatchedMuJoCoPlant", "train_single_threaded", "LabelConfig", "TrainConfig", "TrainingData", "collect", "train", "train_and_save", "anfis_file", "label_step", "label_step_batched"]
+__all__ = ["KinematicPlant", "BatchedMuJoCoPlant", "LabelJob", "label_run", "train_single_threaded", "LabelConfig", "TrainConfig", "TrainingData", "collect", "train", "train_and_save", "anfis_file", "label_step", "label_step_batched"]
 
 
 @dataclass(frozen=True)
@@ -339,9 +340,34 @@ def _run_variation(cfg: LabelConfig, path_name: str, run: int) -> tuple[np.ndarr
     return offset, {"disturbance": disturbance}
 
 
-def _collect_run(job: tuple[LabelConfig, str, int, MPCConfig, int]) -> tuple[np.ndarray, np.ndarray]:
-    """One labelled run: ``(X (n, 2), q (n,))``; ``job`` = (config, path, run index, MPC config, lookahead threads)."""
-    cfg, path_name, run, mpc_config, threads = job
+@dataclass(frozen=True)
+class LabelJob:
+    """One labelled run, as an engine job (plain values; its identity in a result store leaves ``threads`` out).
+
+    Attributes:
+        config: The labelling settings.
+        path: ``"circle"`` or ``"infinity"``.
+        run: Index of the run (it draws the run's start offset and push).
+        mpc: The MPC of the run and of the lookahead.
+        threads: Threads stepping the MuJoCo lookahead batch (does not change the data).
+    """
+
+    config: LabelConfig
+    path: str
+    run: int
+    mpc: MPCConfig
+    threads: int = field(default=1, metadata={NOT_IDENTITY: True})
+
+
+def label_run(job: LabelJob) -> dict:
+    """Engine job: one labelled run as JSON values, ``{"X": [[dl, dphi], ...], "q": [...]}`` (exact floats)."""
+    X, q = _collect_run(job)
+    return {"X": X.tolist(), "q": q.tolist()}
+
+
+def _collect_run(job: LabelJob) -> tuple[np.ndarray, np.ndarray]:
+    """One labelled run: ``(X (n, 2), q (n,))``."""
+    cfg, path_name, run, mpc_config, threads = job.config, job.path, job.run, job.mpc, job.threads
     from mecanum_sim.env import MecanumTrackEnv
     from mecanum_sim.runner import REFERENCE_MARGIN_STEPS
 
@@ -391,6 +417,7 @@ def collect(
     mpc_config: MPCConfig = MPCConfig(),
     engine=None,
     progress: bool = False,
+    store=None,
 ) -> TrainingData:
     """Collect labelled (dl, dphi) -> q samples on a paper path (deterministic for a given ``cfg.seed``).
 
@@ -401,6 +428,8 @@ def collect(
         engine: The :class:`~mecanum_sim.engine.Engine` the runs go to, one job
             per run (None: this process). The data are the same on every engine.
         progress: Draw a progress bar of the runs (on a terminal).
+        store: A :class:`~mecanum_sim.store.ResultStore`: runs it holds are not
+            run again, each finished run is appended (a killed labelling resumes).
     """
     from mecanum_sim.engine.base import default_workers
     from mecanum_sim.engine.serial import SerialEngine
@@ -410,11 +439,11 @@ def collect(
     engine = engine if engine is not None else SerialEngine()
     # The cores one worker may use for its lookahead batch (the worlds are stepped on threads).
     threads = max(1, default_workers() // engine.workers)
-    jobs = [(cfg, path_name, run, mpc_config, threads) for run in range(cfg.runs)]
-    results = engine.map(_collect_run, jobs, progress=progress, desc=f"{path_name} labelled runs")
-    X = np.concatenate([r[0] for r in results])
-    q = np.concatenate([r[1] for r in results])
-    run = np.concatenate([np.full(len(r[1]), i) for i, r in enumerate(results)])
+    jobs = [LabelJob(cfg, path_name, run, mpc_config, threads) for run in range(cfg.runs)]
+    results = engine.map(label_run, jobs, progress=progress, desc=f"{path_name} labelled runs", store=store)
+    X = np.concatenate([np.asarray(r["X"], dtype=float).reshape(-1, 2) for r in results])
+    q = np.concatenate([np.asarray(r["q"], dtype=float) for r in results])
+    run = np.concatenate([np.full(len(r["q"]), i) for i, r in enumerate(results)])
     return TrainingData(X, q, run)
 
 
@@ -453,6 +482,7 @@ def train_and_save(
     engine=None,
     progress: bool = False,
     data_csv: str | os.PathLike | None = None,
+    store=None,
 ) -> tuple[FilePath, dict]:
     """Collect, train and write the ANFIS file ``out`` (and optionally the data as CSV). Same seed, same file.
 
@@ -466,6 +496,7 @@ def train_and_save(
         engine: The :class:`~mecanum_sim.engine.Engine` the labelled runs go to (None: this process).
         progress: Draw a progress bar of the runs (on a terminal).
         data_csv: Also write the labelled data to this CSV file.
+        store: A :class:`~mecanum_sim.store.ResultStore` of the labelled runs (resumable labelling).
 
     Returns:
         The written file and the training summary.
@@ -473,7 +504,7 @@ def train_and_save(
     import mecanum_sim
 
     path = get_path(path_name)
-    data = collect(path_name, label_cfg, mpc_config, engine, progress)
+    data = collect(path_name, label_cfg, mpc_config, engine, progress, store)
     model, summary = train_single_threaded(data, train_cfg)
     target = FilePath(out)
     metadata = {

@@ -168,3 +168,19 @@ def test_train_anfis_cli_writes_files(tmp_path, capsys):
     assert "infinity: 60 samples" in out
     assert sorted(p.name for p in tmp_path.iterdir()) == ["anfis_infinity.json", "anfis_infinity_data.csv"]
     assert ANFIS.load(tmp_path / "anfis_infinity.json").n_rules == 64
+
+
+def test_train_anfis_resumes_from_its_store_with_the_same_data(tmp_path, capsys):
+    store = tmp_path / "labels.jsonl"
+    args = ["train-anfis", "--path", "infinity", "--runs", "2", "--epochs", "2", "--out-dir", str(tmp_path), "--data-csv", "--engine", "serial", "--quiet", "--store", str(store)]
+    assert main(args) == 0
+    first = (tmp_path / "anfis_infinity_data.csv").read_bytes()
+    lines = store.read_text().splitlines()
+    assert len(lines) == 2
+    assert main(args[:-2]) == 0  # without the store: labelled afresh, same data
+    assert (tmp_path / "anfis_infinity_data.csv").read_bytes() == first
+    assert main(args + ["--resume"]) == 0
+    assert (tmp_path / "anfis_infinity_data.csv").read_bytes() == first
+    assert store.read_text().splitlines() == lines  # nothing was run twice
+    assert main(args) == 2  # a store that holds records is only continued with --resume
+    assert "--resume" in capsys.readouterr().err

@@ -10,6 +10,7 @@ checkout with ``--out-dir models``.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import shlex
 import time
 from pathlib import Path as FilePath
@@ -39,6 +40,8 @@ def add_parser(sub) -> None:
                    "never the installed package: regenerate the shipped files from a source checkout with --out-dir models)")
     t.add_argument("--data-csv", action="store_true", help="also write the labelled data as anfis_<path>_data.csv next to it")
     add_engine_options(t, "labelled runs")
+    t.add_argument("--store", type=file_name, default=None, metavar="FILE.jsonl", help="append every finished labelled run to this JSON Lines result store")
+    t.add_argument("--resume", action="store_true", help="continue the labelling in --store: stored runs are not run again (same settings, same data)")
     t.add_argument("--quiet", action="store_true", help="no progress bar")
     t.set_defaults(run=run)
 
@@ -75,6 +78,7 @@ def _out_dir(args: argparse.Namespace) -> FilePath:
 def run(args: argparse.Namespace) -> int:
     """Run the ``train-anfis`` command; returns the exit code."""
     from mecanum_sim.engine import make_engine
+    from mecanum_sim.store import ResultStore
     from mecanum_sim.training import train_and_save
 
     paths = ["circle", "infinity"] if args.path == "all" else [args.path]
@@ -85,14 +89,17 @@ def run(args: argparse.Namespace) -> int:
     out_dir = _out_dir(args)
     out_dir.mkdir(exist_ok=True)
     probe_folder(out_dir, f"ANFIS files into {str(out_dir)!r}")
+    if args.resume and not args.store:
+        raise ConfigError("--resume continues the labelling in --store FILE; give --store")
     progress = progress_enabled(args)
-    with make_engine(args.engine, workers=args.workers, address=args.ray_address) as engine:
+    store = ResultStore(args.store, resume=args.resume) if args.store else contextlib.nullcontext()
+    with make_engine(args.engine, workers=args.workers, address=args.ray_address) as engine, store as opened:
         for p in paths:
             t0 = time.perf_counter()
             stem = f"anfis_{p}" if args.backend == "kinematic" else f"anfis_{p}_{args.backend}"
             target = out_dir / f"{stem}.json"
             data_csv = out_dir / f"{stem}_data.csv" if args.data_csv else None
-            file, summary = train_and_save(p, target, label_cfg, train_cfg, engine=engine, progress=progress, data_csv=data_csv)
+            file, summary = train_and_save(p, target, label_cfg, train_cfg, engine=engine, progress=progress, data_csv=data_csv, store=opened)
             print(
                 f"{p}: {summary['data_size']} samples, train RMSE {summary['train_rmse']:.4g}, check RMSE {fmt(summary['check_rmse'])} "
                 f"(q label std {summary['label_std']:.3g}), {time.perf_counter() - t0:.1f} s on {engine.workers} worker(s) -> {file}",
