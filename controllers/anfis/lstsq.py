@@ -13,8 +13,9 @@ import math
 from collections.abc import Sequence
 
 import numpy as np
-import scipy.linalg
-import scipy.linalg.lapack
+
+# scipy.linalg (~0.1 s to import) is imported where a fit needs it: a controller that only
+# evaluates a trained ANFIS (``mecanum-sim rollout``) never loads it.
 
 __all__ = ["ConsequentSolver"]
 
@@ -121,9 +122,11 @@ class ConsequentSolver:
         Gauss-Newton matrix of the residual after the consequents are re-solved
         (positive semi-definite: the middle factor's eigenvalues are lambda / (s^2 + lambda)).
         """
+        from scipy.linalg import solve_triangular
+
         r, col_scale = self._factor
         rhs = b if col_scale is None else b * col_scale[:, None]
-        w = scipy.linalg.solve_triangular(r, rhs, trans="T", lower=False, check_finite=False)
+        w = solve_triangular(r, rhs, trans="T", lower=False, check_finite=False)
         return w.T @ w
 
     def solve(self, wbar: np.ndarray, y: np.ndarray, mu: np.ndarray | None = None) -> np.ndarray:
@@ -172,21 +175,23 @@ class ConsequentSolver:
         return total.ravel()[index]
 
     def _solve_gram(self, gram: np.ndarray, diag: np.ndarray, lam: float, y: np.ndarray) -> np.ndarray | None:
+        from scipy.linalg import lapack
+
         p = gram.shape[0]
         scale = 1.0 / np.sqrt(diag + lam)
         gram *= scale[:, None]
         gram *= scale[None, :]
         gram.flat[:: p + 1] = (diag + lam) * scale * scale  # = 1
         anorm = float(np.abs(gram).sum(axis=0).max())
-        chol, info = scipy.linalg.lapack.dpotrf(gram, lower=0, clean=0, overwrite_a=1)
+        chol, info = lapack.dpotrf(gram, lower=0, clean=0, overwrite_a=1)
         if info != 0:
             return None
-        rcond, info = scipy.linalg.lapack.dpocon(chol, anorm, uplo="U")
+        rcond, info = lapack.dpocon(chol, anorm, uplo="U")
         if info != 0 or not rcond >= _GRAM_MIN_RCOND:
             return None
 
         def gram_solve(rhs: np.ndarray) -> np.ndarray:
-            u, _ = scipy.linalg.lapack.dpotrs(chol, rhs * scale, lower=0)
+            u, _ = lapack.dpotrs(chol, rhs * scale, lower=0)
             return u * scale
 
         theta = gram_solve(self.regressor_t_dot(y))
@@ -204,6 +209,8 @@ class ConsequentSolver:
         return theta
 
     def _solve_qr(self, a: np.ndarray, lam: float, y: np.ndarray) -> np.ndarray:
+        from scipy.linalg import lapack, solve_triangular
+
         n, p = a.shape
         if self._qr_buf is None:
             # Stored transposed in C order so that buf.T is the Fortran-ordered
@@ -214,11 +221,11 @@ class ConsequentSolver:
         buf[p, :n] = y
         buf[:, n:] = 0.0
         buf[np.arange(p), n + np.arange(p)] = math.sqrt(lam)
-        qr, _, info = scipy.linalg.lapack.dgeqrt(min(_QR_BLOCK, p + 1), buf.T, overwrite_a=1)
+        qr, _, info = lapack.dgeqrt(min(_QR_BLOCK, p + 1), buf.T, overwrite_a=1)
         if info != 0:
             raise RuntimeError(f"LAPACK dgeqrt failed with info={info}")
         self._factor = (qr[:p, :p], None)
-        return scipy.linalg.solve_triangular(qr[:p, :p], qr[:p, p], check_finite=False)
+        return solve_triangular(qr[:p, :p], qr[:p, p], check_finite=False)
 
 
 _ROW_BLOCK = 512
