@@ -1,5 +1,5 @@
 """``python -m mecanum_sim``: the same as the ``mecanum-sim`` command."""
 
-from mecanum_sim.cli import main
+from mecanum_sim.cli import run
 
-raise SystemExit(main())
+run()

@@ -1,7 +1,5 @@
 """``python -m mecanum_sim.cli``: the ``mecanum-sim`` command."""
 
-import sys
+from mecanum_sim.cli import run
 
-from mecanum_sim.cli import main
-
-sys.exit(main())
+run()
