@@ -47,7 +47,6 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import replace
 
 import mujoco
-import mujoco.rollout
 import numpy as np
 
 from mecanum_sim.backends.base import PhysicsParameters, PlanarState, PushEvent, StepOutcome
@@ -68,6 +67,8 @@ def _rollout_engine() -> mujoco.rollout.Rollout:
     """This thread's ``mujoco.rollout.Rollout`` without a pool of its own (it runs on the calling thread)."""
     engine = getattr(_LOCAL, "engine", None)
     if engine is None:
+        import mujoco.rollout  # here, not at import: the mujoco backend (every default rollout) never needs it
+
         engine = _LOCAL.engine = mujoco.rollout.Rollout(nthread=0)
     return engine
 

@@ -9,9 +9,10 @@ carriage-return redraws would only be noise.
 from __future__ import annotations
 
 import sys
-from typing import TextIO
+from typing import TYPE_CHECKING, TextIO
 
-from tqdm import tqdm
+if TYPE_CHECKING:
+    from tqdm import tqdm
 
 __all__ = ["progress_bar", "progress_enabled"]
 
@@ -36,6 +37,8 @@ def progress_bar(total: int, *, desc: str = "rollouts", quiet: bool = False, res
             not counted, so the rate and ETA are those of the jobs that run).
         stream: Where to draw (default stderr).
     """
+    from tqdm import tqdm  # here: the parser of every command imports this module, only sweeps draw bars
+
     stream = sys.stderr if stream is None else stream
     label = f"{desc} ({resumed} from store)" if resumed else desc
     return tqdm(
