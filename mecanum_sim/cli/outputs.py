@@ -189,7 +189,7 @@ def recorder(args: argparse.Namespace, env, live):
 
 
 class _DeferredRecorder:
-    """A recorder whose Rerun import runs on a thread while the physics runs (rerun-sdk costs ~0.4 s to import).
+    """A recorder whose Rerun import runs on a thread while the physics runs (rerun-sdk costs ~0.27 s of CPU to import).
 
     MuJoCo releases the GIL inside ``mj_step``, so the import overlaps the rollout
     on a second core; :meth:`record` waits for it and writes as ``Recorder`` does.
