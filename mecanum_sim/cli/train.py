@@ -32,7 +32,7 @@ def add_parser(sub) -> None:
     t.add_argument("--path", default="all", help="'circle', 'infinity' or 'all' (default: all)")
     t.add_argument("--seed", type=seed, default=0, help="seed of the run variations, an integer >= 0; same seed, same file (default: 0)")
     t.add_argument("--runs", type=int, default=None, help="labelled episodes per path (default: 20)")
-    t.add_argument("--backend", default="kinematic", choices=["kinematic", "mujoco"], help="plant of the runs and of the labelling lookahead; 'mujoco' labels under slip at ~100x the cost and writes anfis_<path>_mujoco.json (default: kinematic)")
+    t.add_argument("--backend", default="kinematic", choices=["kinematic", "mujoco"], help="plant of the runs and of the labelling lookahead; 'mujoco' labels under slip at ~45x the CPU time (~14 min on 2 free cores) and writes anfis_<path>_mujoco.json (default: kinematic)")
     t.add_argument("--candidates", type=int, default=None, help="candidate q per labelled step, log-spaced over the path's q range (default: 12)")
     t.add_argument("--lookahead", type=int, default=None, help="control periods each candidate is run for [periods] (default: 6)")
     t.add_argument("--epochs", type=int, default=None, help="training epochs (default: 150, the paper's Table 2)")
