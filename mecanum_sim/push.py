@@ -180,7 +180,7 @@ class LivePush:
         the counterfactual with the commands actually given.
         """
         g = self.guide
-        shadow = _scratch(model)
+        shadow = _scratch(model, data)
         mujoco.mj_setState(model, shadow, self.shadow, _STATE_SPEC)
         wrench, integral = g.wrench(self.step, _planar(data, g.qa, g.va), _planar(shadow, g.qa, g.va), self.integral, data)
         shadow.ctrl[:] = data.ctrl
@@ -191,15 +191,18 @@ class LivePush:
         return wrench, nxt
 
 
-_SCRATCH: "weakref.WeakKeyDictionary[mujoco.MjModel, mujoco.MjData]" = weakref.WeakKeyDictionary()
+#: Scratch data per simulated MjData. Keyed by the MjData, not the MjModel: an MjData
+#: holds a reference to its model, so a value keyed by its own model would keep that
+#: key alive and every pushed model (~20 MB with its data) would never be freed.
+_SCRATCH: "weakref.WeakKeyDictionary[mujoco.MjData, mujoco.MjData]" = weakref.WeakKeyDictionary()
 
 
-def _scratch(model: mujoco.MjModel) -> mujoco.MjData:
-    """A reusable scratch MjData for ``model`` (its contents are always overwritten before use)."""
-    data = _SCRATCH.get(model)
-    if data is None:
-        data = _SCRATCH[model] = mujoco.MjData(model)
-    return data
+def _scratch(model: mujoco.MjModel, data: mujoco.MjData) -> mujoco.MjData:
+    """A reusable scratch MjData of ``model`` for the simulation ``data`` (its contents are always overwritten before use)."""
+    scratch = _SCRATCH.get(data)
+    if scratch is None:
+        scratch = _SCRATCH[data] = mujoco.MjData(model)
+    return scratch
 
 
 def start_push(model: mujoco.MjModel, data: mujoco.MjData, report: PushReport) -> LivePush:

@@ -99,6 +99,11 @@ class LabelConfig:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise ConfigError(f"{name} must be a positive time [s], got {v!r}")
+        if self.runs > 1 and self.disturbance_max_m > 0 and self.duration_s - self.control_period_s < 5.0:
+            raise ConfigError(
+                f"duration_s must be >= 5 s + control_period_s ({5.0 + self.control_period_s:g} s) for the pushed runs "
+                f"(their push comes at a random time in [5, 20] s), got {self.duration_s!r}; or set disturbance_max_m=0"
+            )
 
 
 @dataclass(frozen=True)

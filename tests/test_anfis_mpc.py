@@ -184,3 +184,12 @@ def test_train_anfis_resumes_from_its_store_with_the_same_data(tmp_path, capsys)
     assert store.read_text().splitlines() == lines  # nothing was run twice
     assert main(args) == 2  # a store that holds records is only continued with --resume
     assert "--resume" in capsys.readouterr().err
+
+
+def test_label_config_refuses_runs_too_short_for_their_push():
+    from mecanum_sim.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="push comes at a random time"):
+        LabelConfig(runs=2, duration_s=5.0)
+    LabelConfig(runs=2, duration_s=5.0, disturbance_max_m=0.0)
+    LabelConfig(runs=1, duration_s=2.0)  # run 0 is never pushed

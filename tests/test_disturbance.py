@@ -346,3 +346,20 @@ def test_saved_state_mid_pulse_continues_bit_identically():
     env.set_state(saved)
     once_more = [env.step(np.ones(4))[4]["pose"] for _ in range(4)]
     assert np.array_equal(first, again) and np.array_equal(first, once_more)
+
+
+def test_a_pushed_env_is_freed_with_its_model():
+    """The push's scratch data must not keep a finished env's model (~20 MB with its data) alive."""
+    import gc
+    import weakref
+
+    from mecanum_sim.env import MecanumTrackEnv
+
+    env = MecanumTrackEnv(backend="mujoco", duration=1.0, disturbance={"time_s": 0.2, "displacement_m": 0.05}, randomization="none")
+    env.reset()
+    pushes = [env.step(np.zeros(4))[4].get("push") for _ in range(env.n_steps)]
+    assert any(p is not None for p in pushes)
+    model = weakref.ref(env.model)
+    del env
+    gc.collect()
+    assert model() is None
