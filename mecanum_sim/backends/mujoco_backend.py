@@ -108,12 +108,19 @@ class MuJoCoBackend:
     def step(
         self, command: np.ndarray, events: tuple[PushEvent, ...] = (), observer: FrameSampler | None = None
     ) -> StepOutcome:
-        m, d, index = self.model, self.data, self.robot.index
+        start = self._begin(command)
+        return self._finish(start, self._run(self._period * self.n_sub, events, observer))
+
+    def _begin(self, command: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Start a period: hold ``command``; returns what :meth:`_finish` needs (wheel angles and pose before it)."""
+        d, index = self.data, self.robot.index
         d.ctrl[index.actuators] = command
-        angles0 = d.qpos[index.wheel_qpos].copy()
-        pose0 = self.state.pose
-        base = self._period * self.n_sub  # global index of this period's first physics step
-        push = self._run(base, events, observer)
+        return d.qpos[index.wheel_qpos].copy(), self.state.pose
+
+    def _finish(self, start: tuple[np.ndarray, np.ndarray], push) -> StepOutcome:
+        """End a period begun by :meth:`_begin` whose physics has run: check faults, read the planar state."""
+        d, index = self.data, self.robot.index
+        angles0, pose0 = start
         self._period += 1
         fault = self.faults.check(d)
         if fault is not None:
@@ -127,8 +134,12 @@ class MuJoCoBackend:
         self.state = PlanarState(pose, wheel_speeds, d.qpos[index.wheel_qpos].copy(), twist, slip)
         return StepOutcome(push=push)
 
-    def _run(self, base: int, events: tuple[PushEvent, ...], observer: FrameSampler | None):
+    def _run(self, base: int, events: tuple[PushEvent, ...], observer: FrameSampler | None, start: int = 0, planned=None):
         """Physics for one period: one step at a time during a pulse, up to the next frame otherwise.
+
+        ``start`` > 0 continues a period whose first ``start`` physics steps
+        have run; ``planned`` is the plan of the push that starts at ``start``
+        (made from this very state, e.g. by :func:`~mecanum_sim.push_batch.plan_pushes`).
 
         Returns the :class:`~mecanum_sim.disturbance.PushReport` of a push that started, else None.
         """
@@ -136,13 +147,16 @@ class MuJoCoBackend:
         n, dt = self.n_sub, self.robot.timestep_s
         t0 = self._period * self.control_period_s
         starts = {e.step - base: e.disturbance for e in events if 0 <= e.step - base < n}
-        push, i = None, 0
+        push, i = None, start
         while i < n:
             stop = n
             if observer is not None:
                 stop = min(n, ((base + i) // observer.every + 1) * observer.every - base)
             if i in starts:  # the push starts now: plan it from this state (data untouched), then apply it
-                push = plan_push(m, d, index.body, index.qpos, starts[i])
+                if planned is not None and i == start:
+                    push = planned
+                else:
+                    push = plan_push(m, d, index.body, index.qpos, starts[i])
                 if push.mode == "jump":
                     apply_jump(m, d, index.qpos, push.offset)
                 else:
