@@ -10,11 +10,23 @@ advances every active world by one control period:
   steps in one ``mujoco.rollout`` call each, dispatched on a thread pool of
   ``nthread`` threads. The call runs natively with the GIL released, so the
   worlds step in parallel;
-* worlds whose push starts in the period, or whose pulse is still running,
-  take the single-world path of :class:`~mecanum_sim.backends.mujoco_backend.MuJoCoBackend`
+* worlds whose one push starts in the period (no pulse in progress) run up
+  to the physics step where it starts, then all their pushes are planned
+  together by :func:`mecanum_sim.push_batch.plan_pushes` (the unpushed runs
+  in one ``mujoco.rollout``, the guided runs in lockstep with the guide's
+  math vectorized over the worlds; bit for bit :func:`~mecanum_sim.push.plan_push`
+  of each world), on the calling thread while the pool runs the other worlds;
+  each then applies its pulse one physics step at a time on the single-world
+  path. A push that cannot be realised raises its
+  :class:`~mecanum_sim.errors.ConfigError` after the other worlds have finished
+  the period (the first such, as the single backend raises from its step);
+* worlds whose pulse is still running from an earlier period (or with more
+  than one push starting in the period) take the single-world path of
+  :class:`~mecanum_sim.backends.mujoco_backend.MuJoCoBackend`
   (:mod:`mecanum_sim.push`: plan, then one physics step at a time) on the
-  same pool, first (``mj_step`` releases the GIL too; each world has its own
-  ``MjModel``, so the push's per-model scratch data is never shared).
+  pool, first (each world has its own ``MjModel``, so the push's per-model
+  scratch data is never shared). ``mj_step`` holds the GIL in these bindings,
+  so these run one after another in effect.
 
 Every world then reads its planar state and checks for faults with the
 unchanged code of ``MuJoCoBackend.step`` (pose from the free joint with phi
@@ -101,6 +113,31 @@ class BatchWorld(MuJoCoBackend):
         self._control = np.empty((1, self.n_sub, model.nu))
         self._handed: tuple[np.ndarray, tuple, StepOutcome] | None = None
         self._external: Callable[[BatchWorld], None] | None = None
+        self._begun: tuple | None = None
+
+    def push_start(self, events: tuple[PushEvent, ...]) -> int | None:
+        """The physics step of this period (0 .. n_sub - 1) where its push starts, if the batch can plan it.
+
+        That is: exactly one of ``events`` starts in this period and no pulse
+        is in progress; else None (the period takes the single-world path).
+        """
+        if self._pulse is not None:
+            return None
+        base = self._period * self.n_sub
+        starts = [e.step - base for e in events if 0 <= e.step - base < self.n_sub]
+        return starts[0] if len(starts) == 1 else None
+
+    def begin_push(self, command: np.ndarray, start: int) -> None:
+        """Begin a period with ``command`` [rad/s] held and run it up to physics step ``start`` (from :meth:`push_start`)."""
+        self._begun = (self._begin(command), start)
+        if start > 0:
+            mujoco.mj_step(self.model, self.data, nstep=start)
+
+    def finish_push(self, events: tuple[PushEvent, ...], report) -> StepOutcome:
+        """The rest of the period begun by :meth:`begin_push`, applying ``report`` (planned from the state now)."""
+        (begun, start), self._begun = self._begun, None
+        push = MuJoCoBackend._run(self, self._period * self.n_sub, events, None, start=start, planned=report)
+        return self._finish(begun, push)
 
     @property
     def pulsing(self) -> bool:
@@ -280,21 +317,47 @@ class BatchedMuJoCoBackend:
             ConfigError: wrong shapes or non-finite commands.
         """
         commands, events, active = _check_step(self, commands, events, active)
+        starts = {b: self.worlds[b].push_start(events[b]) for b in range(self.n_worlds) if active[b] and events[b]}
+        planned = [b for b, start in starts.items() if start is not None]
         batched = [b for b in range(self.n_worlds) if active[b] and not events[b] and not self.worlds[b].pulsing]
-        single = [b for b in range(self.n_worlds) if active[b] and b not in batched]
+        single = [b for b in range(self.n_worlds) if active[b] and b not in batched and b not in planned]
         outcomes: list[StepOutcome | None] = [None] * self.n_worlds
-        order = single + batched  # the push periods first: they take longest (planning, then one step at a time)
-        if self._pool is None or len(order) == 1:
+        order = single + batched  # the pulses in progress first: they take longest (one step at a time)
+        futures = []
+        if self._pool is None or len(order) + bool(planned) == 1:
             for b in order:
                 outcomes[b] = self.worlds[b].advance(commands[b], events[b])
-        else:  # mj_step and mujoco.rollout release the GIL, so pushes run in parallel too
+        else:  # mujoco.rollout releases the GIL, so held worlds run in parallel
             futures = [(b, self._pool.submit(self.worlds[b].advance, commands[b], events[b])) for b in order]
-            for b, future in futures:
-                outcomes[b] = future.result()
+        errors = self._push_together(planned, starts, commands, events, outcomes) if planned else []
+        for b, future in futures:
+            outcomes[b] = future.result()
+        if errors:
+            raise errors[0]
         if hand_over:
-            for b in batched + single:
+            for b in batched + single + planned:
                 self.worlds[b].hand_over(commands[b], events[b], outcomes[b])
         return outcomes
+
+    def _push_together(self, planned: list[int], starts: dict, commands, events, outcomes) -> list[ConfigError]:
+        """The periods of worlds ``planned``: each up to its push, the pushes planned together, each pulse applied."""
+        from mecanum_sim.push_batch import plan_pushes  # here: only a batch with pushes needs it
+
+        worlds = [self.worlds[b] for b in planned]
+        for b, world in zip(planned, worlds):
+            world.begin_push(commands[b], starts[b])
+        base = [w._period * w.n_sub for w in worlds]
+        disturbances = [next(e.disturbance for e in events[b] if e.step - b0 == starts[b]) for b, b0 in zip(planned, base)]
+        index = self.robot.index
+        reports = plan_pushes([w.model for w in worlds], [w.data for w in worlds], index.body, index.qpos, disturbances, nthread=self.nthread)
+        errors = []
+        for b, world, report in zip(planned, worlds, reports):
+            if isinstance(report, ConfigError):
+                world._begun = None
+                errors.append(report)
+            else:
+                outcomes[b] = world.finish_push(events[b], report)
+        return errors
 
     def _per_world(self, value, kind, what: str) -> list:
         if isinstance(value, kind):
