@@ -13,6 +13,12 @@ For each B in 1, 2, 4, 8, 16, 32, 64 (``--quick``: 1, 2, 4, 8 and 12 s episodes)
   one after another; with the split of the batch's wall time into physics,
   controller and task.
 
+* **push period**: the wall time of the period with the paper push (all B
+  worlds pushed in it) per pushed world, batched against sequential, and of
+  the planning alone: :func:`mecanum_sim.push_batch.plan_pushes` of the B
+  worlds' push start states against :func:`~mecanum_sim.push.plan_push` of
+  one world after another, interleaved (``--plan-repeats`` rounds, median).
+
 Each ratio is batched rollouts/s over the sequential rate measured in the same
 run (the sequential rates are measured before and after the batches and
 averaged, which evens out load changes on a shared machine). With
@@ -26,18 +32,23 @@ Run: python benchmarks/bench_batch.py [--quick] [--threads N] [--sizes 1,2,4] [-
 from __future__ import annotations
 
 import argparse
+import copy
 import os
 import sys
 import time
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
+import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
 from mecanum_sim.backends import MuJoCoBackend, PushEvent  # noqa: E402
 from mecanum_sim.backends.batched import BatchedMuJoCoBackend  # noqa: E402
 from mecanum_sim.batch import run_batch  # noqa: E402
 from mecanum_sim.experiments import RolloutSpec, make_env, run_spec  # noqa: E402
+from mecanum_sim.push import plan_push  # noqa: E402
+from mecanum_sim.push_batch import plan_pushes  # noqa: E402
+from mecanum_sim.robot import RobotSpec  # noqa: E402
 from mecanum_sim.versions import versions  # noqa: E402
 
 
@@ -103,6 +114,43 @@ def physics_batched(replays: list[Replay], b: int, threads: int) -> tuple[float,
         return time.perf_counter() - t0, time.process_time() - c0, push_wall
 
 
+def push_starts(replays: list[Replay]) -> list:
+    """Per replay with a push: (model, MjData copy at the physics step where the push starts, disturbance)."""
+    out = []
+    for r in replays:
+        if r.push is None:
+            continue
+        backend = MuJoCoBackend(r.model, r.robot, 0.5)
+        backend.reset(r.pose)
+        k = r.push.step // r.n_sub
+        for u in r.commands[:k]:
+            backend.step(u)
+        backend._begin(r.commands[k])
+        mujoco.mj_step(backend.model, backend.data, nstep=r.push.step - k * r.n_sub)
+        out.append((backend.model, copy.copy(backend.data), r.push.disturbance))
+    return out
+
+
+def planning(starts: list, b: int, threads: int, repeats: int) -> tuple[float, float]:
+    """Median wall time [s] of planning ``b`` pushes (start states reused in turn) one after another and batched, interleaved."""
+    worlds = [starts[i % len(starts)] for i in range(b)]
+    datas = [copy.copy(d) for _, d, _ in worlds]
+    models = [m for m, _, _ in worlds]
+    dists = [x for _, _, x in worlds]
+    robot = RobotSpec.from_model(models[0])
+    body, qpos = robot.index.body, robot.index.qpos
+    seq, bat = [], []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        for m, d, x in zip(models, datas, dists):
+            plan_push(m, d, body, qpos, x)
+        seq.append(time.perf_counter() - t)
+        t = time.perf_counter()
+        plan_pushes(models, datas, body, qpos, dists, nthread=threads)
+        bat.append(time.perf_counter() - t)
+    return float(np.median(seq)), float(np.median(bat))
+
+
 def closed_sequential(items: list[RolloutSpec]) -> tuple[float, float, list]:
     """Wall and process CPU time [s] of ``run_spec`` on each item in turn, and the results."""
     t0, c0 = time.perf_counter(), time.process_time()
@@ -137,7 +185,7 @@ def warp_section(replays: list[Replay], sizes: list[int]) -> None:
         print(f"  GPU B={b:3d}  physics only {b / wall:8.2f} rollouts/s")
 
 
-def _report(n_seq: int, seq_phys_runs, seq_closed_runs, rows) -> None:
+def _report(n_seq: int, seq_phys_runs, seq_closed_runs, rows, plans) -> None:
     """The table: rollouts/s, ratio to the sequential rate, CPU-s per rollout and CPU use (process CPU / wall)."""
     seq_phys = n_seq / np.mean([w for w, _, _ in seq_phys_runs])
     seq_closed = n_seq / np.mean([w for w, _ in seq_closed_runs])
@@ -156,9 +204,11 @@ def _report(n_seq: int, seq_phys_runs, seq_closed_runs, rows) -> None:
                      f"{100 * t.physics_s / t.wall_s:.0f} / {100 * t.controller_s / t.wall_s:.0f} / {100 * t.task_s / t.wall_s:.0f} % "
                      f"(controller {1e3 * t.controller_s / (t.periods * b):.2f} ms per world-period; build {wall - t.wall_s:.2f} s)")
         print(line)
-    print(f"push period (the B pushes of one period planned and applied together on the batch's threads): sequential {1e3 * seq_push:.0f} ms per pushed world")
-    for b, (_, _, push), _ in rows:
-        print(f"{b:4d} | {1e3 * push / b:6.0f} ms per pushed world  {seq_push * b / push:5.2f}x sequential")
+    print("push period (the B pushes of one period planned together, then applied on the batch's threads), per pushed world; "
+          f"sequential {1e3 * seq_push:.1f} ms")
+    print(f"{'B':>4} | {'period ms':>9} {'x seq':>6} | {'plan seq ms':>11} {'plan batch ms':>13} {'x seq':>6}")
+    for (b, (_, _, push), _), (seq_plan, bat_plan) in zip(rows, plans):
+        print(f"{b:4d} | {1e3 * push / b:9.1f} {seq_push * b / push:6.2f} | {1e3 * seq_plan / b:11.1f} {1e3 * bat_plan / b:13.1f} {seq_plan / bat_plan:6.2f}")
 
 
 def main(argv=None) -> int:
@@ -169,6 +219,7 @@ def main(argv=None) -> int:
     parser.add_argument("--duration", type=float, default=None, help="episode length [s] (default 30, --quick 12)")
     parser.add_argument("--sequential", type=int, default=None, help="sequential rollouts per measurement (default 4, --quick 2)")
     parser.add_argument("--no-closed-loop", action="store_true", help="physics only")
+    parser.add_argument("--plan-repeats", type=int, default=3, help="interleaved rounds of the planning timing (default 3)")
     args = parser.parse_args(argv)
     sizes = [int(s) for s in args.sizes.split(",")] if args.sizes else ([1, 2, 4, 8] if args.quick else [1, 2, 4, 8, 16, 32, 64])
     duration = args.duration or (12.0 if args.quick else 30.0)
@@ -181,7 +232,8 @@ def main(argv=None) -> int:
     wall_a, cpu_a, seq_results = closed_sequential(seq_specs)
     replays = [Replay(s, r.commands) for s, r in zip(seq_specs, seq_results)]
     phys_a = physics_sequential(replays)
-    rows = []
+    rows, plans = [], []
+    starts = push_starts(replays)
     for b in sizes:
         phys = physics_batched(replays, b, args.threads)
         closed = None
@@ -190,10 +242,11 @@ def main(argv=None) -> int:
             run = run_batch(specs(b, duration), nthread=args.threads)
             closed = (time.perf_counter() - t0, time.process_time() - c0, run.timing)
         rows.append((b, phys, closed))
+        plans.append(planning(starts, b, args.threads, args.plan_repeats) if starts else (float("nan"), float("nan")))
         print(f"  measured B={b}", file=sys.stderr, flush=True)
     wall_b, cpu_b, _ = closed_sequential(seq_specs)
     phys_b = physics_sequential(replays)
-    _report(n_seq, (phys_a, phys_b), ((wall_a, cpu_a), (wall_b, cpu_b)), rows)
+    _report(n_seq, (phys_a, phys_b), ((wall_a, cpu_a), (wall_b, cpu_b)), rows, plans)
     print(f"load average {os.getloadavg()[0]:.2f} at the end (other processes share the CPUs: ratios, not absolute rates, carry over)")
     warp_section(replays, sizes)
     return 0

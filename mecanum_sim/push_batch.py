@@ -45,6 +45,7 @@ import math
 import threading
 import time
 from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, replace
 
 import mujoco
@@ -92,7 +93,12 @@ def planar_batch(qpos: np.ndarray, qvel: np.ndarray) -> tuple[np.ndarray, np.nda
     rot = rot.reshape(k, 3, 3)
     omega_z = np.matmul(rot[:, 2:3, :], qvel[:, 3:6, None])[:, 0, 0]
     yaw = np.fromiter(map(math.atan2, rot[:, 1, 0], rot[:, 0, 0]), float, k)
-    return np.column_stack([qpos[:, 0], qpos[:, 1], yaw, qvel[:, 0], qvel[:, 1], omega_z]), rot
+    out = np.empty((k, 6))
+    out[:, :2] = qpos[:, :2]
+    out[:, 2] = yaw
+    out[:, 3:5] = qvel[:, :2]
+    out[:, 5] = omega_z
+    return out, rot
 
 
 def _tilt_batch(qpos: np.ndarray) -> np.ndarray:
@@ -122,6 +128,7 @@ class GuideBatch:
             gains.append((3.0 * wn * wn, 3.0 * wn, wn**3))
         self.kp, self.kd, self.ki = (np.array(c) for c in zip(*gains)) if g else (np.empty(0),) * 3
         self._paths = [(x.dt, x.move_s) for x in g]
+        self._cache: tuple | None = None
 
     def wrench(self, i: int, idx: np.ndarray, state: np.ndarray, base: np.ndarray, integral: np.ndarray, rot: np.ndarray):
         """Wrenches of guides ``idx`` for pulse step ``i``: ``Guide.wrench`` of each.
@@ -137,37 +144,52 @@ class GuideBatch:
             The wrenches, shape (K, 6); the next integrator states, shape (K, 3).
         """
         k = len(idx)
-        paths: dict[tuple[float, float], tuple[float, float, float]] = {}
+        offset, dt, mass, kp, kd, ki, f_max, arm_body, pure, yaw_inertia, paths = self._subset(idx)
         sva = np.empty((k, 3))
-        for row, j in enumerate(idx):
-            key = self._paths[j]
-            if key not in paths:
-                dt, move_s = key
-                s, v, _ = min_jerk(i * dt, move_s)
-                paths[key] = (s, v, min_jerk((i + 0.5) * dt, move_s)[2])
-            sva[row] = paths[key]
+        for (pdt, move_s), rows in paths:
+            s, v, _ = min_jerk(i * pdt, move_s)
+            sva[rows] = (s, v, min_jerk((i + 0.5) * pdt, move_s)[2])
         s, v, a_mid = sva[:, :1], sva[:, 1:2], sva[:, 2:3]
-        offset, dt = self.offset[idx], self.dt[idx]
-        kp, kd, ki = self.kp[idx], self.kd[idx], self.ki[idx]
         rel = state - base
         rel[:, 2] = (rel[:, 2] + math.pi) % (2.0 * math.pi) - math.pi
         e, ev = rel[:, :2] - s * offset, rel[:, 3:5] - v * offset
-        force = self.mass[idx, None] * (a_mid * offset - kp[:, None] * e - kd[:, None] * ev - ki[:, None] * integral[:, :2])
+        force = mass * (a_mid * offset - kp * e - kd * ev - ki * integral[:, :2])
         norm = np.fromiter(map(math.hypot, force[:, 0], force[:, 1]), float, k)
-        f_max = self.f_max[idx]
         capped = norm > f_max
         nxt = integral.copy()
-        force[capped] *= (f_max[capped] / norm[capped])[:, None]
-        free = ~capped
-        nxt[free, :2] += e[free] * dt[free, None]
-        arm = np.matmul(rot, self.arm_body[idx, :, None])[:, :, 0]
-        torque = np.column_stack([-arm[:, 2] * force[:, 1], arm[:, 2] * force[:, 0], arm[:, 0] * force[:, 1] - arm[:, 1] * force[:, 0]])
-        pure = self.pure[idx]
-        if pure.any():
-            p = np.nonzero(pure)[0]
-            torque[p, 2] -= self.yaw_inertia[idx[p]] * (kp[p] * rel[p, 2] + kd[p] * rel[p, 5] + ki[p] * integral[p, 2])
-            nxt[p, 2] += rel[p, 2] * dt[p]
-        return np.column_stack([force[:, 0], force[:, 1], np.zeros(k), torque]), nxt
+        if capped.any():
+            force[capped] *= (f_max[capped] / norm[capped])[:, None]
+            free = ~capped
+            nxt[free, :2] += e[free] * dt[free]
+        else:
+            nxt[:, :2] += e * dt
+        arm = np.matmul(rot, arm_body)[:, :, 0]
+        out = np.empty((k, 6))
+        out[:, :2] = force
+        out[:, 2] = 0.0
+        out[:, 3] = -arm[:, 2] * force[:, 1]
+        out[:, 4] = arm[:, 2] * force[:, 0]
+        out[:, 5] = arm[:, 0] * force[:, 1] - arm[:, 1] * force[:, 0]
+        if pure is not None:
+            p = pure
+            out[p, 5] -= yaw_inertia * (kp[p, 0] * rel[p, 2] + kd[p, 0] * rel[p, 5] + ki[p, 0] * integral[p, 2])
+            nxt[p, 2] += rel[p, 2] * dt[p, 0]
+        return out, nxt
+
+    def _subset(self, idx: np.ndarray) -> tuple:
+        """The parameters of guides ``idx`` as columns, and its rows per min-jerk path (cached: the subset rarely changes)."""
+        key = idx.tobytes()
+        if self._cache is None or self._cache[0] != key:
+            paths: dict[tuple[float, float], list[int]] = {}
+            for row, j in enumerate(idx):
+                paths.setdefault(self._paths[j], []).append(row)
+            pure = np.nonzero(self.pure[idx])[0]
+            self._cache = (key, (
+                self.offset[idx], self.dt[idx, None], self.mass[idx, None], self.kp[idx, None], self.kd[idx, None],
+                self.ki[idx, None], self.f_max[idx], self.arm_body[idx, :, None], pure if len(pure) else None,
+                self.yaw_inertia[idx[pure]], [(path, np.array(rows)) for path, rows in paths.items()],
+            ))
+        return self._cache[1]
 
 
 @dataclass
@@ -180,7 +202,6 @@ class _World:
     guide: Guide
     n_total: int
     largest: float
-    nthread: int = 1
     base: np.ndarray | None = None
     attempt: int = 0
 
@@ -223,7 +244,6 @@ def plan_pushes(
             continue
         try:
             worlds.append(_setup(b, model, data, body, qposadr, dist))
-            worlds[-1].nthread = nthread
         except ConfigError as exc:
             results[b] = exc
     alone = []
@@ -234,7 +254,7 @@ def plan_pushes(
             results[w.b] = _refuse(w.dist, "the physics faults without the push", w.largest)
         else:
             w.base = base
-    done = _guided_lockstep([w for w in worlds if w.base is not None])
+    done = _guided_threads([w for w in worlds if w.base is not None], nthread)
     share = (time.process_time() - cpu0) / max(1, len(worlds) - len(alone))
     for w, outcome in done:
         results[w.b] = outcome if isinstance(outcome, ConfigError) else _report(w.dist, w.guide, *outcome, share)
@@ -321,12 +341,70 @@ def _base_runs(worlds: list[_World], models, datas, nthread: int) -> list[np.nda
     return [None if r is None else planar_batch(r[0][:, qa : qa + 7], r[1][:, va : va + 6])[0] for r in runs]
 
 
-def _guided_lockstep(worlds: list[_World]) -> list[tuple[_World, object]]:
+def _guided_threads(worlds: list[_World], nthread: int) -> list[tuple[_World, object]]:
+    """:func:`_guided_lockstep` of the worlds, split into ``nthread`` lockstep groups on threads when nthread > 1.
+
+    ``mj_step`` holds the GIL in these bindings, ``mujoco.rollout`` releases it:
+    on threads each physics step is a one-step rollout on the world's own
+    data (:class:`_Stepper`, bitwise ``mj_step``), so the groups' physics runs
+    in parallel while their Python takes turns.
+    """
+    groups = min(nthread, len(worlds))
+    if groups <= 1:
+        return _guided_lockstep(worlds, mujoco.mj_step)
+    chunks = [worlds[g::groups] for g in range(groups)]
+    pool = _pool(groups)
+    futures = [pool.submit(lambda c: _guided_lockstep(c, _Stepper()), chunk) for chunk in chunks]
+    return [item for f in futures for item in f.result()]
+
+
+_POOLS: dict[int, ThreadPoolExecutor] = {}
+
+
+def _pool(n: int) -> ThreadPoolExecutor:
+    if n not in _POOLS:
+        _POOLS[n] = ThreadPoolExecutor(n, thread_name_prefix="push-batch")
+    return _POOLS[n]
+
+
+_CTRL_XFRC = int(mujoco.mjtState.mjSTATE_CTRL | mujoco.mjtState.mjSTATE_XFRC_APPLIED)
+
+
+class _Stepper:
+    """``mj_step(model, data)`` as a one-step ``mujoco.rollout`` on ``data`` itself (the GIL released; bitwise mj_step).
+
+    The rollout starts from the data's own FULLPHYSICS state, warmstart, ctrl
+    and xfrc_applied (the inputs it would otherwise clear) and clears the
+    warning counters, which are added back as in the batched backend.
+    """
+
+    def __init__(self):
+        self.engine = _rollout_engine(1)
+        self.size = None
+
+    def __call__(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
+        if self.size != (model.nq, model.nv, model.nu, model.nbody):
+            self.size = (model.nq, model.nv, model.nu, model.nbody)
+            self.state = np.empty((1, mujoco.mj_stateSize(model, _FULL)))
+            self.warm = np.empty((1, model.nv))
+            self.control = np.empty((1, 1, mujoco.mj_stateSize(model, _CTRL_XFRC)))
+        mujoco.mj_getState(model, data, self.state[0], _FULL)
+        self.warm[0] = data.qacc_warmstart
+        mujoco.mj_getState(model, data, self.control[0, 0], _CTRL_XFRC)
+        counts = data.warning.number.copy()
+        self.engine.rollout(
+            [model], [data], self.state, self.control, control_spec=_CTRL_XFRC, skip_checks=True, nstep=1,
+            initial_warmstart=self.warm, state=None, sensordata=None, chunk_size=None,
+        )
+        data.warning.number[:] += counts
+
+
+def _guided_lockstep(worlds: list[_World], step) -> list[tuple[_World, object]]:
     """``push._guided`` of every world, in lockstep; per world its ConfigError or (rel, wrenches, tilt)."""
     done: list[tuple[_World, object]] = []
     active = list(worlds)
     while active:
-        pushed, wrenches, tilt = _run_guided(active)
+        pushed, wrenches, tilt = _run_guided(active, step)
         still = []
         for k, w in enumerate(active):
             outcome = _judge(w, pushed[k, : w.n_total + 1], wrenches[k, : w.guide.n], float(tilt[k]))
@@ -360,7 +438,7 @@ def _judge(w: _World, pushed: np.ndarray, wrenches: np.ndarray, tilt: float):
     return rel, wrenches, tilt
 
 
-def _run_guided(worlds: list[_World]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _run_guided(worlds: list[_World], step) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``_Scratch.run`` with each world's guide: the pulses in lockstep, then the settles in one rollout.
 
     Returns:
@@ -404,16 +482,16 @@ def _run_guided(worlds: list[_World]) -> tuple[np.ndarray, np.ndarray, np.ndarra
         wrenches[g, i] = w
         for k, row in zip(g, w):
             xfrc[k][:] = row
-            mujoco.mj_step(models[k], datas[k])
+            step(models[k], datas[k])
     for x in xfrc:
         x[:] = 0.0
     settling = [k for k in range(k_all) if n_total[k] > n_pulse[k]]
     if settling:
-        _settle(worlds, settling, pushed, tilt)
+        _settle(worlds, settling, pushed, tilt, step)
     return pushed, wrenches, tilt
 
 
-def _settle(worlds: list[_World], settling: list[int], pushed: np.ndarray, tilt: np.ndarray) -> None:
+def _settle(worlds: list[_World], settling: list[int], pushed: np.ndarray, tilt: np.ndarray, step) -> None:
     """The steps after the pulse (no wrench) of worlds ``settling``, from their scratch data, in one rollout.
 
     Fills ``pushed[k, n + 1 : n_total + 1]`` and raises ``tilt[k]`` by those
@@ -421,7 +499,7 @@ def _settle(worlds: list[_World], settling: list[int], pushed: np.ndarray, tilt:
     own scratch data instead, as ``_Scratch.run`` does.
     """
     runs = _rollout([worlds[k].scratch.model for k in settling], [worlds[k].scratch.data for k in settling],
-                    [worlds[k].n_total - worlds[k].guide.n for k in settling], worlds[0].nthread)
+                    [worlds[k].n_total - worlds[k].guide.n for k in settling], 1)
     qa, va = worlds[0].scratch.qa, worlds[0].scratch.va
     for k, run in zip(settling, runs):
         w = worlds[k]
@@ -431,7 +509,7 @@ def _settle(worlds: list[_World], settling: list[int], pushed: np.ndarray, tilt:
             q = np.empty((n_total - n, 7))
             v = np.empty((n_total - n, 6))
             for j in range(n_total - n):
-                mujoco.mj_step(m, d)
+                step(m, d)
                 q[j], v[j] = d.qpos[qa : qa + 7], d.qvel[va : va + 6]
         else:
             q, v = run[0][1:, qa : qa + 7], run[1][1:, va : va + 6]
