@@ -61,6 +61,7 @@ from mecanum_sim.push import (
     MAX_FORCE_G,
     MAX_TILT_RAD,
     Guide,
+    LivePush,
     _refuse,
     _report,
     _Scratch,
@@ -68,11 +69,12 @@ from mecanum_sim.push import (
     plan_push,
 )
 
-__all__ = ["plan_pushes", "GuideBatch", "planar_batch"]
+__all__ = ["plan_pushes", "plan_and_hold", "Held", "GuideBatch", "planar_batch"]
 
 _FULL = mujoco.mjtState.mjSTATE_FULLPHYSICS
-#: The user inputs a rollout takes as controls: all but xfrc_applied (zero in every unpushed run).
-_INPUTS = int(mujoco.mjtState.mjSTATE_USER) & ~int(mujoco.mjtState.mjSTATE_XFRC_APPLIED)
+#: The user inputs a rollout takes as controls (ctrl, applied forces, ...): all, else it clears them.
+_USER = int(mujoco.mjtState.mjSTATE_USER)
+_STATE_SPEC = mujoco.mjtState.mjSTATE_INTEGRATION
 _LOCAL = threading.local()
 
 
@@ -204,6 +206,8 @@ class _World:
     largest: float
     base: np.ndarray | None = None
     attempt: int = 0
+    held: int = 0
+    shadow: np.ndarray | None = None
 
 
 def plan_pushes(
@@ -223,20 +227,62 @@ def plan_pushes(
         body: Id of the chassis body (the one with the free joint), the same in every world.
         qposadr: Address of the chassis' free joint in ``qpos``.
         disturbances: What to realise in each world.
-        nthread: Threads of the rollout of the unpushed runs (1: the calling thread).
+        nthread: Threads of the unpushed runs and of the guided runs' lockstep groups (1: the calling thread).
 
     Returns:
         Per world, what :func:`~mecanum_sim.push.plan_push` of that world alone
         returns (the same report bit for bit but ``cpu_time_s``), or the
         :class:`~mecanum_sim.errors.ConfigError` it would raise.
     """
+    return [r for r, _ in plan_and_hold(models, datas, body, qposadr, disturbances, None, nthread=nthread)]
+
+
+@dataclass(frozen=True)
+class Held:
+    """A pulse's first ``steps`` physics steps, applied by the caller with the commands held, and what follows.
+
+    Attributes:
+        steps: Pulse steps to apply as ``report.wrench(i)``, i < steps (the commands held).
+        live: The live push after them (bitwise :meth:`~mecanum_sim.push.LivePush.advance`
+            stepped ``steps`` times), None if the pulse ends there.
+    """
+
+    steps: int
+    live: LivePush | None
+
+
+def plan_and_hold(
+    models, datas, body: int, qposadr: int, disturbances, held: Sequence[int] | None, *, nthread: int = 1
+) -> list[tuple[PushReport | ConfigError, Held | None]]:
+    """:func:`plan_pushes`, and per world how to apply its pulse's first ``held[b]`` steps without a live push.
+
+    With the commands held the live push applies the plan's wrenches
+    (:mod:`mecanum_sim.push`), so a caller that holds them for ``held[b]``
+    physics steps can apply ``report.wrench(i)`` itself (e.g. in one rollout)
+    and continue from the returned :class:`~mecanum_sim.push.LivePush`:
+    bitwise the live push stepped that far (its shadow, the unpushed run's
+    integration state there, comes from the plan's unpushed run, run in two
+    segments; its integrator from the plan's final guided run).
+
+    Args:
+        held: Per world, physics steps the caller holds the commands for from
+            the push's start (None: none).
+
+    Returns:
+        Per world (report or error, :class:`Held`); no ``Held`` (None) for
+        jumps, errors, ``held[b]`` 0, a chassis wrench already applied at the
+        start, or a world whose unpushed run warns (planned by ``plan_push``
+        alone): apply those pulses with :func:`~mecanum_sim.push.start_push`.
+    """
     datas = list(datas)
     disturbances = list(disturbances)
     models = [models] * len(datas) if isinstance(models, mujoco.MjModel) else list(models)
-    if not (len(models) == len(datas) == len(disturbances)):
+    held = [0] * len(datas) if held is None else [int(h) for h in held]
+    if not (len(models) == len(datas) == len(disturbances) == len(held)):
         raise ConfigError(f"plan_pushes needs one model, data and disturbance per world, got {len(models)}, {len(datas)}, {len(disturbances)}.")
     cpu0 = time.process_time()
-    results: list[PushReport | ConfigError | None] = [None] * len(datas)
+    results: list = [None] * len(datas)
+    lives: list[Held | None] = [None] * len(datas)
     worlds: list[_World] = []
     for b, (model, data, dist) in enumerate(zip(models, datas, disturbances)):
         if dist.mode == "jump":
@@ -246,24 +292,42 @@ def plan_pushes(
             worlds.append(_setup(b, model, data, body, qposadr, dist))
         except ConfigError as exc:
             results[b] = exc
+            continue
+        # a chassis wrench at the start would be in the live push's shadow, not in the plan's unpushed run
+        clean = not data.xfrc_applied[body].any()
+        worlds[-1].held = min(held[b], worlds[-1].guide.n) if clean and held[b] > 0 else 0
+    if len(worlds) == 1 and not worlds[0].held:  # one world: the scalar path is the cheaper
+        w = worlds[0]
+        try:
+            results[w.b] = plan_push(models[w.b], datas[w.b], body, qposadr, w.dist)
+        except ConfigError as exc:
+            results[w.b] = exc
+        return list(zip(results, lives))
     alone = []
-    for w, base in zip(worlds, _base_runs(worlds, models, datas, nthread)):
-        if base is None:
+    _base_runs(worlds, nthread)
+    for w in worlds:
+        if w.base is None:
             alone.append(w)
-        elif not np.all(np.isfinite(base)):
+        elif not np.all(np.isfinite(w.base)):
             results[w.b] = _refuse(w.dist, "the physics faults without the push", w.largest)
-        else:
-            w.base = base
+            w.base = None
     done = _guided_threads([w for w in worlds if w.base is not None], nthread)
     share = (time.process_time() - cpu0) / max(1, len(worlds) - len(alone))
     for w, outcome in done:
-        results[w.b] = outcome if isinstance(outcome, ConfigError) else _report(w.dist, w.guide, *outcome, share)
+        if isinstance(outcome, ConfigError):
+            results[w.b] = outcome
+            continue
+        rel, wrenches, tilt, integrals = outcome
+        results[w.b] = _report(w.dist, w.guide, rel, wrenches, tilt, share)
+        if w.held:
+            live = LivePush(w.guide, w.held, w.shadow, integrals[w.held].copy()) if w.held < w.guide.n else None
+            lives[w.b] = Held(w.held, live)
     for w in alone:  # its unpushed run warns: plan_push's own path, which steps on through the warning
         try:
             results[w.b] = plan_push(models[w.b], datas[w.b], body, qposadr, w.dist)
         except ConfigError as exc:
             results[w.b] = exc
-    return results  # type: ignore[return-value]
+    return list(zip(results, lives))
 
 
 def _setup(b: int, model, data, body: int, qposadr: int, dist: Disturbance) -> _World:
@@ -295,31 +359,30 @@ def _rollout_engine(nthread: int):
 
 
 def _rollout(models, datas, nsteps: list[int], nthread: int) -> list[tuple[np.ndarray, np.ndarray] | None]:
-    """Each ``datas[k]`` run on open loop for ``nsteps[k]`` steps (no applied wrench), all in one ``mujoco.rollout``.
+    """Each ``datas[k]`` run on open loop for ``nsteps[k]`` steps with its inputs held, all in one ``mujoco.rollout``.
 
     The datas are left untouched (the rollout runs on fresh scratch data,
-    from each one's FULLPHYSICS state, warmstart and user inputs but
-    ``xfrc_applied``). Returns per world (qpos, qvel) at the start and after
+    from each one's FULLPHYSICS state, warmstart and user inputs). Returns per world (qpos, qvel) at the start and after
     each step, shapes (nsteps + 1, nq) and (nsteps + 1, nv), or None where
     the run warned (the rollout stops there: its clock stops in the states;
     one step more than asked shows a warning in the last step too).
     """
     m0 = models[0]
     nstep = max(nsteps) + 1
-    nstate, nin, nq, nv = mujoco.mj_stateSize(m0, _FULL), mujoco.mj_stateSize(m0, _INPUTS), m0.nq, m0.nv
+    nstate, nin, nq, nv = mujoco.mj_stateSize(m0, _FULL), mujoco.mj_stateSize(m0, _USER), m0.nq, m0.nv
     states = np.empty((len(datas), nstep + 1, nstate))
     warm = np.empty((len(datas), nv))
     control = np.empty((len(datas), nstep, nin))
     for k, (m, d) in enumerate(zip(models, datas)):
         mujoco.mj_getState(m, d, states[k, 0], _FULL)
         warm[k] = d.qacc_warmstart
-        mujoco.mj_getState(m, d, control[k, 0], _INPUTS)
+        mujoco.mj_getState(m, d, control[k, 0], _USER)
     control[:, 1:] = control[:, :1]
     nthread = max(1, min(nthread, len(datas)))
     scratch = [mujoco.MjData(m0) for _ in range(nthread)]  # fresh: xfrc_applied zero
     out = np.empty((len(datas), nstep, nstate))
     _rollout_engine(nthread).rollout(
-        list(models), scratch, np.ascontiguousarray(states[:, 0]), control, control_spec=_INPUTS, skip_checks=True,
+        list(models), scratch, np.ascontiguousarray(states[:, 0]), control, control_spec=_USER, skip_checks=True,
         nstep=nstep, initial_warmstart=warm, state=out, sensordata=None, chunk_size=None,
     )
     states[:, 1:] = out
@@ -332,13 +395,52 @@ def _rollout(models, datas, nsteps: list[int], nthread: int) -> list[tuple[np.nd
     return runs
 
 
-def _base_runs(worlds: list[_World], models, datas, nthread: int) -> list[np.ndarray | None]:
-    """The unpushed runs' planar states, (n_total + 1, 6) per world, from one rollout; None where the run warned."""
-    if not worlds:
-        return []
-    runs = _rollout([models[w.b] for w in worlds], [datas[w.b] for w in worlds], [w.n_total for w in worlds], nthread)
-    qa, va = worlds[0].scratch.qa, worlds[0].scratch.va
-    return [None if r is None else planar_batch(r[0][:, qa : qa + 7], r[1][:, va : va + 6])[0] for r in runs]
+def _base_runs(worlds: list[_World], nthread: int) -> None:
+    """The unpushed runs: sets each world's ``base`` (planar states, (n_total + 1, 6); None where the run warned) and ``shadow``.
+
+    Each runs on the world's own scratch data as ``mujoco.rollout`` s (the GIL
+    released; on ``nthread`` threads), in two segments when the world hands a
+    live push over after ``held`` steps: the unpushed run's integration state
+    there (warmstart included, which a rollout's states leave out) is the live
+    push's shadow.
+    """
+    groups = min(nthread, len(worlds))
+    if groups <= 1:
+        for w in worlds:
+            _base_run(w)
+        return
+    pool = _pool(groups)
+    for f in [pool.submit(_base_run, w) for w in worlds]:
+        f.result()
+
+
+def _base_run(w: _World) -> None:
+    m, d = w.scratch.model, w.scratch.data
+    qa, va = w.scratch.qa, w.scratch.va
+    engine = _rollout_engine(1)
+    nstate, nin = mujoco.mj_stateSize(m, _FULL), mujoco.mj_stateSize(m, _USER)
+    states = np.empty((w.n_total + 1, nstate))
+    mujoco.mj_getState(m, d, states[0], _FULL)
+    control = np.empty((1, 1, nin))
+    d.xfrc_applied[w.scratch.body] = 0.0  # as _Scratch.run without a guide (the other bodies' keep the start's)
+    mujoco.mj_getState(m, d, control[0, 0], _USER)
+    done = 0
+    for seg in ([w.held, w.n_total - w.held] if 0 < w.held < w.guide.n else [w.n_total]):
+        state0 = states[done : done + 1].copy()
+        warm = d.qacc_warmstart.copy()[None]
+        engine.rollout(
+            [m], [d], state0, np.broadcast_to(control, (1, seg, nin)).copy(), control_spec=_USER, skip_checks=True,
+            nstep=seg, initial_warmstart=warm, state=states[None, done + 1 : done + 1 + seg], sensordata=None, chunk_size=None,
+        )
+        if d.warning.number.any():  # it warned (the rollout stopped there): plan_push's own path
+            w.base = None
+            d.warning.number[:] = 0
+            return
+        done += seg
+        if done == w.held < w.guide.n:
+            w.shadow = np.empty(mujoco.mj_stateSize(m, _STATE_SPEC))
+            mujoco.mj_getState(m, d, w.shadow, _STATE_SPEC)
+    w.base = planar_batch(states[:, 1 + qa : 1 + qa + 7], states[:, 1 + m.nq + va : 1 + m.nq + va + 6])[0]
 
 
 def _guided_threads(worlds: list[_World], nthread: int) -> list[tuple[_World, object]]:
@@ -404,10 +506,10 @@ def _guided_lockstep(worlds: list[_World], step) -> list[tuple[_World, object]]:
     done: list[tuple[_World, object]] = []
     active = list(worlds)
     while active:
-        pushed, wrenches, tilt = _run_guided(active, step)
+        pushed, wrenches, tilt, integrals = _run_guided(active, step)
         still = []
         for k, w in enumerate(active):
-            outcome = _judge(w, pushed[k, : w.n_total + 1], wrenches[k, : w.guide.n], float(tilt[k]))
+            outcome = _judge(w, pushed[k, : w.n_total + 1], wrenches[k, : w.guide.n], float(tilt[k]), integrals[k])
             if outcome is None:
                 still.append(w)
             else:
@@ -416,7 +518,7 @@ def _guided_lockstep(worlds: list[_World], step) -> list[tuple[_World, object]]:
     return done
 
 
-def _judge(w: _World, pushed: np.ndarray, wrenches: np.ndarray, tilt: float):
+def _judge(w: _World, pushed: np.ndarray, wrenches: np.ndarray, tilt: float, integrals: np.ndarray):
     """One guided run of ``w`` judged as ``push._guided`` does: None to run again (re-aimed), else the outcome."""
     dist, guide = w.dist, w.guide
     fault = w.scratch.fault()
@@ -435,15 +537,16 @@ def _judge(w: _World, pushed: np.ndarray, wrenches: np.ndarray, tilt: float):
     if np.linalg.norm(miss) > dist.tolerance * dist.displacement_m:
         why = f"the guided push ends {np.linalg.norm(miss):.3g} m from the requested offset (tolerance {dist.tolerance:g})"
         return _refuse(dist, why, w.largest)
-    return rel, wrenches, tilt
+    return rel, wrenches, tilt, integrals
 
 
-def _run_guided(worlds: list[_World], step) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _run_guided(worlds: list[_World], step) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """``_Scratch.run`` with each world's guide: the pulses in lockstep, then the settles in one rollout.
 
     Returns:
         The planar states, shape (K, steps + 1, 6) (world k's first n_total + 1 rows valid);
-        the wrenches, shape (K, pulse steps, 6); the largest tilts, shape (K,).
+        the wrenches, shape (K, pulse steps, 6); the largest tilts, shape (K,);
+        the integrators after each pulse step, shape (K, pulse steps + 1, 3).
     """
     k_all = len(worlds)
     n_total = np.array([w.n_total for w in worlds])
@@ -459,6 +562,7 @@ def _run_guided(worlds: list[_World], step) -> tuple[np.ndarray, np.ndarray, np.
     wrenches = np.zeros((k_all, int(n_pulse.max()), 6))
     tilt = np.zeros(k_all)
     integral = np.zeros((k_all, 3))
+    integrals = np.zeros((k_all, int(n_pulse.max()) + 1, 3))  # the integrator after each pulse step
     base = np.full((k_all, int(n_pulse.max()), 6), np.nan)
     for k, w in enumerate(worlds):
         base[k, : w.guide.n] = w.base[: w.guide.n]
@@ -480,6 +584,7 @@ def _run_guided(worlds: list[_World], step) -> tuple[np.ndarray, np.ndarray, np.
         g = live if guided.all() else live[guided]
         w, integral[g] = guides.wrench(i, g, planar[guided], base[g, i], integral[g], rot[guided])
         wrenches[g, i] = w
+        integrals[g, i + 1] = integral[g]
         for k, row in zip(g, w):
             xfrc[k][:] = row
             step(models[k], datas[k])
@@ -488,7 +593,7 @@ def _run_guided(worlds: list[_World], step) -> tuple[np.ndarray, np.ndarray, np.
     settling = [k for k in range(k_all) if n_total[k] > n_pulse[k]]
     if settling:
         _settle(worlds, settling, pushed, tilt, step)
-    return pushed, wrenches, tilt
+    return pushed, wrenches, tilt, integrals
 
 
 def _settle(worlds: list[_World], settling: list[int], pushed: np.ndarray, tilt: np.ndarray, step) -> None:

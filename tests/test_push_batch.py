@@ -124,12 +124,22 @@ def test_jumps_and_early_refusals_mix_with_planned_pulses(robot):
 
 
 def test_batched_backend_plans_the_pushes_of_a_period_together(robot, monkeypatch):
-    """Three worlds pushed at different steps of one period, pulses running on into the next: bitwise the singles."""
+    """Three worlds pushed at different steps of one period, two pulses running on into the next: bitwise the singles.
+
+    The batch plans them together and applies each pulse's steps in the period
+    as one rollout, handing the live push over to the next period's single path.
+    """
     import mecanum_sim.push_batch as push_batch
 
     calls = []
-    real = push_batch.plan_pushes
-    monkeypatch.setattr(push_batch, "plan_pushes", lambda *a, **k: calls.append(len(a[1])) or real(*a, **k))
+    real = push_batch.plan_and_hold
+
+    def spy(*args, **kwargs):
+        plans = real(*args, **kwargs)
+        calls.append([None if hold is None else (hold.steps, hold.live is not None) for _, hold in plans])
+        return plans
+
+    monkeypatch.setattr(push_batch, "plan_and_hold", spy)
     pushes = {0: PushEvent(260, DISTURBANCES[0]), 1: PushEvent(400, DISTURBANCES[1]), 2: PushEvent(499, DISTURBANCES[2])}
     commands = np.random.default_rng(4).uniform(-5.0, 5.0, (4, 4, robot.n_wheels))
     singles = _worlds(robot)
@@ -151,7 +161,7 @@ def test_batched_backend_plans_the_pushes_of_a_period_together(robot, monkeypatc
                 assert np.array_equal(_integration_state(batch.worlds[b]), _integration_state(singles[b])), (k, b)
             if k == 0:
                 assert batch.worlds[1].pulsing and batch.worlds[2].pulsing  # on into period 1: the single path there
-        assert calls == [3]  # one batched plan for the three pushes of period 0
+        # One batched plan for the three pushes of period 0; each held to the period's end (a rollout), two pulses go on live.
         # An unrealisable push raises its error after the other worlds finished the period, as the single step raises.
         period = batch.worlds[0]._period
         too_far = Disturbance(0.5, time_s=0.5, pulse_s=0.1)  # beyond the force bound in any state
@@ -159,3 +169,6 @@ def test_batched_backend_plans_the_pushes_of_a_period_together(robot, monkeypatc
         with pytest.raises(ConfigError, match="force bound"):
             batch.step(np.tile(COMMAND, (4, 1)), events)
         assert [w._period for w in batch.worlds] == [period, period + 1, period + 1, period + 1]
+    # One batched plan for the three pushes of period 0, each held to the period's end (a rollout), two pulses going on
+    # live; then the refused push (no hold) and a push that ends within its period.
+    assert calls == [[(150, False), (100, True), (1, True)], [None, (150, False)]]

@@ -72,6 +72,8 @@ __all__ = ["BatchWorld", "BatchedMuJoCoBackend"]
 
 _FULL = mujoco.mjtState.mjSTATE_FULLPHYSICS
 _CTRL = int(mujoco.mjtState.mjSTATE_CTRL)
+_USER = int(mujoco.mjtState.mjSTATE_USER)
+_CTRL_QFRC = int(mujoco.mjtState.mjSTATE_CTRL | mujoco.mjtState.mjSTATE_QFRC_APPLIED)
 _LOCAL = threading.local()
 
 
@@ -133,11 +135,36 @@ class BatchWorld(MuJoCoBackend):
         if start > 0:
             mujoco.mj_step(self.model, self.data, nstep=start)
 
-    def finish_push(self, events: tuple[PushEvent, ...], report) -> StepOutcome:
-        """The rest of the period begun by :meth:`begin_push`, applying ``report`` (planned from the state now)."""
+    def finish_push(self, events: tuple[PushEvent, ...], report, held=None) -> StepOutcome:
+        """The rest of the period begun by :meth:`begin_push`, applying ``report`` (planned from the state now).
+
+        With ``held`` (:class:`~mecanum_sim.push_batch.Held`) the rest of the
+        period is one ``mujoco.rollout`` on this world's data with the pulse's
+        wrenches as inputs (the commands are held), and the pulse continues
+        from ``held.live``; else the single-world path (a live push, one step at a time).
+        """
         (begun, start), self._begun = self._begun, None
-        push = MuJoCoBackend._run(self, self._period * self.n_sub, events, None, start=start, planned=report)
-        return self._finish(begun, push)
+        if held is None:
+            push = MuJoCoBackend._run(self, self._period * self.n_sub, events, None, start=start, planned=report)
+            return self._finish(begun, push)
+        m, d = self.model, self.data
+        nstep = self.n_sub - start
+        control = np.empty((1, nstep, mujoco.mj_stateSize(m, _USER)))
+        mujoco.mj_getState(m, d, control[0, 0], _USER)
+        control[0, 1:] = control[0, 0]
+        row = mujoco.mj_stateSize(m, _CTRL_QFRC) + 6 * self.robot.index.body  # the chassis' xfrc_applied in the inputs
+        control[0, : held.steps, row : row + 6] = report.wrenches[: held.steps]
+        control[0, held.steps :, row : row + 6] = 0.0
+        state0 = np.empty((1, mujoco.mj_stateSize(m, _FULL)))
+        mujoco.mj_getState(m, d, state0[0], _FULL)
+        counts = d.warning.number.copy()
+        _rollout_engine().rollout(
+            [m], [d], state0, control, control_spec=_USER, skip_checks=True, nstep=nstep,
+            initial_warmstart=d.qacc_warmstart.copy()[None], state=None, sensordata=None, chunk_size=None,
+        )
+        d.warning.number[:] += counts
+        self._pulse = held.live
+        return self._finish(begun, report)
 
     @property
     def pulsing(self) -> bool:
@@ -341,7 +368,7 @@ class BatchedMuJoCoBackend:
 
     def _push_together(self, planned: list[int], starts: dict, commands, events, outcomes) -> list[ConfigError]:
         """The periods of worlds ``planned``: each up to its push, the pushes planned together, each pulse applied."""
-        from mecanum_sim.push_batch import plan_pushes  # here: only a batch with pushes needs it
+        from mecanum_sim.push_batch import plan_and_hold  # here: only a batch with pushes needs it
 
         worlds = [self.worlds[b] for b in planned]
         for b, world in zip(planned, worlds):
@@ -349,14 +376,19 @@ class BatchedMuJoCoBackend:
         base = [w._period * w.n_sub for w in worlds]
         disturbances = [next(e.disturbance for e in events[b] if e.step - b0 == starts[b]) for b, b0 in zip(planned, base)]
         index = self.robot.index
-        reports = plan_pushes([w.model for w in worlds], [w.data for w in worlds], index.body, index.qpos, disturbances, nthread=self.nthread)
-        errors = []
-        for b, world, report in zip(planned, worlds, reports):
+        held = [self.n_sub - starts[b] for b in planned]  # the commands are held to the period's end
+        plans = plan_and_hold([w.model for w in worlds], [w.data for w in worlds], index.body, index.qpos, disturbances, held, nthread=self.nthread)
+        errors, futures = [], []
+        for b, world, (report, hold) in zip(planned, worlds, plans):
             if isinstance(report, ConfigError):
                 world._begun = None
                 errors.append(report)
-            else:
-                outcomes[b] = world.finish_push(events[b], report)
+            elif self._pool is None:
+                outcomes[b] = world.finish_push(events[b], report, hold)
+            else:  # the rest of a held pulse is one rollout: the worlds' run in parallel
+                futures.append((b, self._pool.submit(world.finish_push, events[b], report, hold)))
+        for b, future in futures:
+            outcomes[b] = future.result()
         return errors
 
     def _per_world(self, value, kind, what: str) -> list:
