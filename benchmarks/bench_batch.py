@@ -26,7 +26,7 @@ averaged, which evens out load changes on a shared machine). With
 :class:`~mecanum_sim.backends.batched_warp.BatchedWarpBackend` is printed too;
 otherwise the reason it is skipped.
 
-Run: python benchmarks/bench_batch.py [--quick] [--threads N] [--sizes 1,2,4] [--duration S] [--sequential N]
+Run: python benchmarks/bench_batch.py [--quick] [--threads N] [--sizes 1,2,4] [--duration S] [--sequential N] [--no-closed-loop] [--plan-repeats N]
 """
 
 from __future__ import annotations
@@ -131,15 +131,16 @@ def push_starts(replays: list[Replay]) -> list:
     return out
 
 
-def planning(starts: list, b: int, threads: int, repeats: int) -> tuple[float, float]:
-    """Median wall time [s] of planning ``b`` pushes (start states reused in turn) one after another and batched, interleaved."""
+def planning(starts: list, b: int, threads: int, repeats: int) -> tuple[float, float, float]:
+    """Median wall time [s] of planning ``b`` pushes (start states reused in turn) one after another, batched on
+    ``threads`` threads and batched on the calling thread only, interleaved."""
     worlds = [starts[i % len(starts)] for i in range(b)]
     datas = [copy.copy(d) for _, d, _ in worlds]
     models = [m for m, _, _ in worlds]
     dists = [x for _, _, x in worlds]
     robot = RobotSpec.from_model(models[0])
     body, qpos = robot.index.body, robot.index.qpos
-    seq, bat = [], []
+    seq, bat, one = [], [], []
     for _ in range(repeats):
         t = time.perf_counter()
         for m, d, x in zip(models, datas, dists):
@@ -148,7 +149,10 @@ def planning(starts: list, b: int, threads: int, repeats: int) -> tuple[float, f
         t = time.perf_counter()
         plan_pushes(models, datas, body, qpos, dists, nthread=threads)
         bat.append(time.perf_counter() - t)
-    return float(np.median(seq)), float(np.median(bat))
+        t = time.perf_counter()
+        plan_pushes(models, datas, body, qpos, dists, nthread=1)
+        one.append(time.perf_counter() - t)
+    return float(np.median(seq)), float(np.median(bat)), float(np.median(one))
 
 
 def closed_sequential(items: list[RolloutSpec]) -> tuple[float, float, list]:
@@ -204,11 +208,13 @@ def _report(n_seq: int, seq_phys_runs, seq_closed_runs, rows, plans) -> None:
                      f"{100 * t.physics_s / t.wall_s:.0f} / {100 * t.controller_s / t.wall_s:.0f} / {100 * t.task_s / t.wall_s:.0f} % "
                      f"(controller {1e3 * t.controller_s / (t.periods * b):.2f} ms per world-period; build {wall - t.wall_s:.2f} s)")
         print(line)
-    print("push period (the B pushes of one period planned together, then applied on the batch's threads), per pushed world; "
-          f"sequential {1e3 * seq_push:.1f} ms")
-    print(f"{'B':>4} | {'period ms':>9} {'x seq':>6} | {'plan seq ms':>11} {'plan batch ms':>13} {'x seq':>6}")
-    for (b, (_, _, push), _), (seq_plan, bat_plan) in zip(rows, plans):
-        print(f"{b:4d} | {1e3 * push / b:9.1f} {seq_push * b / push:6.2f} | {1e3 * seq_plan / b:11.1f} {1e3 * bat_plan / b:13.1f} {seq_plan / bat_plan:6.2f}")
+    print("push period (the B pushes of one period planned together, their pulses applied as rollouts), per pushed world "
+          f"[ms]; sequential period {1e3 * seq_push:.1f} ms. Planning alone: plan_push one world after another against "
+          "plan_pushes on the batch's threads and on one thread, interleaved, median")
+    print(f"{'B':>4} | {'period':>7} {'x seq':>6} | {'plan seq':>8} {'batched':>8} {'x seq':>6} {'1 thread':>8} {'x seq':>6}")
+    for (b, (_, _, push), _), (seq_plan, bat_plan, one_plan) in zip(rows, plans):
+        print(f"{b:4d} | {1e3 * push / b:7.1f} {seq_push * b / push:6.2f} | {1e3 * seq_plan / b:8.1f} {1e3 * bat_plan / b:8.1f} "
+              f"{seq_plan / bat_plan:6.2f} {1e3 * one_plan / b:8.1f} {seq_plan / one_plan:6.2f}")
 
 
 def main(argv=None) -> int:
@@ -242,7 +248,7 @@ def main(argv=None) -> int:
             run = run_batch(specs(b, duration), nthread=args.threads)
             closed = (time.perf_counter() - t0, time.process_time() - c0, run.timing)
         rows.append((b, phys, closed))
-        plans.append(planning(starts, b, args.threads, args.plan_repeats) if starts else (float("nan"), float("nan")))
+        plans.append(planning(starts, b, args.threads, args.plan_repeats) if starts else (float("nan"),) * 3)
         print(f"  measured B={b}", file=sys.stderr, flush=True)
     wall_b, cpu_b, _ = closed_sequential(seq_specs)
     phys_b = physics_sequential(replays)

@@ -6,21 +6,31 @@ push (a PID :class:`~mecanum_sim.push.Guide` against the unpushed run),
 re-aimed up to 3 times; with the guide's math and ``_planar`` in Python at
 every physics step. :func:`plan_pushes` plans B worlds at once:
 
-* **the unpushed runs**: open loop with the commands held, so one
-  ``mujoco.rollout`` call over all B worlds (``nthread`` threads). A rollout
-  starts from mjSTATE_FULLPHYSICS states, which leave out ``qacc_warmstart``
-  and the applied forces: the warmstart of each world is handed in with
-  ``initial_warmstart`` and its ``qfrc_applied`` (and the other user inputs
-  but ``xfrc_applied``, zero in the plan) as controls, so each run is the
-  scratch run of ``plan_push`` bit for bit. A rollout stops at the first
-  MuJoCo warning; a world whose unpushed run warns (the rollout's time stops
-  advancing) is planned by ``plan_push`` alone instead;
+* **the unpushed runs**: open loop with the commands held, so each is a
+  ``mujoco.rollout`` on the world's own scratch data (on ``nthread`` threads:
+  a rollout releases the GIL). Not one rollout call over all B worlds: its
+  mjSTATE_FULLPHYSICS states leave out ``qacc_warmstart``, and the live push
+  handed over at the end of the period (:func:`plan_and_hold`) needs the
+  unpushed run's full integration state there, which a rollout on the world's
+  own data leaves in that data (the run is split in two segments there). Each
+  rollout starts from the world's state, warmstart (``initial_warmstart``) and
+  user inputs (the chassis' ``xfrc_applied`` zeroed, as in ``plan_push``), so
+  it is ``plan_push``'s scratch run bit for bit. A rollout stops at the first
+  MuJoCo warning; a world whose unpushed run warns is planned by
+  ``plan_push`` alone instead;
 * **the guided runs**: all worlds in lockstep, one physics step at a time:
   the planar states of all B worlds and the guide's wrenches for all B are
   computed at once with numpy (:class:`GuideBatch`), then each world takes
-  its physics step on its own scratch ``MjData``. Each world re-aims on its
-  own and leaves the lockstep when it is done; a world that fails gets its
-  own :class:`~mecanum_sim.errors.ConfigError`, the others go on.
+  its physics step on its own scratch ``MjData`` (``nthread`` > 1: the worlds
+  in ``nthread`` lockstep groups on threads, each step a one-step rollout,
+  which releases the GIL where ``mj_step`` holds it). After the pulse the
+  settles of all worlds (no wrench) are one rollout call over fresh scratch
+  data. Each world re-aims on its own and leaves the lockstep when it is done;
+  a world that fails gets its own :class:`~mecanum_sim.errors.ConfigError`,
+  the others go on.
+
+A single world to plan (without a hand-over) takes ``plan_push`` itself: for
+one world the scalar code is the cheaper.
 
 **Bitwise.** Each world's plan (guide, predicted offset, wrenches, tilt, every
 field of its :class:`~mecanum_sim.disturbance.PushReport` but ``cpu_time_s``,
@@ -33,10 +43,11 @@ the batch: numpy's SIMD versions of these differ in the last bit on AVX-512),
 and the 3-vector products use the stacked ``np.matmul``, which takes numpy's
 own dot/gemv per row as the 1-D ``@`` of the single-world code does.
 
-**Cost.** In these MuJoCo bindings ``mj_step`` holds the GIL, so the guided
-runs step the worlds one after another on the calling thread; what the batch
-saves is the Python of the unpushed run and most of the per-step Python of the
-guided runs (``benchmarks/bench_batch.py`` measures it).
+**Cost.** The physics (600 steps per push at the default 0.3 s pulse and
+0.3 s settle) is the same as ``plan_push``'s; what the batch saves is the
+Python of the unpushed runs and settles and most of the per-step Python of the
+pulses, and it runs physics on threads where cores are free
+(``benchmarks/bench_batch.py`` measures it).
 """
 
 from __future__ import annotations

@@ -12,14 +12,19 @@ advances every active world by one control period:
   worlds step in parallel;
 * worlds whose one push starts in the period (no pulse in progress) run up
   to the physics step where it starts, then all their pushes are planned
-  together by :func:`mecanum_sim.push_batch.plan_pushes` (the unpushed runs
-  in one ``mujoco.rollout``, the guided runs in lockstep with the guide's
-  math vectorized over the worlds; bit for bit :func:`~mecanum_sim.push.plan_push`
-  of each world), on the calling thread while the pool runs the other worlds;
-  each then applies its pulse one physics step at a time on the single-world
-  path. A push that cannot be realised raises its
-  :class:`~mecanum_sim.errors.ConfigError` after the other worlds have finished
-  the period (the first such, as the single backend raises from its step);
+  together by :func:`mecanum_sim.push_batch.plan_and_hold` (the unpushed runs
+  as rollouts, the guided runs in lockstep with the guide's math vectorized
+  over the worlds; bit for bit :func:`~mecanum_sim.push.plan_push` of each
+  world) on the calling thread while the pool runs the other worlds. The
+  command is held to the period's end, so the live push would apply the
+  plan's wrenches: the rest of each such period is one ``mujoco.rollout`` on
+  the world's data with those wrenches as inputs (on the pool), and a pulse
+  that runs on into the next period continues from the
+  :class:`~mecanum_sim.push.LivePush` the plan hands over (its shadow and
+  integrator where the live push would have them). A push that cannot be
+  realised raises its :class:`~mecanum_sim.errors.ConfigError` after the other
+  worlds have finished the period (the first such, as the single backend
+  raises from its step);
 * worlds whose pulse is still running from an earlier period (or with more
   than one push starting in the period) take the single-world path of
   :class:`~mecanum_sim.backends.mujoco_backend.MuJoCoBackend`
@@ -45,7 +50,8 @@ that keeps its own ``MjData`` keeps its warmstart, and
 ``initial_warmstart`` hands it to the rollout.
 
 Differences from ``MuJoCoBackend`` that only show in a faulted period: a
-rollout stops stepping at the first MuJoCo warning (``mj_step`` would go on);
+rollout (a held period, or the rest of a period with a push) stops stepping at
+the first MuJoCo warning (``mj_step`` would go on);
 the warning counters the rollout clears are added back, so the fault reported
 is the same ``mujoco_warning``.
 """
