@@ -480,7 +480,7 @@ def _pool(n: int) -> ThreadPoolExecutor:
     return _POOLS[n]
 
 
-_CTRL_XFRC = int(mujoco.mjtState.mjSTATE_CTRL | mujoco.mjtState.mjSTATE_XFRC_APPLIED)
+_CTRL_XFRC = _USER  # all user inputs: a rollout clears the ones it is not given
 
 
 class _Stepper:
