@@ -21,11 +21,10 @@ every physics step. :func:`plan_pushes` plans B worlds at once:
 * **the guided runs**: all worlds in lockstep, one physics step at a time:
   the planar states of all B worlds and the guide's wrenches for all B are
   computed at once with numpy (:class:`GuideBatch`), then each world takes
-  its physics step on its own scratch ``MjData`` (``nthread`` > 1: the worlds
-  in ``nthread`` lockstep groups on threads, each step a one-step rollout,
-  which releases the GIL where ``mj_step`` holds it). After the pulse the
-  settles of all worlds (no wrench) are one rollout call over fresh scratch
-  data. Each world re-aims on its own and leaves the lockstep when it is done;
+  its physics step on its own scratch ``MjData`` (``mj_step``, which holds the
+  GIL in these bindings: the pulses run on the calling thread). After the
+  pulse the settles of all worlds (no wrench) are one rollout call over fresh
+  scratch data (``nthread`` threads). Each world re-aims on its own and leaves the lockstep when it is done;
   a world that fails gets its own :class:`~mecanum_sim.errors.ConfigError`,
   the others go on.
 
@@ -238,7 +237,7 @@ def plan_pushes(
         body: Id of the chassis body (the one with the free joint), the same in every world.
         qposadr: Address of the chassis' free joint in ``qpos``.
         disturbances: What to realise in each world.
-        nthread: Threads of the unpushed runs and of the guided runs' lockstep groups (1: the calling thread).
+        nthread: Threads of the unpushed runs and of the settles after the pulses (1: the calling thread; the pulses run on it).
 
     Returns:
         Per world, what :func:`~mecanum_sim.push.plan_push` of that world alone
@@ -322,7 +321,7 @@ def plan_and_hold(
         elif not np.all(np.isfinite(w.base)):
             results[w.b] = _refuse(w.dist, "the physics faults without the push", w.largest)
             w.base = None
-    done = _guided_threads([w for w in worlds if w.base is not None], nthread)
+    done = _guided_lockstep([w for w in worlds if w.base is not None], nthread)
     share = (time.process_time() - cpu0) / max(1, len(worlds) - len(alone))
     for w, outcome in done:
         if isinstance(outcome, ConfigError):
@@ -454,23 +453,6 @@ def _base_run(w: _World) -> None:
     w.base = planar_batch(states[:, 1 + qa : 1 + qa + 7], states[:, 1 + m.nq + va : 1 + m.nq + va + 6])[0]
 
 
-def _guided_threads(worlds: list[_World], nthread: int) -> list[tuple[_World, object]]:
-    """:func:`_guided_lockstep` of the worlds, split into ``nthread`` lockstep groups on threads when nthread > 1.
-
-    ``mj_step`` holds the GIL in these bindings, ``mujoco.rollout`` releases it:
-    on threads each physics step is a one-step rollout on the world's own
-    data (:class:`_Stepper`, bitwise ``mj_step``), so the groups' physics runs
-    in parallel while their Python takes turns.
-    """
-    groups = min(nthread, len(worlds))
-    if groups <= 1:
-        return _guided_lockstep(worlds, mujoco.mj_step)
-    chunks = [worlds[g::groups] for g in range(groups)]
-    pool = _pool(groups)
-    futures = [pool.submit(lambda c: _guided_lockstep(c, _Stepper()), chunk) for chunk in chunks]
-    return [item for f in futures for item in f.result()]
-
-
 _POOLS: dict[int, ThreadPoolExecutor] = {}
 
 
@@ -480,44 +462,12 @@ def _pool(n: int) -> ThreadPoolExecutor:
     return _POOLS[n]
 
 
-_CTRL_XFRC = _USER  # all user inputs: a rollout clears the ones it is not given
-
-
-class _Stepper:
-    """``mj_step(model, data)`` as a one-step ``mujoco.rollout`` on ``data`` itself (the GIL released; bitwise mj_step).
-
-    The rollout starts from the data's own FULLPHYSICS state, warmstart, ctrl
-    and xfrc_applied (the inputs it would otherwise clear) and clears the
-    warning counters, which are added back as in the batched backend.
-    """
-
-    def __init__(self):
-        self.engine = _rollout_engine(1)
-        self.size = None
-
-    def __call__(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
-        if self.size != (model.nq, model.nv, model.nu, model.nbody):
-            self.size = (model.nq, model.nv, model.nu, model.nbody)
-            self.state = np.empty((1, mujoco.mj_stateSize(model, _FULL)))
-            self.warm = np.empty((1, model.nv))
-            self.control = np.empty((1, 1, mujoco.mj_stateSize(model, _CTRL_XFRC)))
-        mujoco.mj_getState(model, data, self.state[0], _FULL)
-        self.warm[0] = data.qacc_warmstart
-        mujoco.mj_getState(model, data, self.control[0, 0], _CTRL_XFRC)
-        counts = data.warning.number.copy()
-        self.engine.rollout(
-            [model], [data], self.state, self.control, control_spec=_CTRL_XFRC, skip_checks=True, nstep=1,
-            initial_warmstart=self.warm, state=None, sensordata=None, chunk_size=None,
-        )
-        data.warning.number[:] += counts
-
-
-def _guided_lockstep(worlds: list[_World], step) -> list[tuple[_World, object]]:
+def _guided_lockstep(worlds: list[_World], nthread: int) -> list[tuple[_World, object]]:
     """``push._guided`` of every world, in lockstep; per world its ConfigError or (rel, wrenches, tilt)."""
     done: list[tuple[_World, object]] = []
     active = list(worlds)
     while active:
-        pushed, wrenches, tilt, integrals = _run_guided(active, step)
+        pushed, wrenches, tilt, integrals = _run_guided(active, nthread)
         still = []
         for k, w in enumerate(active):
             outcome = _judge(w, pushed[k, : w.n_total + 1], wrenches[k, : w.guide.n], float(tilt[k]), integrals[k])
@@ -551,7 +501,7 @@ def _judge(w: _World, pushed: np.ndarray, wrenches: np.ndarray, tilt: float, int
     return rel, wrenches, tilt, integrals
 
 
-def _run_guided(worlds: list[_World], step) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def _run_guided(worlds: list[_World], nthread: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """``_Scratch.run`` with each world's guide: the pulses in lockstep, then the settles in one rollout.
 
     Returns:
@@ -598,16 +548,16 @@ def _run_guided(worlds: list[_World], step) -> tuple[np.ndarray, np.ndarray, np.
         integrals[g, i + 1] = integral[g]
         for k, row in zip(g, w):
             xfrc[k][:] = row
-            step(models[k], datas[k])
+            mujoco.mj_step(models[k], datas[k])
     for x in xfrc:
         x[:] = 0.0
     settling = [k for k in range(k_all) if n_total[k] > n_pulse[k]]
     if settling:
-        _settle(worlds, settling, pushed, tilt, step)
+        _settle(worlds, settling, pushed, tilt, nthread)
     return pushed, wrenches, tilt, integrals
 
 
-def _settle(worlds: list[_World], settling: list[int], pushed: np.ndarray, tilt: np.ndarray, step) -> None:
+def _settle(worlds: list[_World], settling: list[int], pushed: np.ndarray, tilt: np.ndarray, nthread: int) -> None:
     """The steps after the pulse (no wrench) of worlds ``settling``, from their scratch data, in one rollout.
 
     Fills ``pushed[k, n + 1 : n_total + 1]`` and raises ``tilt[k]`` by those
@@ -615,7 +565,7 @@ def _settle(worlds: list[_World], settling: list[int], pushed: np.ndarray, tilt:
     own scratch data instead, as ``_Scratch.run`` does.
     """
     runs = _rollout([worlds[k].scratch.model for k in settling], [worlds[k].scratch.data for k in settling],
-                    [worlds[k].n_total - worlds[k].guide.n for k in settling], 1)
+                    [worlds[k].n_total - worlds[k].guide.n for k in settling], nthread)
     qa, va = worlds[0].scratch.qa, worlds[0].scratch.va
     for k, run in zip(settling, runs):
         w = worlds[k]
@@ -625,7 +575,7 @@ def _settle(worlds: list[_World], settling: list[int], pushed: np.ndarray, tilt:
             q = np.empty((n_total - n, 7))
             v = np.empty((n_total - n, 6))
             for j in range(n_total - n):
-                step(m, d)
+                mujoco.mj_step(m, d)
                 q[j], v[j] = d.qpos[qa : qa + 7], d.qvel[va : va + 6]
         else:
             q, v = run[0][1:, qa : qa + 7], run[1][1:, va : va + 6]
