@@ -225,7 +225,7 @@ def main(argv=None) -> int:
     parser.add_argument("--duration", type=float, default=None, help="episode length [s] (default 30, --quick 12)")
     parser.add_argument("--sequential", type=int, default=None, help="sequential rollouts per measurement (default 4, --quick 2)")
     parser.add_argument("--no-closed-loop", action="store_true", help="physics only")
-    parser.add_argument("--plan-repeats", type=int, default=3, help="interleaved rounds of the planning timing (default 3)")
+    parser.add_argument("--plan-repeats", type=int, default=5, help="interleaved rounds of the planning timing (default 5)")
     args = parser.parse_args(argv)
     sizes = [int(s) for s in args.sizes.split(",")] if args.sizes else ([1, 2, 4, 8] if args.quick else [1, 2, 4, 8, 16, 32, 64])
     duration = args.duration or (12.0 if args.quick else 30.0)
