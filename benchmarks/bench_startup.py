@@ -228,7 +228,7 @@ def main() -> None:
     print(f"{'rollout over floor':50s} {(med['rollout'][0] - floor_wall) * 1e3:9.0f} {(med['rollout'][1] - floor_cpu) * 1e3:9.0f}")
     print(f"{'ratio rollout / floor (of the medians)':50s} {med['rollout'][0] / floor_wall:9.2f} {med['rollout'][1] / floor_cpu:9.2f}   (target <= 1.3 wall)")
     serial = floor_wall + med["D"][0]
-    print(f"{'(wall ratio over A+B+C+D, no core free for D)':50s} {med['rollout'][0] / serial:9.2f}")
+    print(f"{'wall ratio over A+B+C+D (D not overlapped)':50s} {med['rollout'][0] / serial:9.2f}")
     ratios = rows["ratio"]
     print(f"ratio per repeat: wall {min(r[0] for r in ratios):.2f}-{max(r[0] for r in ratios):.2f}, "
           f"CPU {min(r[1] for r in ratios):.2f}-{max(r[1] for r in ratios):.2f}")

@@ -73,7 +73,8 @@ class RolloutSpec:
         anfis_sha256: sha256 (hex) of the ANFIS file's bytes, or None. When set,
             the rollout refuses to run if the file now holds something else, and
             the spec's identity in a result store is the file's content, not
-            only its name: a retrained file never reuses the old file's results.
+            its path: a retrained file never reuses the old file's results, and
+            the same file gives the same key wherever it lies.
     """
 
     path: str = "circle"
@@ -106,6 +107,14 @@ class RolloutSpec:
                 raise ConfigError(f"a fixed q applies to the 'mpc' controller only (got controller {self.controller!r}); anfis-mpc picks q itself")
             if not (isinstance(self.q, (int, float)) and math.isfinite(self.q) and self.q > 0):
                 raise ConfigError(f"q must be a positive weight ratio, got {self.q!r}")
+
+    def identity_omits(self) -> tuple[str, ...]:
+        """Fields left out of the spec's identity in a result store: the ANFIS file's path once its sha256 stands for it.
+
+        So the same file gives the same key from a source checkout, an
+        installed package or another machine, and a changed file a new key.
+        """
+        return ("anfis",) if self.anfis_sha256 is not None else ()
 
     def label(self) -> str:
         if self.controller == "mpc":

@@ -94,27 +94,33 @@ OMIT_WHEN_NONE = "mecanum_sim.omit_when_none"
 NOT_IDENTITY = "mecanum_sim.not_identity"
 
 
-def plain(value: Any) -> Any:
+def plain(value: Any, *, identity: bool = False) -> Any:
     """``value`` as JSON values: dataclasses and NamedTuples as dicts, tuples as lists, numpy scalars and arrays as numbers and lists, paths as strings.
 
     Dataclass fields marked with :data:`OMIT_WHEN_NONE` are left out while None,
-    those marked with :data:`NOT_IDENTITY` always.
+    those marked with :data:`NOT_IDENTITY` always. With ``identity`` (the form
+    :func:`spec_hash` hashes), a dataclass that has an ``identity_omits()``
+    method also leaves out the fields it names (e.g. a file's path once the
+    file's digest stands for it).
 
     Raises:
         TypeError: A value has no plain form (say which type).
     """
     if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        omits = set(value.identity_omits()) if identity and hasattr(value, "identity_omits") else set()
         return {
-            f.name: plain(getattr(value, f.name))
+            f.name: plain(getattr(value, f.name), identity=identity)
             for f in dataclasses.fields(value)
-            if not f.metadata.get(NOT_IDENTITY) and not (f.metadata.get(OMIT_WHEN_NONE) and getattr(value, f.name) is None)
+            if f.name not in omits
+            and not f.metadata.get(NOT_IDENTITY)
+            and not (f.metadata.get(OMIT_WHEN_NONE) and getattr(value, f.name) is None)
         }
     if isinstance(value, tuple) and hasattr(value, "_asdict"):
-        return {k: plain(v) for k, v in value._asdict().items()}
+        return {k: plain(v, identity=identity) for k, v in value._asdict().items()}
     if isinstance(value, Mapping):
-        return {str(k): plain(v) for k, v in value.items()}
+        return {str(k): plain(v, identity=identity) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
-        return [plain(v) for v in value]
+        return [plain(v, identity=identity) for v in value]
     if value is None or isinstance(value, (bool, int, float, str)):
         return value
     if isinstance(value, os.PathLike):
@@ -142,7 +148,7 @@ def spec_hash(spec: Any) -> str:
     form, integral floats as integers. The same spec gives the same hash in
     any process, on any machine and Python version.
     """
-    text = json.dumps(_canonical_numbers(plain(spec)), sort_keys=True, separators=(",", ":"), ensure_ascii=True)
+    text = json.dumps(_canonical_numbers(plain(spec, identity=True)), sort_keys=True, separators=(",", ":"), ensure_ascii=True)
     return hashlib.sha256(text.encode("ascii")).hexdigest()
 
 
@@ -245,6 +251,28 @@ class ResultStore:
         """The records held (resumed ones first), one per key."""
         return list(self._records.values())
 
+    @property
+    def tasks(self) -> set[str]:
+        """The job functions (:func:`task_name`) whose records the store holds."""
+        return {task for task, _ in self._records}
+
+    def check_task(self, task: str) -> None:
+        """Refuse to add records of ``task`` to a store that holds only other tasks' records (another command's store).
+
+        A store may hold several tasks' records (they never stand in for each
+        other); the CLI's commands call this so that ``--store`` of another
+        command is an error, not a silent mix.
+
+        Raises:
+            StoreError: The store holds records, none of them of ``task``.
+        """
+        held = self.tasks
+        if held and task not in held:
+            raise StoreError(
+                f"result store {str(self.path)!r} holds the records of another command ({', '.join(sorted(held))}), "
+                f"not of this one ({task}); choose another file"
+            )
+
     def get(self, task: str, hash_: str) -> StoreRecord | None:
         """The record of job ``hash_`` of ``task``, or None if it has not finished."""
         return self._records.get((task, hash_))
@@ -265,7 +293,7 @@ class ResultStore:
         obj = {
             "schema": SCHEMA,
             "task": task,
-            "spec_hash": spec_hash(spec_plain),
+            "spec_hash": spec_hash(spec),
             "spec": spec_plain,
             "seed": spec_plain.get("seed") if isinstance(spec_plain, dict) else None,
             "versions": outcome.versions or {},

@@ -29,7 +29,7 @@ time in [5, 20] s, all drawn from ``numpy.random.default_rng(seed)``.
 **Backend: kinematic.** The labels must say which q the *controller*
 prefers, and the ideal model is where the MPC's prediction is exact, so
 the lookahead measures the controller and not a particular floor; it is also
-what the paper trained on (SIMULINK, ideal model) and ~100x cheaper and
+what the paper trained on (SIMULINK, ideal model) and ~45x cheaper and
 exactly reproducible. Evaluating the trained ANFIS-MPC in MuJoCo then shows
 how the choice carries over to slip.
 
@@ -70,7 +70,8 @@ __all__ = ["KinematicPlant", "BatchedMuJoCoPlant", "LabelJob", "label_run", "tra
 class LabelConfig:
     """How training data is collected (see the module docstring)."""
 
-    runs: int = 20
+    #: Not part of a labelled run's identity in a result store: run r's data do not depend on how many runs there are.
+    runs: int = field(default=20, metadata={NOT_IDENTITY: True})
     candidates: int = 12
     lookahead_steps: int = 6
     heading_weight: float = 1.0

@@ -36,6 +36,8 @@ def _source_digest() -> str:
     digest = hashlib.sha256()
     for root, pattern in roots:
         for file in sorted(root.rglob(pattern)):
+            if root.name == "mecanum_sim" and file.relative_to(root).parts[0] == "models":
+                continue  # an installed package holds the models (and their __init__.py) inside; they count below
             digest.update(f"{root.name}/{file.relative_to(root).as_posix()}\0".encode())
             digest.update(file.read_bytes())
     return digest.hexdigest()[:16]

@@ -193,3 +193,37 @@ def test_label_config_refuses_runs_too_short_for_their_push():
         LabelConfig(runs=2, duration_s=5.0)
     LabelConfig(runs=2, duration_s=5.0, disturbance_max_m=0.0)
     LabelConfig(runs=1, duration_s=2.0)  # run 0 is never pushed
+
+
+def _doubled(job: dict) -> dict:
+    return {"y": 2 * job["x"]}
+
+
+def test_train_anfis_refuses_the_store_of_another_command(tmp_path, capsys):
+    from mecanum_sim.engine import SerialEngine
+    from mecanum_sim.store import ResultStore
+
+    store = tmp_path / "other.jsonl"
+    with SerialEngine() as engine, ResultStore(store) as opened:
+        engine.map(_doubled, [{"x": 1}], progress=False, store=opened)
+    before = store.read_text()
+    code = main(["train-anfis", "--path", "infinity", "--runs", "1", "--epochs", "2", "--out-dir", str(tmp_path), "--engine", "serial", "--quiet", "--store", str(store), "--resume"])
+    assert code == 2 and "holds the records of another command" in capsys.readouterr().err
+    assert store.read_text() == before
+
+
+def test_compare_takes_the_anfis_files_of_a_folder(tmp_path, capsys):
+    assert main(["compare", "--backend", "kinematic", "--paths", "infinity", "--seeds", "4", "--anfis-dir", str(tmp_path), "--quiet"]) == 2
+    assert "train-anfis --out-dir DIR" in capsys.readouterr().err
+    assert main(["compare", "--backend", "kinematic", "--paths", "infinity", "--seeds", "4", "--anfis-dir", str(tmp_path / "nope"), "--quiet"]) == 2
+    assert "is not a folder" in capsys.readouterr().err
+
+
+def test_compare_runs_the_anfis_files_of_a_folder(tmp_path, capsys):
+    import shutil
+
+    shutil.copy(anfis_file("infinity"), tmp_path / "anfis_infinity_mine.json")
+    args = ["compare", "--backend", "kinematic", "--paths", "infinity", "--seeds", "4", "--duration", "20", "--anfis-dir", str(tmp_path), "--anfis-tag", "mine", "--quiet", "--engine", "serial"]
+    assert main(args + ["--json", str(tmp_path / "c.json")]) == 0
+    cells = json.loads((tmp_path / "c.json").read_text())["cells"]
+    assert cells and "88 rollouts (88 run)" in capsys.readouterr().out

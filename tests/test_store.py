@@ -47,6 +47,26 @@ def test_an_optional_identity_field_keeps_old_records_and_tells_files_apart():
     assert len({spec_hash(old), spec_hash(a), spec_hash(b)}) == 3
 
 
+def test_the_anfis_digest_stands_for_the_files_path():
+    """The same ANFIS file gives the same key from a checkout, an install or another machine."""
+    a = RolloutSpec(path="circle", anfis="/checkout/models/anfis_circle_mujoco.json", anfis_sha256="a" * 64)
+    b = RolloutSpec(path="circle", anfis="/site-packages/mecanum_sim/models/anfis_circle_mujoco.json", anfis_sha256="a" * 64)
+    c = RolloutSpec(path="circle", anfis="/checkout/models/anfis_circle_mujoco.json", anfis_sha256="c" * 64)
+    assert spec_hash(a) == spec_hash(b) != spec_hash(c)
+    # without a digest the path is all there is to go by
+    assert spec_hash(RolloutSpec(path="circle", anfis="x.json")) != spec_hash(RolloutSpec(path="circle", anfis="y.json"))
+
+
+def test_a_store_of_another_command_is_refused_by_check_task(tmp_path):
+    path = tmp_path / "runs.jsonl"
+    with SerialEngine() as engine, ResultStore(path) as store:
+        store.check_task(task_name(square))  # empty: anything may start it
+        engine.map(square, jobs(2), progress=False, store=store)
+        store.check_task(task_name(square))
+        with pytest.raises(StoreError, match="holds the records of another command"):
+            store.check_task(task_name(cube))
+
+
 def test_a_rollout_refuses_an_anfis_file_that_changed(tmp_path):
     import shutil
 

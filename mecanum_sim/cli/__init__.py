@@ -29,19 +29,24 @@ from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from typing import NoReturn
 
-from mecanum_sim.cli import compare, evaluate, rollout, train
 from mecanum_sim.cli.args import EXIT_CODES, EXIT_INTERRUPTED, EXIT_TERMINATED, EXIT_USAGE, Parser
 from mecanum_sim.errors import MecanumSimError
 
-__all__ = ["build_parser", "main", "run"]
+__all__ = ["PROG", "build_parser", "main", "run"]
+
+#: The command's name in messages.
+PROG = "mecanum-sim"
 
 
 def build_parser() -> Parser:
     """The ``mecanum-sim`` argument parser with its commands."""
     from mecanum_sim import __version__
+    # Here, not at import: importing the commands loads the registries, and a Ctrl-C
+    # in that time must end in main's one-line message, not a traceback.
+    from mecanum_sim.cli import compare, evaluate, rollout, train
 
     parser = Parser(
-        prog="mecanum-sim",
+        prog=PROG,
         description="Path tracking of a Mecanum chassis in MuJoCo: MPC and ANFIS-MPC (Pang et al. 2021), headless.",
         epilog=EXIT_CODES,
         formatter_class=argparse.RawDescriptionHelpFormatter,
@@ -102,11 +107,17 @@ def _interrupt_behind(exc: BaseException | None) -> KeyboardInterrupt | None:
     return None
 
 
+def _name(args: argparse.Namespace | None) -> str:
+    """``mecanum-sim <command>`` for messages (just the program before the arguments are parsed)."""
+    return f"{PROG} {args.command}" if args is not None else PROG
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command in ``argv`` (default: ``sys.argv[1:]``); returns the exit code."""
-    parser = build_parser()
-    args = parser.parse_args(argv)
+    args = None
     try:
+        parser = build_parser()  # imports the registries: a Ctrl-C can come this early
+        args = parser.parse_args(argv)
         with _command_process():
             return args.run(args)
     except BrokenPipeError:
@@ -119,17 +130,19 @@ def main(argv: Sequence[str] | None = None) -> int:
         if interrupt is None:
             raise
         what, code = ("terminated", EXIT_TERMINATED) if isinstance(interrupt, _Terminated) else ("interrupted", EXIT_INTERRUPTED)
-        print(f"{parser.prog} {args.command}: {what}; no partial output was written", file=sys.stderr)
+        store = getattr(args, "store", None)
+        kept = f"; the finished runs are kept in the result store {store!r} (continue with --resume)" if store else ""
+        print(f"{_name(args)}: {what}; no partial output was written{kept}", file=sys.stderr)
         return code
     except _user_errors() as exc:
         # Project errors and the controllers' ControllerError / ANFISFormatError are
         # problems with what the user gave: one line, exit 2. Anything else is a bug
         # and keeps its traceback.
         msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-        print(f"{parser.prog} {args.command}: error: {msg}", file=sys.stderr)
+        print(f"{_name(args)}: error: {msg}", file=sys.stderr)
         return EXIT_USAGE
     except OSError as exc:
-        print(f"{parser.prog} {args.command}: error: {exc.strerror or exc}: {exc.filename or ''}".rstrip(": "), file=sys.stderr)
+        print(f"{_name(args)}: error: {exc.strerror or exc}: {exc.filename or ''}".rstrip(": "), file=sys.stderr)
         return EXIT_USAGE
 
 

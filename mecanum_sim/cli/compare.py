@@ -34,7 +34,7 @@ def add_parser(sub) -> None:
         help="the paper's Tables 4-11 as ensembles: ANFIS-MPC vs fixed MPC over N paired seeds, with CIs and tests",
         description=(
             "Every cell (backend x paper path x push) runs ANFIS-MPC, the fixed MPC at the paper's q, a fixed-q sweep "
-            "(5-200) and a retuned sweep (rho = 1000) on the same N seeds (paired). Prints mean, sd and 95 %% BCa "
+            "(5-200) and a retuned sweep (rho = 1000) on the same N seeds (paired). Prints mean, sd and 95 % BCa "
             "bootstrap CI of each metric over a common window t >= 15 s, and ANFIS-MPC against the paper's q, the best "
             "fixed q and the best retuned MPC (each chosen on one half of the seeds, reported on the other): paired P_or "
             "with its CI, win rate and Wilcoxon / sign test (* = p < 0.05)."
@@ -43,8 +43,9 @@ def add_parser(sub) -> None:
     add_scenario_options(c, single=False)
     c.add_argument("--backend", default="mujoco,kinematic", help="comma-separated backends: mujoco, kinematic (default: mujoco,kinematic)")
     c.add_argument("--paths", default="circle,infinity", help="comma-separated paper paths (default: circle,infinity)")
-    c.add_argument("--seeds", type=_seed_count, default=DEFAULT_SEEDS, metavar="N", help=f"seeds per arm and cell, paired across arms (default: {DEFAULT_SEEDS}: the mean dl peak's CI half-width is within +-10 %% of the mean in the MuJoCo cells)")
-    c.add_argument("--anfis-tag", default=None, metavar="TAG", help="ANFIS-MPC uses models/anfis_<path>_<TAG>.json, e.g. 'mujoco' for the files of `train-anfis --backend mujoco` (default: models/anfis_<path>.json)")
+    c.add_argument("--seeds", type=_seed_count, default=DEFAULT_SEEDS, metavar="N", help=f"seeds per arm and cell, paired across arms, 4 to 1000 (default: {DEFAULT_SEEDS}: the mean dl peak's CI half-width is within +-10 %% of the mean in the MuJoCo cells)")
+    c.add_argument("--anfis-tag", default=None, metavar="TAG", help="ANFIS-MPC uses anfis_<path>_<TAG>.json, e.g. 'mujoco' for the files of `train-anfis --backend mujoco` (default: anfis_<path>.json)")
+    c.add_argument("--anfis-dir", type=file_name, default=None, metavar="DIR", help="folder of the ANFIS files, e.g. anfis_out for the files `mecanum-sim train-anfis` writes (default: the shipped models/ folder)")
     add_engine_options(c, "rollouts")
     c.add_argument("--store", type=file_name, default=None, metavar="FILE.jsonl", help="append every finished rollout to this JSON Lines result store (spec hash, seed, versions, metrics)")
     c.add_argument("--resume", action="store_true", help="continue the sweep in --store: stored rollouts are not run again")
@@ -88,7 +89,7 @@ def _jobs(args: argparse.Namespace):
     backends, paths = _names(args.backend), _names(args.paths)
     validate(backends, paths, 0, 1, args.duration)
     cells = [Cell(b, p, pushed) for b in backends for p in paths for pushed in (False, True)]
-    jobs = ensemble_jobs(cells, list(range(args.seeds)), args.duration, _anfis_files(paths, args.anfis_tag))
+    jobs = ensemble_jobs(cells, list(range(args.seeds)), args.duration, _anfis_files(paths, args.anfis_tag, args.anfis_dir))
     extra = dict(variant=args.variant, floor_friction=args.floor_friction, control_period=args.control_period)
     overrides = mpc_overrides(args)
     jobs = [(c, a, s, replace(spec, **extra, mpc={**overrides, **spec.mpc})) for c, a, s, spec in jobs]
@@ -100,15 +101,22 @@ def _jobs(args: argparse.Namespace):
     return jobs
 
 
-def _anfis_files(paths: list[str], tag: str | None) -> dict[str, str]:
+def _anfis_files(paths: list[str], tag: str | None, folder: str | None) -> dict[str, str]:
+    """The ANFIS file of each path: ``<folder>/anfis_<path>[_<tag>].json`` (default folder: the shipped models/)."""
     from mecanum_sim.training import anfis_file
 
-    if tag is None:
+    if tag is None and folder is None:
         return {}
-    files = {p: str(anfis_file(f"{p}_{tag}")) for p in paths}
+    if folder is not None and not FilePath(folder).is_dir():
+        raise ConfigError(f"--anfis-dir {folder!r} is not a folder; give the folder `mecanum-sim train-anfis --out-dir DIR` wrote (default anfis_out)")
+    files = {p: str(anfis_file(p if tag is None else f"{p}_{tag}", folder)) for p in paths}
     for file in files.values():
         if not FilePath(file).is_file():
-            raise ConfigError(f"ANFIS file {file!r} does not exist; write it with `mecanum-sim train-anfis --backend {tag}` or choose another --anfis-tag")
+            raise ConfigError(
+                f"ANFIS file {file!r} does not exist. `mecanum-sim train-anfis --out-dir DIR` writes anfis_<path>.json "
+                "(with --backend mujoco: anfis_<path>_mujoco.json) into DIR (default anfis_out); "
+                "compare them with --anfis-dir DIR (and --anfis-tag mujoco)"
+            )
     return files
 
 
@@ -116,7 +124,7 @@ def run(args: argparse.Namespace) -> int:
     """Run the ``compare`` command; returns the exit code."""
     from mecanum_sim.engine import make_engine
     from mecanum_sim.ensemble import analyse, window_metrics
-    from mecanum_sim.store import ResultStore
+    from mecanum_sim.store import ResultStore, task_name
 
     check_scenario_size(args, None)
     refuse_same_files({"--json": args.json, "--markdown": args.markdown, "--store": args.store})
@@ -131,15 +139,20 @@ def run(args: argparse.Namespace) -> int:
     start = time.perf_counter()
     store = ResultStore(args.store, resume=args.resume) if args.store else contextlib.nullcontext()
     with make_engine(args.engine, workers=args.workers, address=args.ray_address) as engine, store as opened:
+        if opened is not None:
+            opened.check_task(task_name(window_metrics))
+        held = len(opened) if opened is not None else 0
         metrics = engine.map(window_metrics, [spec for *_, spec in jobs], progress=progress_enabled(args), desc="rollouts", store=opened)
         workers = engine.workers
+        ran = len(opened) - held if opened is not None else len(jobs)
     report = analyse(jobs, metrics, list(range(args.seeds)))
     wall = time.perf_counter() - start
     table = markdown_table(report)
     print(f"dl in cm, dphi in 0.01 rad (the paper's Eq. 29 units) over t >= {report.window_start_s:g} s; mean [95 % BCa CI] over N paired seeds")
     print("P_or = (baseline - anfis) / baseline of the means (Eq. 32) with a paired bootstrap CI; win = share of seeds ANFIS-MPC is better; * = paired test p < 0.05")
     print(table)
-    print(f"{len(jobs)} rollouts in {wall:.1f} s wall on {workers} worker(s) ({args.engine} engine)")
+    reused = f", {len(jobs) - ran} taken from the store" if ran < len(jobs) else ""
+    print(f"{len(jobs)} rollouts ({ran} run{reused}) in {wall:.1f} s wall on {workers} worker(s) ({args.engine} engine)")
     if args.markdown:
         write_text(args.markdown, table + "\n", "Markdown table")
     if args.json:

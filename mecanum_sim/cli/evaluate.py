@@ -21,7 +21,7 @@ def add_parser(sub) -> None:
         help="score controllers or policies on the task suite over N seeds: leaderboard as Markdown and JSON",
         description=(
             "Run every AGENT on every task for N seeds on the rollout engine and print a leaderboard: per task the "
-            "mean [95 %% BCa CI] of the return, success rate, dl peak and RMS [cm], dphi peak [0.01 rad] (after the "
+            "mean [95 % BCa CI] of the return, success rate, dl peak and RMS [cm], dphi peak [0.01 rad] (after the "
             "first quarter of each episode) and the controller time. AGENT: a registered controller (mpc, anfis-mpc, "
             "feedforward, zero), 'package.module:factory' (factory(env) -> controller), 'policy:package.module:function' "
             "(obs -> action) or 'sb3:model.zip' (stable-baselines3, pip install 'mecanum-sim[rl]')."

@@ -78,8 +78,8 @@ def _out_dir(args: argparse.Namespace) -> FilePath:
 def run(args: argparse.Namespace) -> int:
     """Run the ``train-anfis`` command; returns the exit code."""
     from mecanum_sim.engine import make_engine
-    from mecanum_sim.store import ResultStore
-    from mecanum_sim.training import train_and_save
+    from mecanum_sim.store import ResultStore, task_name
+    from mecanum_sim.training import label_run, train_and_save
 
     paths = ["circle", "infinity"] if args.path == "all" else [args.path]
     for p in paths:
@@ -94,6 +94,8 @@ def run(args: argparse.Namespace) -> int:
     progress = progress_enabled(args)
     store = ResultStore(args.store, resume=args.resume) if args.store else contextlib.nullcontext()
     with make_engine(args.engine, workers=args.workers, address=args.ray_address) as engine, store as opened:
+        if opened is not None:
+            opened.check_task(task_name(label_run))
         for p in paths:
             t0 = time.perf_counter()
             stem = f"anfis_{p}" if args.backend == "kinematic" else f"anfis_{p}_{args.backend}"
