@@ -254,6 +254,16 @@ def test_ray_bit_identical_to_serial_and_resumes_from_store(ray_engine, referenc
     assert len(load(tmp_path / "ray.jsonl")) == len(specs)
 
 
+def test_ray_labels_the_same_anfis_data_as_serial(ray_engine):
+    """train-anfis's labelled runs (MuJoCo lookahead batch included) are the same on Ray as in this process."""
+    from mecanum_sim.training import LabelConfig, collect
+
+    cfg = LabelConfig(runs=2, duration_s=6.0, candidates=3, lookahead_steps=2, backend="mujoco")  # run 1 is pushed
+    serial, on_ray = collect("circle", cfg), collect("circle", cfg, engine=ray_engine)
+    assert serial.X.shape == (24, 2)
+    assert np.array_equal(serial.X, on_ray.X) and np.array_equal(serial.q, on_ray.q)
+
+
 _JOIN_SCRIPT = """
 import json, sys
 sys.path.insert(0, {tests!r})
