@@ -18,7 +18,6 @@ import numpy as np
 
 from mecanum_sim.disturbance import check_push_fits
 from mecanum_sim.errors import ConfigError
-from mecanum_sim.store import OMIT_WHEN_NONE
 
 __all__ = ["check_push_completes", "rescore", "run_specs", "fixed_q_sweep", "CONTROLLERS", "PAPER_RESULTS", "RolloutSpec", "make_env", "make_controller", "run_spec", "paper_cases"]
 
@@ -93,7 +92,7 @@ class RolloutSpec:
     initial_pose: tuple[float, float, float] | None = None
     mpc: dict = field(default_factory=dict)
     randomization: Any = "default"
-    anfis_sha256: str | None = field(default=None, metadata={OMIT_WHEN_NONE: True})
+    anfis_sha256: str | None = None
 
     def __post_init__(self) -> None:
         if self.controller not in CONTROLLERS:
@@ -109,12 +108,14 @@ class RolloutSpec:
                 raise ConfigError(f"q must be a positive weight ratio, got {self.q!r}")
 
     def identity_omits(self) -> tuple[str, ...]:
-        """Fields left out of the spec's identity in a result store: the ANFIS file's path once its sha256 stands for it.
+        """Fields left out of the spec's identity in a result store (:func:`mecanum_sim.store.spec_hash`).
 
-        So the same file gives the same key from a source checkout, an
-        installed package or another machine, and a changed file a new key.
+        The ANFIS file's path once its sha256 stands for it, so the same file
+        gives the same key from a source checkout, an installed package or
+        another machine, and a changed file a new key; the unset digest
+        otherwise, so records made before the field existed keep their keys.
         """
-        return ("anfis",) if self.anfis_sha256 is not None else ()
+        return ("anfis",) if self.anfis_sha256 is not None else ("anfis_sha256",)
 
     def label(self) -> str:
         if self.controller == "mpc":

@@ -85,23 +85,14 @@ class StoreRecord:
         return (self.task, self.spec_hash)
 
 
-#: Field metadata key: a dataclass field marked ``{OMIT_WHEN_NONE: True}`` is left out of its
-#: plain form (and so of its spec hash) while it is None. A field added to a job
-#: spec after records exist is marked so: the records made before keep their identity.
-OMIT_WHEN_NONE = "mecanum_sim.omit_when_none"
-#: Field metadata key: a field marked ``{NOT_IDENTITY: True}`` says how a job runs, not what
-#: it computes (e.g. its thread count), and is always left out of the plain form.
-NOT_IDENTITY = "mecanum_sim.not_identity"
-
-
 def plain(value: Any, *, identity: bool = False) -> Any:
     """``value`` as JSON values: dataclasses and NamedTuples as dicts, tuples as lists, numpy scalars and arrays as numbers and lists, paths as strings.
 
-    Dataclass fields marked with :data:`OMIT_WHEN_NONE` are left out while None,
-    those marked with :data:`NOT_IDENTITY` always. With ``identity`` (the form
-    :func:`spec_hash` hashes), a dataclass that has an ``identity_omits()``
-    method also leaves out the fields it names (e.g. a file's path once the
-    file's digest stands for it).
+    With ``identity`` (the form :func:`spec_hash` hashes), a dataclass with an
+    ``identity_omits()`` method leaves out the fields it names: how a job runs
+    rather than what it computes (a thread count), a field added after records
+    exist while it is unset (so they keep their keys), or a file's path once
+    the file's digest stands for it.
 
     Raises:
         TypeError: A value has no plain form (say which type).
@@ -112,8 +103,6 @@ def plain(value: Any, *, identity: bool = False) -> Any:
             f.name: plain(getattr(value, f.name), identity=identity)
             for f in dataclasses.fields(value)
             if f.name not in omits
-            and not f.metadata.get(NOT_IDENTITY)
-            and not (f.metadata.get(OMIT_WHEN_NONE) and getattr(value, f.name) is None)
         }
     if isinstance(value, tuple) and hasattr(value, "_asdict"):
         return {k: plain(v, identity=identity) for k, v in value._asdict().items()}

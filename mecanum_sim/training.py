@@ -48,7 +48,7 @@ from __future__ import annotations
 import csv
 import math
 import os
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path as FilePath
 
 import numpy as np
@@ -60,7 +60,6 @@ from mecanum_sim.errors import ConfigError
 from mecanum_sim.files import atomic_output
 from mecanum_sim.kinematics import integrate_pose
 from mecanum_sim.paths import PAPER_PATHS, get_path
-from mecanum_sim.store import NOT_IDENTITY
 from mecanum_sim.versions import versions
 
 __all__ = ["KinematicPlant", "BatchedMuJoCoPlant", "LabelJob", "label_run", "train_single_threaded", "LabelConfig", "TrainConfig", "TrainingData", "collect", "train", "train_and_save", "anfis_file", "label_step", "label_step_batched"]
@@ -70,8 +69,7 @@ __all__ = ["KinematicPlant", "BatchedMuJoCoPlant", "LabelJob", "label_run", "tra
 class LabelConfig:
     """How training data is collected (see the module docstring)."""
 
-    #: Not part of a labelled run's identity in a result store: run r's data do not depend on how many runs there are.
-    runs: int = field(default=20, metadata={NOT_IDENTITY: True})
+    runs: int = 20
     candidates: int = 12
     lookahead_steps: int = 6
     heading_weight: float = 1.0
@@ -84,6 +82,10 @@ class LabelConfig:
     control_period_s: float = 0.5
     seed: int = 0
     backend: str = "kinematic"
+
+    def identity_omits(self) -> tuple[str, ...]:
+        """Not part of a labelled run's identity in a result store: run r's data do not depend on how many runs there are."""
+        return ("runs",)
 
     def __post_init__(self) -> None:
         for name in ("runs", "candidates", "lookahead_steps"):
@@ -362,7 +364,11 @@ class LabelJob:
     path: str
     run: int
     mpc: MPCConfig
-    threads: int = field(default=1, metadata={NOT_IDENTITY: True})
+    threads: int = 1
+
+    def identity_omits(self) -> tuple[str, ...]:
+        """The thread count is how the run is computed, not what: not part of its identity in a result store."""
+        return ("threads",)
 
 
 def label_run(job: LabelJob) -> dict:
