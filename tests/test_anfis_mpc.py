@@ -15,7 +15,8 @@ from controllers.types import ControllerConfigError
 from mecanum_sim.cli import main
 from mecanum_sim.kinematics import ChassisKinematics, default_chassis_table
 from mecanum_sim.paths import get_path
-from mecanum_sim.training import BatchedMuJoCoPlant, LabelConfig, TrainConfig, anfis_file, collect, label_step, label_step_batched, train
+from mecanum_sim.labelling import BatchedMuJoCoPlant, LabelConfig, collect, label_step, label_step_batched
+from mecanum_sim.training import TrainConfig, anfis_file, train
 
 M = ChassisKinematics.from_table(default_chassis_table()).body_from_wheel
 REF = get_path("circle").sample(0.5 * np.arange(120))

@@ -256,7 +256,7 @@ def test_ray_bit_identical_to_serial_and_resumes_from_store(ray_engine, referenc
 
 def test_ray_labels_the_same_anfis_data_as_serial(ray_engine):
     """train-anfis's labelled runs (MuJoCo lookahead batch included) are the same on Ray as in this process."""
-    from mecanum_sim.training import LabelConfig, collect
+    from mecanum_sim.labelling import LabelConfig, collect
 
     cfg = LabelConfig(runs=2, duration_s=6.0, candidates=3, lookahead_steps=2, backend="mujoco")  # run 1 is pushed
     serial, on_ray = collect("circle", cfg), collect("circle", cfg, engine=ray_engine)

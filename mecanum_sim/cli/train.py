@@ -28,7 +28,7 @@ DEFAULT_OUT_DIR = "anfis_out"
 
 def add_parser(sub) -> None:
     """Add the ``train-anfis`` command to the subparsers ``sub``."""
-    t = sub.add_parser("train-anfis", help="collect labelled data, train the ANFIS, write anfis_out/anfis_<path>.json", description="Collect (dl, dphi) -> q training data with the automatic labelling rule (on the kinematic backend by default), train the 64-rule ANFIS and write it (see mecanum_sim/training.py).")
+    t = sub.add_parser("train-anfis", help="collect labelled data, train the ANFIS, write anfis_out/anfis_<path>.json", description="Collect (dl, dphi) -> q training data with the automatic labelling rule (on the kinematic backend by default), train the 64-rule ANFIS and write it (see mecanum_sim/labelling.py and mecanum_sim/training.py).")
     t.add_argument("--path", default="all", help="'circle', 'infinity' or 'all' (default: all)")
     t.add_argument("--seed", type=seed, default=0, help="seed of the run variations, an integer >= 0; same seed, same file (default: 0)")
     t.add_argument("--runs", type=int, default=None, help="labelled episodes per path (default: 20)")
@@ -47,7 +47,8 @@ def add_parser(sub) -> None:
 
 
 def _configs(args: argparse.Namespace):
-    from mecanum_sim.training import LabelConfig, TrainConfig
+    from mecanum_sim.labelling import LabelConfig
+    from mecanum_sim.training import TrainConfig
 
     label_kwargs = {"seed": args.seed, "backend": args.backend}
     for name, key in (("runs", "runs"), ("candidates", "candidates"), ("lookahead", "lookahead_steps")):
@@ -79,7 +80,8 @@ def run(args: argparse.Namespace) -> int:
     """Run the ``train-anfis`` command; returns the exit code."""
     from mecanum_sim.engine import make_engine
     from mecanum_sim.store import ResultStore, task_name
-    from mecanum_sim.training import label_run, train_and_save
+    from mecanum_sim.labelling import label_run
+    from mecanum_sim.training import train_and_save
 
     paths = ["circle", "infinity"] if args.path == "all" else [args.path]
     for p in paths:
