@@ -79,7 +79,7 @@ from mecanum_sim.push import (
     plan_push,
 )
 
-__all__ = ["plan_pushes", "plan_and_hold", "Held", "GuideBatch", "planar_batch"]
+__all__ = ["plan_pushes", "plan_and_hold", "Held", "GuideBatch", "planar_batch", "rollout_engine"]
 
 _FULL = mujoco.mjtState.mjSTATE_FULLPHYSICS
 #: The user inputs a rollout takes as controls (ctrl, applied forces, ...): all, else it clears them.
@@ -357,7 +357,12 @@ def _setup(b: int, model, data, body: int, qposadr: int, dist: Disturbance) -> _
     return _World(b, scratch, dist, guide, n + int(round(dist.settle_s / dt)), largest)
 
 
-def _rollout_engine(nthread: int):
+def rollout_engine(nthread: int = 1):
+    """This thread's ``mujoco.rollout.Rollout`` with ``nthread`` threads of its own (1: it runs on the calling thread).
+
+    Kept per thread and thread count: a Rollout object must not be shared by
+    threads, and building one (with its pool) costs more than a short rollout.
+    """
     engines = getattr(_LOCAL, "engines", None)
     if engines is None:
         engines = _LOCAL.engines = {}
@@ -391,7 +396,7 @@ def _rollout(models, datas, nsteps: list[int], nthread: int) -> list[tuple[np.nd
     nthread = max(1, min(nthread, len(datas)))
     scratch = [mujoco.MjData(m0) for _ in range(nthread)]  # fresh: xfrc_applied zero
     out = np.empty((len(datas), nstep, nstate))
-    _rollout_engine(nthread).rollout(
+    rollout_engine(nthread).rollout(
         list(models), scratch, np.ascontiguousarray(states[:, 0]), control, control_spec=_USER, skip_checks=True,
         nstep=nstep, initial_warmstart=warm, state=out, sensordata=None, chunk_size=None,
     )
@@ -419,15 +424,15 @@ def _base_runs(worlds: list[_World], nthread: int) -> None:
         for w in worlds:
             _base_run(w)
         return
-    pool = _pool(groups)
-    for f in [pool.submit(_base_run, w) for w in worlds]:
-        f.result()
+    with ThreadPoolExecutor(groups, thread_name_prefix="push-batch") as pool:  # ~0.1 ms to start, against ~20 ms per plan
+        for f in [pool.submit(_base_run, w) for w in worlds]:
+            f.result()
 
 
 def _base_run(w: _World) -> None:
     m, d = w.scratch.model, w.scratch.data
     qa, va = w.scratch.qa, w.scratch.va
-    engine = _rollout_engine(1)
+    engine = rollout_engine(1)
     nstate, nin = mujoco.mj_stateSize(m, _FULL), mujoco.mj_stateSize(m, _USER)
     states = np.empty((w.n_total + 1, nstate))
     mujoco.mj_getState(m, d, states[0], _FULL)
@@ -451,15 +456,6 @@ def _base_run(w: _World) -> None:
             w.shadow = np.empty(mujoco.mj_stateSize(m, _STATE_SPEC))
             mujoco.mj_getState(m, d, w.shadow, _STATE_SPEC)
     w.base = planar_batch(states[:, 1 + qa : 1 + qa + 7], states[:, 1 + m.nq + va : 1 + m.nq + va + 6])[0]
-
-
-_POOLS: dict[int, ThreadPoolExecutor] = {}
-
-
-def _pool(n: int) -> ThreadPoolExecutor:
-    if n not in _POOLS:
-        _POOLS[n] = ThreadPoolExecutor(n, thread_name_prefix="push-batch")
-    return _POOLS[n]
 
 
 def _guided_lockstep(worlds: list[_World], nthread: int) -> list[tuple[_World, object]]:

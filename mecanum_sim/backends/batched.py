@@ -59,7 +59,6 @@ is the same ``mujoco_warning``.
 from __future__ import annotations
 
 import copy
-import threading
 from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import replace
@@ -80,17 +79,6 @@ _FULL = mujoco.mjtState.mjSTATE_FULLPHYSICS
 _CTRL = int(mujoco.mjtState.mjSTATE_CTRL)
 _USER = int(mujoco.mjtState.mjSTATE_USER)
 _CTRL_QFRC = int(mujoco.mjtState.mjSTATE_CTRL | mujoco.mjtState.mjSTATE_QFRC_APPLIED)
-_LOCAL = threading.local()
-
-
-def _rollout_engine() -> mujoco.rollout.Rollout:
-    """This thread's ``mujoco.rollout.Rollout`` without a pool of its own (it runs on the calling thread)."""
-    engine = getattr(_LOCAL, "engine", None)
-    if engine is None:
-        import mujoco.rollout  # here, not at import: the mujoco backend (every default rollout) never needs it
-
-        engine = _LOCAL.engine = mujoco.rollout.Rollout(nthread=0)
-    return engine
 
 
 class BatchWorld(MuJoCoBackend):
@@ -374,7 +362,7 @@ class BatchedMuJoCoBackend:
 
     def _push_together(self, planned: list[int], starts: dict, commands, events, outcomes) -> list[ConfigError]:
         """The periods of worlds ``planned``: each up to its push, the pushes planned together, each pulse applied."""
-        from mecanum_sim.push_batch import plan_and_hold  # here: only a batch with pushes needs it
+        from mecanum_sim.push_batch import plan_and_hold
 
         worlds = [self.worlds[b] for b in planned]
         for b, world in zip(planned, worlds):
@@ -454,6 +442,13 @@ def _check_step(batch, commands, events, active):
     if not np.all(np.isfinite(commands[np.asarray(active, dtype=bool)])):
         raise ConfigError("commands of active worlds must be finite.")
     return commands, events, active
+
+
+def _rollout_engine():
+    """:func:`mecanum_sim.push_batch.rollout_engine` on the calling thread (imported here: the default rollout never needs it)."""
+    from mecanum_sim.push_batch import rollout_engine
+
+    return rollout_engine(1)
 
 
 def _positive_int(value, what: str) -> None:
