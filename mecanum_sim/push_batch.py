@@ -424,7 +424,7 @@ def _base_runs(worlds: list[_World], nthread: int) -> None:
         for w in worlds:
             _base_run(w)
         return
-    with ThreadPoolExecutor(groups, thread_name_prefix="push-batch") as pool:  # ~0.1 ms to start, against ~20 ms per plan
+    with ThreadPoolExecutor(groups, thread_name_prefix="push-batch") as pool:  # starting threads is cheap next to a plan (~20 ms)
         for f in [pool.submit(_base_run, w) for w in worlds]:
             f.result()
 
