@@ -139,7 +139,7 @@ def predict_cost(model: ANFIS, X: np.ndarray) -> float:
 def mpc_step_time() -> float | None:
     try:
         from controllers.mpc import MPCConfig, MPCController
-        from mecanum_sim.kinematics import ChassisKinematics, default_chassis_table, integrate_pose
+        from mecanum_sim.physics.kinematics import ChassisKinematics, default_chassis_table, integrate_pose
     except ImportError:
         return None
     T, steps = 0.5, 60

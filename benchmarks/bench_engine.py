@@ -6,7 +6,7 @@
    per CPU) is reported separately, as is the pool's.
 3. Rollouts/s against the rate before this round's work ("today's pool rate"
    of issue #11: the default model compiled afresh for every rollout), on
-   2 workers: with the per-process model cache (:mod:`mecanum_sim.model_cache`),
+   2 workers: with the per-process model cache (:mod:`mecanum_sim.physics.model_cache`),
    and with the cache plus the ``fast`` physics variant (8 rollers, 4 ms,
    sparse Jacobian; see models/README.md). Target: >= 2x. Also each backend's
    mean CPU time per rollout in the workers (independent of other load).
@@ -39,10 +39,10 @@ from dataclasses import replace
 
 import numpy as np
 
-from mecanum_sim.engine import LocalEngine, make_engine
-from mecanum_sim.engine.jobs import reproducible, rollout_metrics
-from mecanum_sim.experiments import RolloutSpec
-from mecanum_sim.paths import get_path
+from mecanum_sim.runs.engine import LocalEngine, make_engine
+from mecanum_sim.runs.engine.jobs import reproducible, rollout_metrics
+from mecanum_sim.runs.experiments import RolloutSpec
+from mecanum_sim.task.paths import get_path
 
 
 def scenarios(n: int, duration: float) -> list[RolloutSpec]:
@@ -70,7 +70,7 @@ def bench_job(job: tuple[RolloutSpec, bool]) -> dict:
     """One rollout's metrics, with (True) or without (False: compiled afresh, as before the cache) the model cache."""
     spec, cached = job
     if not cached:
-        from mecanum_sim import model_cache
+        from mecanum_sim.physics import model_cache
 
         model_cache.cache_clear()
     return rollout_metrics(spec)

@@ -61,7 +61,7 @@ def time_raw(n_periods: int, loop: bool) -> float:
 
 def time_kinematic_bare(n_periods: int) -> float:
     """The closed-form integration the kinematic backend does per step, without the env around it."""
-    from mecanum_sim.kinematics import integrate_pose
+    from mecanum_sim.physics.kinematics import integrate_pose
 
     env = gym.make("mecanum_sim:MecanumTrack-v1", backend="kinematic", **_LONG)
     M, T = env.unwrapped.wheel_to_body, env.unwrapped.control_period

@@ -5,7 +5,7 @@ default chassis's roller chain (10 x 5), other roller counts and sphere counts,
 and plain cylinder wheels, all at the fast variant's options (4 ms, sparse
 Jacobian): speed relative to fast, measured interleaved in this run under the
 same pseudo-random wheel commands
-(``mecanum_sim.chassis_report.interleaved_speed``), the hull ripple of the
+(``mecanum_sim.physics.chassis_report.interleaved_speed``), the hull ripple of the
 roller chain, the height ripple while strafing at 0.3 m/s and the worst twist
 ratio |measured / commanded - 1| over the five reference twists. The last row
 is the shipped default scene itself (10 x 5 at its own 2 ms, dense options).
@@ -15,7 +15,7 @@ fast scene: n rollers per wheel (mass 0.6 / n each, the wheel keeps its
 2.2 kg), k spheres at offsets s along the roller axis, each sphere's radius
 putting its outer point on the 0.127 m rim (r = 0.127 - sqrt(R_c^2 + s^2 / 2),
 R_c = 0.102 m). The offsets minimise the hull ripple (Nelder-Mead on
-``mecanum_sim.model._hull_profile``, symmetric chains); ``--print-offsets``
+``mecanum_sim.physics.model._hull_profile``, symmetric chains); ``--print-offsets``
 shows that search, which is where the fast chain's 0.0231 / 0.0471 m come from.
 
 Target: every shipped scene >= 20x real time on one core.
@@ -30,8 +30,8 @@ import argparse
 import mujoco
 import numpy as np
 
-from mecanum_sim.chassis_report import REFERENCE_TWISTS, drive_twist, interleaved_speed
-from mecanum_sim.model import WHEEL_NAMES, _hull_profile, kinematics_from_model, load_model, model_dir, plain_wheel_model
+from mecanum_sim.physics.chassis_report import REFERENCE_TWISTS, drive_twist, interleaved_speed
+from mecanum_sim.physics.model import WHEEL_NAMES, _hull_profile, kinematics_from_model, load_model, model_dir, plain_wheel_model
 
 RIM = 0.127
 ROLLER_CENTRE = 0.102

@@ -37,12 +37,12 @@ import osqp
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from controllers import MPCConfig, MPCController  # noqa: E402
-from mecanum_sim.kinematics import ChassisKinematics, default_chassis_table, integrate_pose  # noqa: E402
+from mecanum_sim.physics.kinematics import ChassisKinematics, default_chassis_table, integrate_pose  # noqa: E402
 
 T = 0.5
 STEPS = 60  # 30 s at T = 0.5 s
 
-from mecanum_sim.paths import get_path  # noqa: E402
+from mecanum_sim.task.paths import get_path  # noqa: E402
 
 PATHS = {name: (get_path(name).sample, list(get_path(name).start_pose)) for name in ("circle", "infinity")}
 

@@ -30,9 +30,9 @@ import rerun as rr
 
 import mecanum_sim  # noqa: F401  (registers the env)
 import controllers
-from mecanum_sim.recording import Recorder
-from mecanum_sim.recording_scene import STEP_TIMELINE, TIMELINE, body_paths, relative_poses, step_of, time_index, xyzw
-from mecanum_sim.runner import run_episode
+from mecanum_sim.io.recording import Recorder
+from mecanum_sim.io.recording_scene import STEP_TIMELINE, TIMELINE, body_paths, relative_poses, step_of, time_index, xyzw
+from mecanum_sim.runs.runner import run_episode
 
 
 def make_controller(env):

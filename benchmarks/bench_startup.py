@@ -29,7 +29,7 @@ B. Physics and controller: in a process that has done A, ``make_env`` +
    left out) so both run the same rollout.
 C. Writing the recording: after B in the same process, with rerun-sdk already
    imported, ``Recorder(file).record(result, model)``.
-D. Importing rerun-sdk (``mecanum_sim.recording``), timed between B and C.
+D. Importing rerun-sdk (``mecanum_sim.io.recording``), timed between B and C.
 
 Wall floor = A + B + C: D can run on a second core while the physics runs
 (MuJoCo releases the GIL in ``mj_step``), so it need not add wall time. CPU
@@ -65,7 +65,7 @@ from pathlib import Path
 #: Third-party packages the default rollout cannot run without (see the docstring).
 THIRD_PARTY = ("mujoco", "numpy", "osqp", "gymnasium")
 #: The project modules holding the code the default rollout runs.
-PROJECT_MODULES = ("mecanum_sim.cli", "mecanum_sim.experiments", "mecanum_sim.env", "mecanum_sim.runner", "controllers.anfis_mpc")
+PROJECT_MODULES = ("mecanum_sim.cli", "mecanum_sim.runs.experiments", "mecanum_sim.task.env", "mecanum_sim.runs.runner", "controllers.anfis_mpc")
 #: The command's body-frame rate (``--frame-rate`` default) [Hz].
 FRAME_RATE = 30.0
 #: Metrics that are timings, not results: left out of the same-rollout check.
@@ -86,8 +86,8 @@ os._exit(0)
 # Floors B, D, C in one process, each timed in-process; prints them and the rollout's metrics as JSON.
 _FLOOR_BDC = "import sys\n" + _IMPORTS + f"""
 import json, time
-from mecanum_sim.experiments import RolloutSpec, make_controller, make_env
-from mecanum_sim.runner import run_episode
+from mecanum_sim.runs.experiments import RolloutSpec, make_controller, make_env
+from mecanum_sim.runs.runner import run_episode
 
 def clock():
     return time.perf_counter(), time.process_time()
@@ -100,7 +100,7 @@ marks.append(clock())
 meta = {{"spec": dict(vars(spec)), "controller_label": spec.label(), "command": "mecanum-sim rollout"}}
 result = run_episode(env, controller, seed=spec.seed, metadata=meta)
 marks.append(clock())
-from mecanum_sim.recording import Recorder
+from mecanum_sim.io.recording import Recorder
 marks.append(clock())
 Recorder(sys.argv[1]).record(result, env.model)
 marks.append(clock())

@@ -19,8 +19,8 @@ import argparse
 import mujoco
 import numpy as np
 
-from mecanum_sim.chassis_report import REFERENCE_TWISTS, drive_twist
-from mecanum_sim.model import VARIANTS, kinematics_from_model, load_model
+from mecanum_sim.physics.chassis_report import REFERENCE_TWISTS, drive_twist
+from mecanum_sim.physics.model import VARIANTS, kinematics_from_model, load_model
 
 
 def main() -> None:

@@ -13,7 +13,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from mecanum_sim.model import FLOOR_FRICTION_RANGE, ChassisIndex, load_model
+from mecanum_sim.physics.model import FLOOR_FRICTION_RANGE, ChassisIndex, load_model
 
 
 def sink_mm(friction: float, seconds: float = 6.0, seed: int = 0) -> float:

@@ -15,7 +15,7 @@ Open loop, one row per option set, "default" (the shipped default: 10 rollers,
   process, so the ratio to "default" is a paired, interleaved measurement
   (median of the per-round ratios, interquartile range in brackets). CPU time
   is ``time.process_time`` (MuJoCo steps on one thread).
-- twist: for the five reference twists of ``mecanum_sim.chassis_report``,
+- twist: for the five reference twists of ``mecanum_sim.physics.chassis_report``,
   measured / commanded body twist after a 2 s transient; "worst" is the
   largest |ratio - 1| (the no-slip kinematics is ratio 1), "vs default" the
   largest |ratio - ratio of default|.
@@ -80,8 +80,8 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from mecanum_sim.chassis_report import REFERENCE_TWISTS, drive_twist, interleaved_speed, random_drive
-from mecanum_sim.model import VARIANTS, kinematics_from_model, load_model, model_dir
+from mecanum_sim.physics.chassis_report import REFERENCE_TWISTS, drive_twist, interleaved_speed, random_drive
+from mecanum_sim.physics.model import VARIANTS, kinematics_from_model, load_model, model_dir
 
 ROOT = Path(__file__).resolve().parent.parent
 DEFAULT_STORE = ROOT / "benchmarks" / "results" / "fast_variant_ensemble.jsonl"
@@ -376,7 +376,7 @@ def sub_include(scene: str, chassis_file: str) -> str:
 
 
 def _sensitivity_one(job: tuple) -> dict:
-    from mecanum_sim.experiments import RolloutSpec, run_spec
+    from mecanum_sim.runs.experiments import RolloutSpec, run_spec
 
     name, path, controller, disturbance, i = job
     variant, friction = ("default", 0.9) if name == "default~mu0.9" else (name, None)

@@ -1,7 +1,7 @@
 """Accuracy of the push on the MuJoCo backend: realised / requested, heading kick, cost.
 
 For each floor, start state, magnitude and direction the push is planned and
-applied exactly as a backend does (``mecanum_sim.push.apply_push``) on a copy
+applied exactly as a backend does (``mecanum_sim.physics.push.apply_push``) on a copy
 of the physics, and a second copy runs on without it, both with the wheel
 commands held (the servos keep the commanded speeds). Printed per floor and
 magnitude, over all directions and start states:
@@ -32,10 +32,10 @@ import time
 import mujoco
 import numpy as np
 
-from mecanum_sim.disturbance import Disturbance
-from mecanum_sim.env import MecanumTrackEnv
+from mecanum_sim.physics.disturbance import Disturbance
+from mecanum_sim.task.env import MecanumTrackEnv
 from mecanum_sim.errors import ConfigError
-from mecanum_sim.push import apply_push
+from mecanum_sim.physics.push import apply_push
 
 FLOORS = ("default", "low_friction")
 #: Start states: at rest, and an open-loop drive (body twist [m/s, m/s, rad/s]) while turning.

@@ -15,8 +15,8 @@ import numpy as np
 
 import mecanum_sim  # noqa: F401  (registers the suite)
 from controllers import MPCConfig, MPCController
-from mecanum_sim.runner import REFERENCE_MARGIN_STEPS
-from mecanum_sim.suite import TASKS
+from mecanum_sim.runs.runner import REFERENCE_MARGIN_STEPS
+from mecanum_sim.task.suite import TASKS
 
 
 def episode_return(env, policy: str, seed: int) -> tuple[float, bool]:

@@ -32,14 +32,14 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from controllers import MPCConfig, MPCController  # noqa: E402
-from mecanum_sim.kinematics import ChassisKinematics, default_chassis_table, integrate_pose  # noqa: E402
+from mecanum_sim.physics.kinematics import ChassisKinematics, default_chassis_table, integrate_pose  # noqa: E402
 
 T = 0.5
 STEPS = 60
 PUSH_STEP = 20  # t = 10 s
 TOL_M = 0.01
 
-from mecanum_sim.paths import get_path  # noqa: E402
+from mecanum_sim.task.paths import get_path  # noqa: E402
 
 PATHS = {
     name: (p.sample, list(p.start_pose), p.default_q, p.default_disturbance_m)

@@ -1,7 +1,7 @@
 """Planar pose helpers shared by the controllers and the simulator: angles, the paper's errors, chords.
 
 A pose is ``[x, y, phi]`` [m, m, rad] in the world frame. ``mecanum_sim``
-imports these too (``mecanum_sim.kinematics.wrap_angle`` is
+imports these too (``mecanum_sim.physics.kinematics.wrap_angle`` is
 :func:`wrap_angle`), so the controllers and the environment measure errors and
 headings with the same arithmetic.
 """

@@ -44,7 +44,7 @@ import gymnasium as gym  # noqa: E402
 import numpy as np  # noqa: E402
 
 import mecanum_sim  # noqa: E402, F401  (registers the suite)
-from mecanum_sim.suite import task as suite_task  # noqa: E402
+from mecanum_sim.task.suite import task as suite_task  # noqa: E402
 
 DEFAULT_TASK = "circle_kinematic"
 
@@ -141,7 +141,7 @@ def random_policy(env, seed):
 def mpc_policy(env, seed):
     """The project's fixed-q MPC (as benchmarks/suite_thresholds.py runs it)."""
     from controllers import MPCConfig, MPCController
-    from mecanum_sim.runner import REFERENCE_MARGIN_STEPS
+    from mecanum_sim.runs.runner import REFERENCE_MARGIN_STEPS
 
     base = env.unwrapped
     mpc = MPCController(base.wheel_to_body, MPCConfig(control_period_s=base.control_period, weight_ratio_q=base.path.default_q))

@@ -20,12 +20,12 @@ if ENV_ID not in gymnasium.registry:
     # v0 keeps its reward (negative error, heading weight 0.1) and its deterministic start.
     gymnasium.register(
         id=ENV_ID,
-        entry_point="mecanum_sim.env:MecanumTrackEnv",
+        entry_point="mecanum_sim.task.env:MecanumTrackEnv",
         kwargs={"reward": "error_penalty", "heading_weight": 0.1, "randomization": "none"},
     )
-    gymnasium.register(id=ENV_ID_V1, entry_point="mecanum_sim.env:MecanumTrackEnv")
+    gymnasium.register(id=ENV_ID_V1, entry_point="mecanum_sim.task.env:MecanumTrackEnv")
 
-from mecanum_sim.suite import register_suite  # noqa: E402  (after gymnasium is imported)
+from mecanum_sim.task.suite import register_suite  # noqa: E402  (after gymnasium is imported)
 
 register_suite()
 

@@ -97,9 +97,9 @@ class Registry(Generic[T]):
 
 #: Physics backends: name -> class taking (model, robot, control_period_s).
 BACKENDS: Registry[Callable] = Registry("backend")
-#: Reference paths: name -> zero-argument factory returning a ``mecanum_sim.paths.Path``.
+#: Reference paths: name -> zero-argument factory returning a ``mecanum_sim.task.paths.Path``.
 PATHS: Registry[Callable] = Registry("path")
 #: Model variants: name -> scene file name inside the models folder.
 VARIANTS: Registry[str] = Registry("model variant")
-#: Controllers: name -> factory ``(options, env) -> controller`` (see ``mecanum_sim.controller_factories``).
+#: Controllers: name -> factory ``(options, env) -> controller`` (see ``mecanum_sim.runs.factories``).
 CONTROLLERS: Registry[Callable] = Registry("controller")

@@ -11,7 +11,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import pytest  # noqa: E402
 
-from mecanum_sim.model import kinematics_from_model, load_model  # noqa: E402
+from mecanum_sim.physics.model import kinematics_from_model, load_model  # noqa: E402
 
 
 @pytest.fixture(scope="session")

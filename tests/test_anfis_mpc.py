@@ -13,10 +13,11 @@ from controllers.anfis import ANFIS
 from controllers.anfis_mpc import ANFISMPCController, paper_errors
 from controllers.types import ControllerConfigError
 from mecanum_sim.cli import main
-from mecanum_sim.kinematics import ChassisKinematics, default_chassis_table
-from mecanum_sim.paths import get_path
-from mecanum_sim.labelling import BatchedMuJoCoPlant, LabelConfig, collect, label_step, label_step_batched
-from mecanum_sim.training import TrainConfig, anfis_file, train
+from mecanum_sim.physics.kinematics import ChassisKinematics, default_chassis_table
+from mecanum_sim.task.paths import get_path
+from mecanum_sim.training.labelling import LabelConfig, MuJoCoPlant, collect, label_step
+from mecanum_sim.physics.model import anfis_file
+from mecanum_sim.training.fit import TrainConfig, train
 
 M = ChassisKinematics.from_table(default_chassis_table()).body_from_wheel
 REF = get_path("circle").sample(0.5 * np.arange(120))
@@ -105,37 +106,29 @@ def test_ties_give_the_geometric_centre():
     assert q == pytest.approx(np.sqrt(13 * 50))
 
 
-def test_batched_mujoco_lookahead_runs_each_candidate_from_the_real_state():
-    """The lockstep batch gives every candidate the cost of its own sequential MuJoCo lookahead from the same state."""
-    from mecanum_sim.env import MecanumTrackEnv
+def test_mujoco_lookahead_runs_each_candidate_from_the_real_state_and_leaves_it_alone():
+    """Each candidate's MuJoCo lookahead starts from the real run's state; the real run is not disturbed by it."""
+    from mecanum_sim.task.env import MecanumTrackEnv
 
     kwargs = dict(path="circle", backend="mujoco", duration=6.0, randomization="none", disturbance=None, max_distance_error=None)
-    env, shadow = MecanumTrackEnv(initial_pose=[0.1, -0.1, 0.2], **kwargs), MecanumTrackEnv(initial_pose=[0.1, -0.1, 0.2], **kwargs)
+    env, twin = (MecanumTrackEnv(initial_pose=[0.1, -0.1, 0.2], **kwargs) for _ in range(2))
     ref = env.reference_samples(4)
     mpc = MPCController(env.wheel_to_body, MPCConfig())
     mpc.reset(ref)
     _, info = env.reset()
+    twin.reset()
     for k in range(2):  # move off the start so the state has velocities and contacts in play
-        _, _, _, _, info = env.step(mpc.step(k, info["pose"]).u)
+        u = mpc.step(k, info["pose"]).u
+        _, _, _, _, info = env.step(u)
+        twin.step(u)
     k, pose, candidates = 2, info["pose"], np.geomspace(13, 50, 4)
-    plant = BatchedMuJoCoPlant(env, len(candidates), nthread=2)
-    q, costs = label_step_batched(mpc, ref, k, pose, candidates, 3, plant)
-    plant.close()
-    expected = []
-    for c in candidates:  # the same lookahead, one candidate after the other on a shadow env
-        state = mpc.snapshot()
-        shadow.set_state(env.get_state())
-        p, cost = pose, 0.0
-        for i in range(3):
-            _, _, _, _, sinfo = shadow.step(mpc.step(k + i, p, q=float(c)).u)
-            p = sinfo["pose"]
-            dl, dphi = paper_errors(p, ref[k + i + 1])
-            cost += dl * dl + dphi * dphi
-        mpc.restore(state)
-        expected.append(cost)
-    np.testing.assert_allclose(costs, expected, rtol=1e-6)
+    q, costs = label_step(mpc, ref, k, pose, candidates, 3, env.wheel_to_body, 0.5, plant=MuJoCoPlant(env))
+    q_again, costs_again = label_step(mpc, ref, k, pose, candidates, 3, env.wheel_to_body, 0.5, plant=MuJoCoPlant(env))
+    np.testing.assert_allclose(costs, costs_again, rtol=1e-9)  # every lookahead restarts from the same state (OSQP rounding aside)
     assert np.ptp(costs) > 1e-3 * np.max(costs)  # the candidates really differ here
     assert 13 <= q <= 50
+    u = mpc.step(k, pose).u
+    np.testing.assert_array_equal(env.step(u)[4]["pose"], twin.step(u)[4]["pose"])
 
 
 def test_collection_and_training_are_deterministic():
@@ -201,8 +194,8 @@ def _doubled(job: dict) -> dict:
 
 
 def test_train_anfis_refuses_the_store_of_another_command(tmp_path, capsys):
-    from mecanum_sim.engine import SerialEngine
-    from mecanum_sim.store import ResultStore
+    from mecanum_sim.runs.engine import SerialEngine
+    from mecanum_sim.runs.store import ResultStore
 
     store = tmp_path / "other.jsonl"
     with SerialEngine() as engine, ResultStore(store) as opened:

@@ -18,9 +18,9 @@ import pyarrow as pa
 import pytest
 from rerun.chunk import RrdReader
 
-from mecanum_sim import recording
+from mecanum_sim.io import recording
 from mecanum_sim.cli import main
-from mecanum_sim.experiments import RolloutSpec, run_spec
+from mecanum_sim.runs.experiments import RolloutSpec, run_spec
 
 
 def _table_values(stdout: str) -> dict:
@@ -241,7 +241,7 @@ def test_sigterm_while_writing_the_recording_leaves_no_file(tmp_path, monkeypatc
 
 def test_metrics_json_stdout_stays_pure_when_a_library_prints(tmp_path, monkeypatch, capfd):
     # A C library (OSQP, MuJoCo) writing to file descriptor 1 during the rollout must not reach stdout.
-    from mecanum_sim import runner
+    from mecanum_sim.runs import runner
 
     run_episode = runner.run_episode
 
@@ -302,7 +302,7 @@ def _unstable_step(_=None) -> int:
 
 def test_mujoco_warnings_go_to_stderr_not_to_a_log_file(tmp_path, monkeypatch, capfd):
     from mecanum_sim.cli import rollout as rollout_command
-    from mecanum_sim.engine import LocalEngine
+    from mecanum_sim.runs.engine import LocalEngine
 
     def warn_here_and_in_a_worker(args):
         assert _unstable_step() == 1

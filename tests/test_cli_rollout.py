@@ -8,11 +8,11 @@ import sys
 
 import numpy as np
 import pytest
-from mecanum_sim import runner
+from mecanum_sim.runs import runner
 from mecanum_sim.cli import main
 from mecanum_sim.cli.seeds import spread
-from mecanum_sim.engine.jobs import reproducible
-from mecanum_sim.gl_backend import RenderError, select_gl_backend
+from mecanum_sim.runs.engine.jobs import reproducible
+from mecanum_sim.io.gl_backend import RenderError, select_gl_backend
 
 KINEMATIC = ["rollout", "--backend", "kinematic", "--controller", "mpc", "--duration", "6"]
 
@@ -89,7 +89,7 @@ def test_seeds_on_another_engine_give_the_same_runs(tmp_path, engine):
 
 
 def test_the_summary_is_the_stats_modules(tmp_path):
-    from mecanum_sim.stats import summarize
+    from mecanum_sim.runs.stats import summarize
 
     doc = _seeds(tmp_path, "--seed", "3")
     for key in ("dl_peak", "dphi_rms", "solver_failures"):

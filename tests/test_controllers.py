@@ -25,7 +25,7 @@ from controllers import (
     StepReport,
 )
 from controllers.se2 import chord_twists, tracking_errors, wrap_angle
-from mecanum_sim.kinematics import ChassisKinematics, default_chassis_table, integrate_pose
+from mecanum_sim.physics.kinematics import ChassisKinematics, default_chassis_table, integrate_pose
 
 T = 0.5
 

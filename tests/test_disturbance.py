@@ -1,6 +1,6 @@
 """The push: requested displacement = realised displacement against the unpushed run, on both backends.
 
-The measurement point (see ``mecanum_sim.disturbance``) is the end of the
+The measurement point (see ``mecanum_sim.physics.disturbance``) is the end of the
 pulse, ``PushReport.end_time_s``; the env's frames (100 Hz, every 5th physics
 step) sample the chassis there. Each pushed run is compared with a separate
 run of the same env without the push and with the same actions.
@@ -15,11 +15,11 @@ import mujoco
 import numpy as np
 import pytest
 
-from mecanum_sim.disturbance import Disturbance, PushReport, check_push_fits, parse_disturbance
-from mecanum_sim.env import MecanumTrackEnv
+from mecanum_sim.physics.disturbance import Disturbance, PushReport, check_push_fits, parse_disturbance
+from mecanum_sim.task.env import MecanumTrackEnv
 from mecanum_sim.errors import ConfigError
-from mecanum_sim.experiments import RolloutSpec, make_env, run_spec
-from mecanum_sim.push import MAX_TILT_RAD, apply_jump, apply_push, calibrate_push, plan_push, start_push
+from mecanum_sim.runs.experiments import RolloutSpec, make_env, run_spec
+from mecanum_sim.physics.push import MAX_TILT_RAD, apply_jump, apply_push, calibrate_push, plan_push, start_push
 
 #: Accepted relative miss of the realised displacement, per floor (the issue's acceptance bounds).
 FLOORS = {"default": 0.05, "low_friction": 0.10}
@@ -353,7 +353,7 @@ def test_a_pushed_env_is_freed_with_its_model():
     import gc
     import weakref
 
-    from mecanum_sim.env import MecanumTrackEnv
+    from mecanum_sim.task.env import MecanumTrackEnv
 
     env = MecanumTrackEnv(backend="mujoco", duration=1.0, disturbance={"time_s": 0.2, "displacement_m": 0.05}, randomization="none")
     env.reset()

@@ -15,15 +15,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mecanum_sim import model_cache
-from mecanum_sim.engine import ENGINES, LocalEngine, SerialEngine, make_engine, rollout_metrics
-from mecanum_sim.engine.jobs import WALL_CLOCK_METRICS, reproducible
-from mecanum_sim.engine.progress import progress_bar, progress_enabled
-from mecanum_sim.engine.ray_engine import check_address
+from mecanum_sim.physics import model_cache
+from mecanum_sim.runs.engine import ENGINES, LocalEngine, SerialEngine, make_engine, rollout_metrics
+from mecanum_sim.runs.engine.jobs import WALL_CLOCK_METRICS, reproducible
+from mecanum_sim.runs.engine.progress import progress_bar, progress_enabled
+from mecanum_sim.runs.engine.ray_engine import check_address
 from mecanum_sim.errors import ConfigError, ModelError
-from mecanum_sim.experiments import RolloutSpec
-from mecanum_sim.model import kinematics_from_model, load_model, model_dir
-from mecanum_sim.store import ResultStore, load
+from mecanum_sim.runs.experiments import RolloutSpec
+from mecanum_sim.physics.model import kinematics_from_model, load_model, model_dir
+from mecanum_sim.runs.store import ResultStore, load
 
 
 # ------------------------------------------------------------ job functions (module level: picklable)
@@ -175,7 +175,7 @@ def test_store_duplicates_run_once(tmp_path):
 # ------------------------------------------------------------ cancellation leaves no process behind
 _CANCEL_SCRIPT = """
 import sys, time
-from mecanum_sim.engine import LocalEngine
+from mecanum_sim.runs.engine import LocalEngine
 sys.path.insert(0, {tests!r})
 from test_engine import sleep_then_return
 print("start", flush=True)
@@ -222,7 +222,7 @@ def test_interrupt_stops_parent_and_workers(how):
 
 def test_script_without_main_guard_gets_a_hint_not_a_hang(tmp_path):
     script = tmp_path / "unguarded.py"
-    script.write_text("from mecanum_sim.engine import LocalEngine\nLocalEngine(workers=1).start()\n")
+    script.write_text("from mecanum_sim.runs.engine import LocalEngine\nLocalEngine(workers=1).start()\n")
     out = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=60)
     assert out.returncode != 0
     assert "could not start" in out.stderr and "if __name__ == '__main__':" in out.stderr
@@ -256,7 +256,7 @@ def test_ray_bit_identical_to_serial_and_resumes_from_store(ray_engine, referenc
 
 def test_ray_labels_the_same_anfis_data_as_serial(ray_engine):
     """train-anfis's labelled runs (MuJoCo lookahead batch included) are the same on Ray as in this process."""
-    from mecanum_sim.labelling import LabelConfig, collect
+    from mecanum_sim.training.labelling import LabelConfig, collect
 
     cfg = LabelConfig(runs=2, duration_s=6.0, candidates=3, lookahead_steps=2, backend="mujoco")  # run 1 is pushed
     serial, on_ray = collect("circle", cfg), collect("circle", cfg, engine=ray_engine)
@@ -267,7 +267,7 @@ def test_ray_labels_the_same_anfis_data_as_serial(ray_engine):
 _JOIN_SCRIPT = """
 import json, sys
 sys.path.insert(0, {tests!r})
-from mecanum_sim.engine import make_engine, rollout_metrics
+from mecanum_sim.runs.engine import make_engine, rollout_metrics
 from test_engine import scenario_specs
 with make_engine("ray", address={address!r}) as engine:
     print(json.dumps({{"workers": engine.workers, "metrics": engine.map(rollout_metrics, scenario_specs()[:2], progress=False)}}))

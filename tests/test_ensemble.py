@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from mecanum_sim.ensemble import ENSEMBLE_METRICS, Q_GRID, RETUNED_Q_GRID, WINDOW_START_S, Cell, analyse, arms_for, ensemble_jobs, window_metrics
+from mecanum_sim.runs.ensemble import ENSEMBLE_METRICS, Q_GRID, RETUNED_Q_GRID, WINDOW_START_S, Cell, analyse, arms_for, ensemble_jobs, window_metrics
 from mecanum_sim.errors import ConfigError
 
 

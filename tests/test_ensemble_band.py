@@ -11,8 +11,8 @@ tens-of-percent shifts a MuJoCo release or a model edit causes do.
 import numpy as np
 import pytest
 
-from mecanum_sim.engine import make_engine
-from mecanum_sim.ensemble import Cell, ensemble_jobs, window_metrics
+from mecanum_sim.runs.engine import make_engine
+from mecanum_sim.runs.ensemble import Cell, ensemble_jobs, window_metrics
 
 BANDS = {"dl_peak": (1.365, 0.12), "dl_rms": (0.940, 0.12)}
 

@@ -13,7 +13,7 @@ from gymnasium.utils.env_checker import check_env
 import mecanum_sim  # noqa: F401  (registers the env)
 from controllers.feedforward import FeedForwardController
 from mecanum_sim.errors import ConfigError
-from mecanum_sim.runner import run_episode
+from mecanum_sim.runs.runner import run_episode
 
 
 @pytest.mark.parametrize("backend", ["mujoco", "kinematic"])

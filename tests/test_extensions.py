@@ -9,14 +9,14 @@ import numpy as np
 import pytest
 
 from controllers import MPCConfig, MPCController
-from mecanum_sim.backends import PlanarState, PhysicsBackend, StepOutcome, substeps_per_period
-from mecanum_sim.env import MecanumTrackEnv
-from mecanum_sim.kinematics import ChassisKinematics, default_chassis_table
-from mecanum_sim.model import model_dir
-from mecanum_sim.paths import Path as RefPath
+from mecanum_sim.physics.backends import PlanarState, PhysicsBackend, StepOutcome, substeps_per_period
+from mecanum_sim.task.env import MecanumTrackEnv
+from mecanum_sim.physics.kinematics import ChassisKinematics, default_chassis_table
+from mecanum_sim.physics.model import model_dir
+from mecanum_sim.task.paths import Path as RefPath
 from mecanum_sim.registry import BACKENDS, PATHS
-from mecanum_sim.robot import RobotSpec
-from mecanum_sim.runner import run_episode
+from mecanum_sim.physics.robot import RobotSpec
+from mecanum_sim.runs.runner import run_episode
 
 
 def _scaled_chassis(folder: Path, scale: float, rollers: int) -> Path:
@@ -98,7 +98,7 @@ def test_new_backend_is_a_registry_entry(frozen_backend):
 
 
 def _args():
-    from mecanum_sim.model import load_model
+    from mecanum_sim.physics.model import load_model
 
     model = load_model()
     return model, RobotSpec.from_model(model), 0.5

@@ -4,11 +4,11 @@ import mujoco
 import numpy as np
 import pytest
 
-from mecanum_sim.backends.faults import FAULT_KINDS, FaultMonitor
-from mecanum_sim.env import MecanumTrackEnv
+from mecanum_sim.physics.backends.faults import FAULT_KINDS, FaultMonitor
+from mecanum_sim.task.env import MecanumTrackEnv
 from mecanum_sim.errors import ModelError
-from mecanum_sim.model import FLOOR_FRICTION_RANGE, load_model
-from mecanum_sim.robot import RobotSpec
+from mecanum_sim.physics.model import FLOOR_FRICTION_RANGE, load_model
+from mecanum_sim.physics.robot import RobotSpec
 
 
 @pytest.fixture(scope="module")

@@ -115,7 +115,7 @@ def _path_through(graph: dict[str, set[str]], component: list[str]) -> list[str]
 def test_the_graph_sees_both_packages():
     graph = _graph()
     assert "mecanum_sim.cli" in graph and "controllers" in graph
-    assert "mecanum_sim.errors" in graph["mecanum_sim.files"]
+    assert "mecanum_sim.errors" in graph["mecanum_sim.io.files"]
 
 
 def test_no_import_cycles():
@@ -138,3 +138,34 @@ def test_controllers_never_import_mecanum_sim():
 )
 def test_cycle_finder(graph, expected):
     assert _cycles(graph) == expected
+
+
+#: The layers from the bottom up: a module may import its own layer and the ones below it, never one above.
+#: ``mecanum_sim.errors`` and ``mecanum_sim.registry`` are the core; the package root is the public surface.
+LAYERS = ("controllers", "core", "physics", "sensing", "io", "task", "runs", "training", "cli")
+
+
+def _layer(module: str) -> str:
+    parts = module.split(".")
+    if parts[0] == "controllers":
+        return "controllers"
+    if len(parts) > 1 and parts[1] in LAYERS:
+        return parts[1]
+    return "core"
+
+
+def test_layers_import_only_downwards():
+    graph = _graph()
+    rank = {name: i for i, name in enumerate(LAYERS)}
+    upward = sorted(
+        f"{m} ({_layer(m)}) -> {t} ({_layer(t)})"
+        for m, targets in graph.items()
+        for t in targets
+        if t != "mecanum_sim" and m not in ("mecanum_sim", "mecanum_sim.__main__") and rank[_layer(t)] > rank[_layer(m)]
+    )
+    assert not upward, "imports up the layer order " + " < ".join(LAYERS) + ":\n" + "\n".join(upward)
+
+
+def test_every_folder_is_a_layer():
+    folders = {p.name for p in (ROOT / "mecanum_sim").iterdir() if p.is_dir() and (p / "__init__.py").is_file()}
+    assert folders <= set(LAYERS), f"add {sorted(folders - set(LAYERS))} to LAYERS"

@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 from mecanum_sim import ModelError
-from mecanum_sim.chassis_report import REFERENCE_TWISTS, drive_twist, random_drive, read_state
-from mecanum_sim.kinematics import ChassisKinematics, default_chassis_table, integrate_pose, paper_table, rotation
-from mecanum_sim.model import VARIANTS, ChassisIndex, kinematics_from_model, load_model, model_dir, plain_wheel_model
+from mecanum_sim.physics.chassis_report import REFERENCE_TWISTS, drive_twist, random_drive, read_state
+from mecanum_sim.physics.kinematics import ChassisKinematics, default_chassis_table, integrate_pose, paper_table, rotation
+from mecanum_sim.physics.model import VARIANTS, ChassisIndex, kinematics_from_model, load_model, model_dir, plain_wheel_model
 
 # Feasible under |u| <= 7 rad/s: pure x, pure y, diagonal, pure rotation, translation + rotation.
 TWISTS = REFERENCE_TWISTS
@@ -243,7 +243,7 @@ def test_model_files_found_from_another_folder(tmp_path):
     import sys
 
     code = (
-        "from mecanum_sim.model import load_model, model_dir; from mecanum_sim.training import anfis_file; "
+        "from mecanum_sim.physics.model import load_model, model_dir; from mecanum_sim.physics.model import anfis_file; "
         "m = load_model('low_friction'); print(m.nbody, anfis_file('circle').is_file(), model_dir())"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=tmp_path, check=True).stdout.split()

@@ -1,7 +1,7 @@
 """Tests of controllers.mpc: QP correctness, closed loop on the ideal model, limits, failures, API errors.
 
 The reference arrays come straight from the paper's Eqs. 33/34 so these tests
-do not depend on ``mecanum_sim.paths``; the plant is the ideal kinematic model
+do not depend on ``mecanum_sim.task.paths``; the plant is the ideal kinematic model
 (Eq. 8 with constant wheel speeds over a period, integrated exactly on SE(2)).
 """
 
@@ -16,7 +16,7 @@ import osqp
 import pytest
 
 from controllers import ControllerConfigError, ControllerError, MPCConfig, MPCController
-from mecanum_sim.kinematics import ChassisKinematics, default_chassis_table, integrate_pose, paper_table
+from mecanum_sim.physics.kinematics import ChassisKinematics, default_chassis_table, integrate_pose, paper_table
 
 T = 0.5
 STEPS = 60  # the paper's 30 s runs

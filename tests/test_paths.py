@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from mecanum_sim.errors import PathError
-from mecanum_sim.paths import Path, get_path
+from mecanum_sim.task.paths import Path, get_path
 
 
 def test_paper_paths_match_equations_and_settings():

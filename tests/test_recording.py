@@ -17,10 +17,10 @@ from rerun.chunk import RrdReader
 
 import mecanum_sim  # noqa: F401  (registers the env)
 from controllers.feedforward import FeedForwardController
-from mecanum_sim import files, recording, recording_scene
+from mecanum_sim.io import files, recording, recording_scene
 from mecanum_sim.errors import RecordingError
-from mecanum_sim.recording import WHEELS, Recorder
-from mecanum_sim.runner import run_episode
+from mecanum_sim.io.recording import WHEELS, Recorder
+from mecanum_sim.runs.runner import run_episode
 
 DURATION_S = 6.0
 PUSH = {"displacement_m": 0.2, "time_s": 2.0}

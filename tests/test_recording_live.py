@@ -14,7 +14,7 @@ from rerun.chunk import RrdReader
 
 from mecanum_sim.cli import main
 from mecanum_sim.errors import RecordingError
-from mecanum_sim.recording_live import viewer_address
+from mecanum_sim.io.recording_live import viewer_address
 
 RERUN = Path(sys.executable).parent / "rerun"
 ROLLOUT = ["rollout", "--backend", "kinematic", "--controller", "mpc", "--duration", "3", "--frame-rate", "10"]

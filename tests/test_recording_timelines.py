@@ -9,8 +9,8 @@ from rerun.chunk import RrdReader
 from test_recording import _chunks, _column, runs  # noqa: F401  (runs is a fixture)
 
 from mecanum_sim.errors import RecordingError
-from mecanum_sim.recording import Recorder
-from mecanum_sim.recording_scene import STEP_TIMELINE, TIMELINE, TRAJECTORY, chassis_body, step_of
+from mecanum_sim.io.recording import Recorder
+from mecanum_sim.io.recording_scene import STEP_TIMELINE, TIMELINE, TRAJECTORY, chassis_body, step_of
 
 
 def _steps(chunks) -> tuple[np.ndarray, np.ndarray]:

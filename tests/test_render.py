@@ -16,12 +16,12 @@ import mujoco
 import numpy as np
 import pytest
 
-from mecanum_sim import gl_backend
+from mecanum_sim.io import gl_backend
 from mecanum_sim.errors import ConfigError, RecordingError
-from mecanum_sim.gl_backend import RenderError, select_gl_backend
-from mecanum_sim.model import ChassisIndex
-from mecanum_sim.render import ChassisRenderer
-from mecanum_sim.video import write_video
+from mecanum_sim.io.gl_backend import RenderError, select_gl_backend
+from mecanum_sim.physics.model import ChassisIndex
+from mecanum_sim.io.render import ChassisRenderer
+from mecanum_sim.io.video import write_video
 
 SIZE = 121  # odd: the centre pixel lies exactly on the optical axis
 
@@ -175,8 +175,8 @@ def test_human_mode_without_a_display_raises_before_any_viewer(monkeypatch, defa
 
 HUMAN_SCRIPT = """
 import mujoco, numpy as np
-from mecanum_sim.model import load_model
-from mecanum_sim.render import ChassisRenderer
+from mecanum_sim.physics.model import load_model
+from mecanum_sim.io.render import ChassisRenderer
 model = load_model(); data = mujoco.MjData(model); mujoco.mj_kinematics(model, data)
 path = np.column_stack([np.linspace(0.0, 3.0, 11), np.zeros(11)])
 renderer = ChassisRenderer(model, mode="human", reference_path=path)
@@ -256,7 +256,7 @@ def test_real_fallback_when_egl_finds_no_driver():
     env = {k: v for k, v in os.environ.items() if k not in ("MUJOCO_GL", "PYOPENGL_PLATFORM", "DISPLAY", "WAYLAND_DISPLAY")}
     env["__EGL_VENDOR_LIBRARY_FILENAMES"] = os.devnull
     code = (
-        "from mecanum_sim.gl_backend import RenderError, probe, select_gl_backend\n"
+        "from mecanum_sim.io.gl_backend import RenderError, probe, select_gl_backend\n"
         "if probe('egl') is None: print('egl-still-works')\n"
         "else:\n"
         "    try: print(select_gl_backend())\n"

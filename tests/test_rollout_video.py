@@ -6,13 +6,13 @@ import mujoco
 import numpy as np
 import pytest
 
-from mecanum_sim.env import MecanumTrackEnv
+from mecanum_sim.task.env import MecanumTrackEnv
 from mecanum_sim.errors import RecordingError
-from mecanum_sim.experiments import RolloutSpec, make_controller
-from mecanum_sim.gl_backend import RenderError, select_gl_backend
-from mecanum_sim.render import ChassisRenderer
-from mecanum_sim.rollout_video import place_bodies, video_frame_indices, write_rollout_video
-from mecanum_sim.runner import run_episode
+from mecanum_sim.runs.experiments import RolloutSpec, make_controller
+from mecanum_sim.io.gl_backend import RenderError, select_gl_backend
+from mecanum_sim.io.render import ChassisRenderer
+from mecanum_sim.io.rollout_video import place_bodies, video_frame_indices, write_rollout_video
+from mecanum_sim.runs.runner import run_episode
 
 
 def test_video_frames_are_the_samples_nearest_the_video_times():

@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from mecanum_sim.env import MecanumTrackEnv
+from mecanum_sim.task.env import MecanumTrackEnv
 from mecanum_sim.errors import ConfigError
-from mecanum_sim.scenario import Randomization
+from mecanum_sim.task.scenario import Randomization
 
 WIDE = {
     "push_magnitude_m": (0.1, 0.3),

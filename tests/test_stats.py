@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from scipy import stats as sps
 
-from mecanum_sim import stats
+from mecanum_sim.runs import stats
 from mecanum_sim.errors import ConfigError
 
 

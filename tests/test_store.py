@@ -14,9 +14,9 @@ from dataclasses import asdict
 
 import pytest
 
-from mecanum_sim.engine import SerialEngine
-from mecanum_sim.experiments import RolloutSpec
-from mecanum_sim.store import ResultStore, StoreError, StoreWarning, load, spec_hash, task_name, versions
+from mecanum_sim.runs.engine import SerialEngine
+from mecanum_sim.runs.experiments import RolloutSpec
+from mecanum_sim.runs.store import ResultStore, StoreError, StoreWarning, load, spec_hash, task_name, versions
 
 
 def square(job: dict) -> dict:
@@ -70,9 +70,9 @@ def test_a_store_of_another_command_is_refused_by_check_task(tmp_path):
 def test_a_rollout_refuses_an_anfis_file_that_changed(tmp_path):
     import shutil
 
-    from mecanum_sim.controller_factories import default_anfis_file, file_sha256
+    from mecanum_sim.runs.factories import default_anfis_file, file_sha256
     from mecanum_sim.errors import ConfigError
-    from mecanum_sim.experiments import run_spec
+    from mecanum_sim.runs.experiments import run_spec
 
     file = tmp_path / "a.json"
     shutil.copy(default_anfis_file("circle"), file)
@@ -85,7 +85,7 @@ def test_a_rollout_refuses_an_anfis_file_that_changed(tmp_path):
 
 def test_spec_hash_same_in_a_fresh_interpreter():
     spec = "RolloutSpec(path='infinity', controller='mpc', q=15.0, seed=7, mpc={'rho': 1000.0})"
-    code = f"from mecanum_sim.experiments import RolloutSpec; from mecanum_sim.store import spec_hash; print(spec_hash({spec}))"
+    code = f"from mecanum_sim.runs.experiments import RolloutSpec; from mecanum_sim.runs.store import spec_hash; print(spec_hash({spec}))"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, env={**os.environ, "PYTHONHASHSEED": "123"}).stdout.strip()
     assert out == spec_hash(RolloutSpec(path="infinity", controller="mpc", q=15.0, seed=7, mpc={"rho": 1000.0}))
     assert len(out) == 64 and int(out, 16) >= 0
@@ -204,8 +204,8 @@ def test_interrupted_sweep_resumes_with_nothing_lost_and_nothing_run_twice(tmp_p
 _KILLED_SWEEP = """
 import sys
 sys.path.insert(0, {tests!r})
-from mecanum_sim.engine import LocalEngine
-from mecanum_sim.store import ResultStore
+from mecanum_sim.runs.engine import LocalEngine
+from mecanum_sim.runs.store import ResultStore
 from test_store import logged_square
 with LocalEngine(workers=2) as engine, ResultStore({path!r}) as store:
     engine.map(logged_square, [{{"x": i, "seed": i}} for i in range(6)], progress=False, store=store)

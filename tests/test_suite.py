@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 import mecanum_sim  # noqa: F401
-from mecanum_sim.env import MecanumTrackEnv
-from mecanum_sim.suite import BENCHMARKING, TASKS, task
+from mecanum_sim.task.env import MecanumTrackEnv
+from mecanum_sim.task.suite import BENCHMARKING, TASKS, task
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "benchmarks"))
 from suite_thresholds import episode_return  # noqa: E402
@@ -57,7 +57,7 @@ def test_reward_is_bounded_and_its_terms_sum_to_it():
 def _mpc_then_leave(env, leave_at: int | None) -> tuple[float, str]:
     """Track with the MPC, then (from step ``leave_at``) drive off at full speed until the episode ends."""
     from controllers import MPCConfig, MPCController
-    from mecanum_sim.runner import REFERENCE_MARGIN_STEPS
+    from mecanum_sim.runs.runner import REFERENCE_MARGIN_STEPS
 
     base = env.unwrapped
     _, info = env.reset(seed=0)

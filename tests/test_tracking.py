@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mecanum_sim.experiments import RolloutSpec, run_spec
+from mecanum_sim.runs.experiments import RolloutSpec, run_spec
 
 
 @pytest.fixture(scope="module")

@@ -10,7 +10,7 @@ import argparse
 import math
 import sys
 
-import mecanum_sim.backends  # noqa: F401  (registers the backends)
+import mecanum_sim.physics.backends  # noqa: F401  (registers the backends)
 from mecanum_sim.registry import BACKENDS
 from mecanum_sim.errors import ConfigError
 
@@ -149,7 +149,7 @@ def refuse_same_files(outputs: dict[str, object]) -> None:
         outputs: Option (e.g. ``"--out"``) -> the file it names, or None when unused;
             ``-`` (stdout) never collides.
     """
-    from mecanum_sim.files import same_file
+    from mecanum_sim.io.files import same_file
 
     named = [(option, file) for option, file in outputs.items() if file is not None and str(file) != "-"]
     for i, (option_a, file_a) in enumerate(named):
@@ -195,7 +195,7 @@ def progress_enabled(args: argparse.Namespace) -> bool:
 
 def add_engine_options(p: argparse.ArgumentParser, runs: str) -> None:
     """``--engine``, ``--ray-address`` and ``--workers``: where the command's ``runs`` (e.g. "rollouts") run."""
-    from mecanum_sim.engine import ENGINES
+    from mecanum_sim.runs.engine import ENGINES
 
     p.add_argument("--engine", choices=tuple(ENGINES), default="local", help=f"where the {runs} run: 'local' process pool (default), 'ray' (pip install 'mecanum-sim[ray]'), 'serial'")
     p.add_argument("--ray-address", default=None, metavar="auto|HOST:PORT", help="join this Ray cluster (--engine ray; default: start Ray locally)")

@@ -1,4 +1,4 @@
-"""``mecanum-sim compare``: the paper's Tables 4-11 as paired-seed ensembles (:mod:`mecanum_sim.ensemble`), formatted."""
+"""``mecanum-sim compare``: the paper's Tables 4-11 as paired-seed ensembles (:mod:`mecanum_sim.runs.ensemble`), formatted."""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ from mecanum_sim.cli.args import add_engine_options, add_scenario_options, file_
 from mecanum_sim.cli.limits import check_scenario_size
 from mecanum_sim.cli.report import write_json, write_text
 from mecanum_sim.errors import ConfigError
-from mecanum_sim.files import check_output_file, probe_folder
+from mecanum_sim.io.files import check_output_file, probe_folder
 
 __all__ = ["DEFAULT_SEEDS", "add_parser", "json_document", "markdown_table", "run"]
 
@@ -82,9 +82,9 @@ def _seed_count(text: str) -> int:
 
 
 def _jobs(args: argparse.Namespace):
-    from mecanum_sim.compare import validate
-    from mecanum_sim.ensemble import Cell, ensemble_jobs
-    from mecanum_sim.experiments import make_env
+    from mecanum_sim.runs.compare import validate
+    from mecanum_sim.runs.ensemble import Cell, ensemble_jobs
+    from mecanum_sim.runs.experiments import make_env
 
     backends, paths = _names(args.backend), _names(args.paths)
     validate(backends, paths, 0, 1, args.duration)
@@ -103,7 +103,7 @@ def _jobs(args: argparse.Namespace):
 
 def _anfis_files(paths: list[str], tag: str | None, folder: str | None) -> dict[str, str]:
     """The ANFIS file of each path: ``<folder>/anfis_<path>[_<tag>].json`` (default folder: the shipped models/)."""
-    from mecanum_sim.training import anfis_file
+    from mecanum_sim.physics.model import anfis_file
 
     if tag is None and folder is None:
         return {}
@@ -122,9 +122,9 @@ def _anfis_files(paths: list[str], tag: str | None, folder: str | None) -> dict[
 
 def run(args: argparse.Namespace) -> int:
     """Run the ``compare`` command; returns the exit code."""
-    from mecanum_sim.engine import make_engine
-    from mecanum_sim.ensemble import analyse, window_metrics
-    from mecanum_sim.store import ResultStore, task_name
+    from mecanum_sim.runs.engine import make_engine
+    from mecanum_sim.runs.ensemble import analyse, window_metrics
+    from mecanum_sim.runs.store import ResultStore, task_name
 
     check_scenario_size(args, None)
     refuse_same_files({"--json": args.json, "--markdown": args.markdown, "--store": args.store})
@@ -163,8 +163,8 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _write_figures(args: argparse.Namespace) -> None:
-    from mecanum_sim.compare import compare
-    from mecanum_sim.figures import write_comparison_figures
+    from mecanum_sim.runs.compare import compare
+    from mecanum_sim.io.figures import write_comparison_figures
 
     single = compare(_names(args.backend), _names(args.paths), sweep=0, workers=2, duration=args.duration, variant=args.variant, floor_friction=args.floor_friction, control_period=args.control_period, mpc=mpc_overrides(args))
     files = write_comparison_figures(single, FilePath(args.figures))
@@ -215,7 +215,7 @@ def _plain(value):
 
 def json_document(report, wall_time_s: float, workers: int, engine: str) -> dict:
     """The ensemble report as the JSON document of ``--json`` (NaN as null), with the versions it ran under."""
-    from mecanum_sim.versions import versions
+    from mecanum_sim.runs.versions import versions
 
     cells = []
     for cell in report.cells:

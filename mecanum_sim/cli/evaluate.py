@@ -9,7 +9,7 @@ import time
 from mecanum_sim.cli.args import add_engine_options, file_name, progress_enabled, refuse_same_files
 from mecanum_sim.cli.report import write_json, write_text
 from mecanum_sim.errors import ConfigError
-from mecanum_sim.files import check_output_file
+from mecanum_sim.io.files import check_output_file
 
 __all__ = ["add_parser", "leaderboard_markdown", "run"]
 
@@ -64,7 +64,7 @@ def leaderboard_markdown(rows) -> str:
 
 
 def _document(rows, wall: float, engine: str) -> dict:
-    from mecanum_sim.versions import versions
+    from mecanum_sim.runs.versions import versions
 
     def plain(v: float):
         return v if math.isfinite(v) else None
@@ -85,9 +85,9 @@ def run(args: argparse.Namespace) -> int:
     """Run the ``evaluate`` command; returns the exit code."""
     import gymnasium as gym
 
-    from mecanum_sim.engine import make_engine
-    from mecanum_sim.evaluate import EvalJob, evaluate_episode, leaderboard, make_agent, resolve_tasks
-    from mecanum_sim.suite import task
+    from mecanum_sim.runs.engine import make_engine
+    from mecanum_sim.runs.evaluate import EvalJob, evaluate_episode, leaderboard, make_agent, resolve_tasks
+    from mecanum_sim.task.suite import task
 
     if not 1 <= args.seeds <= 10_000:
         raise ConfigError(f"--seeds must be an integer in [1, 10000], got {args.seeds}")

@@ -38,7 +38,7 @@ def check_rollout_size(duration_s: float, control_period_s: float, horizon: int,
             left to the MPC's own check.
         frame_rate_hz: Recorded frame rate [Hz], or None without a recording.
     """
-    from mecanum_sim.runner import REFERENCE_MARGIN_STEPS
+    from mecanum_sim.runs.runner import REFERENCE_MARGIN_STEPS
 
     periods = duration_s / control_period_s
     if periods > MAX_CONTROL_PERIODS:

@@ -20,8 +20,8 @@ from pathlib import Path as FilePath
 
 from mecanum_sim.cli.args import file_name, port, positive, refuse_same_files
 from mecanum_sim.errors import ConfigError, RecordingError
-from mecanum_sim.files import check_output_file
-from mecanum_sim.recording_live import DEFAULT_CONNECT_URL, DEFAULT_SERVE_PORT, DEFAULT_WEB_PORT
+from mecanum_sim.io.files import check_output_file
+from mecanum_sim.io.recording_live import DEFAULT_CONNECT_URL, DEFAULT_SERVE_PORT, DEFAULT_WEB_PORT
 
 __all__ = ["add_output_options", "check_outputs", "frame_rate", "keep_serving", "live_viewer", "recorder", "records", "write_video_of"]
 
@@ -76,8 +76,8 @@ def check_outputs(args: argparse.Namespace) -> None:
         return
     if not (math.isfinite(args.video_fps) and args.video_fps <= MAX_VIDEO_FPS):
         raise ConfigError(f"--video-fps must be in (0, {MAX_VIDEO_FPS:g}] Hz, got {args.video_fps:g}")
-    from mecanum_sim.gl_backend import select_gl_backend
-    from mecanum_sim.video import check_video_file, require_video_extra
+    from mecanum_sim.io.gl_backend import select_gl_backend
+    from mecanum_sim.io.video import check_video_file, require_video_extra
 
     check_video_file(args.video)
     require_video_extra()
@@ -91,7 +91,7 @@ def _default_recording(args: argparse.Namespace, env) -> FilePath:
     (a CSV path and an ANFIS file count by their file names), so a default
     recording is not overwritten by another scenario's.
     """
-    from mecanum_sim.experiments import RolloutSpec
+    from mecanum_sim.runs.experiments import RolloutSpec
 
     stem = FilePath(args.path).stem if args.path.lower().endswith(".csv") else args.path
     parts = [stem, args.controller, args.backend]
@@ -118,7 +118,7 @@ def _default_recording(args: argparse.Namespace, env) -> FilePath:
 
 def _push_tags(env) -> list[str]:
     """``[]`` for the path's paper push, ``["nopush"]`` without one, else the push's size, time and direction."""
-    from mecanum_sim.disturbance import Disturbance
+    from mecanum_sim.physics.disturbance import Disturbance
 
     d = env.disturbance
     if d is None:
@@ -149,7 +149,7 @@ def live_viewer(args: argparse.Namespace, say) -> Iterator[object]:
     if args.connect is None and args.serve is None:
         yield None
         return
-    from mecanum_sim.recording_live import LiveViewer
+    from mecanum_sim.io.recording_live import LiveViewer
 
     live = LiveViewer.connect(args.connect) if args.connect is not None else LiveViewer.serve(args.serve, args.web_port)
     try:
@@ -197,12 +197,12 @@ class _DeferredRecorder:
 
     def __init__(self, target, live) -> None:
         self.target, self.live = target, live
-        self._imported = threading.Thread(target=importlib.import_module, args=("mecanum_sim.recording",), daemon=True)
+        self._imported = threading.Thread(target=importlib.import_module, args=("mecanum_sim.io.recording",), daemon=True)
         self._imported.start()
 
     def record(self, result, model):
         self._imported.join()
-        from mecanum_sim.recording import Recorder
+        from mecanum_sim.io.recording import Recorder
 
         return Recorder(self.target, live=self.live).record(result, model)
 
@@ -211,7 +211,7 @@ def write_video_of(args: argparse.Namespace, env, result, say) -> None:
     """Render the run's body frames at ``--video-fps`` and write ``--video`` (if given)."""
     if args.video is None:
         return
-    from mecanum_sim.rollout_video import write_rollout_video
+    from mecanum_sim.io.rollout_video import write_rollout_video
 
     t0 = time.perf_counter()
     count = write_rollout_video(args.video, env.model, result.frames, env.path.sample, args.video_fps, reference_path=env.reference_samples())

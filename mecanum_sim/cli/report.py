@@ -8,7 +8,7 @@ import sys
 from collections.abc import Iterator
 from contextlib import contextmanager
 
-from mecanum_sim.files import json_text, write_text_atomic
+from mecanum_sim.io.files import json_text, write_text_atomic
 
 __all__ = ["finite_or_none", "fmt", "metrics_table", "say_error", "stdout_to_stderr", "write_json", "write_text"]
 
@@ -26,7 +26,7 @@ def fmt(value) -> str:
 
 def metrics_table(metrics: dict) -> str:
     """The metrics as aligned lines: label, key, value, unit."""
-    from mecanum_sim.metrics import METRIC_LABELS
+    from mecanum_sim.task.metrics import METRIC_LABELS
 
     rows = [(METRIC_LABELS.get(k, (k, ""))[0], k, fmt(v), METRIC_LABELS.get(k, ("", ""))[1]) for k, v in metrics.items()]
     w0 = max(len(r[0]) for r in rows)

@@ -20,8 +20,8 @@ from mecanum_sim.cli.limits import check_scenario_size
 from mecanum_sim.cli.outputs import add_output_options, check_outputs, frame_rate, keep_serving, live_viewer
 from mecanum_sim.cli.report import finite_or_none, metrics_table, say_error, stdout_to_stderr, write_json
 from mecanum_sim.cli.seeds import run_seeds
-from mecanum_sim.experiments import CONTROLLERS
-from mecanum_sim.files import check_output_file
+from mecanum_sim.runs.experiments import CONTROLLERS
+from mecanum_sim.io.files import check_output_file
 
 __all__ = ["MAX_SEEDS", "add_parser", "run"]
 
@@ -56,8 +56,8 @@ def add_parser(sub) -> None:
 
 
 def _spec(args: argparse.Namespace):
-    from mecanum_sim.disturbance import parse_disturbance
-    from mecanum_sim.experiments import RolloutSpec
+    from mecanum_sim.physics.disturbance import parse_disturbance
+    from mecanum_sim.runs.experiments import RolloutSpec
 
     disturbance = "paper" if args.disturbance.strip().lower() == "paper" else parse_disturbance(args.disturbance)
     return RolloutSpec(
@@ -125,8 +125,8 @@ def run(args: argparse.Namespace) -> int:
 
 def _run(args: argparse.Namespace, spec, live, say) -> tuple[dict, object]:
     """Build, check and run the rollout of ``spec``; ``say`` prints for people. Returns (metrics, result)."""
-    from mecanum_sim.experiments import make_controller, make_env
-    from mecanum_sim.runner import run_episode
+    from mecanum_sim.runs.experiments import make_controller, make_env
+    from mecanum_sim.runs.runner import run_episode
 
     env = make_env(spec)
     controller = make_controller(spec, env)

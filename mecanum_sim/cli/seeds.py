@@ -3,9 +3,9 @@
 A contact-rich rollout is one draw from the distribution the seed draws the
 scenario from (start noise by default), so one run can mislead; this shows
 the spread first. Seeds ``seed .. seed + N - 1`` run on the rollout engine
-(``--engine local|ray|serial``, :func:`mecanum_sim.engine.make_engine`), each
-job :func:`mecanum_sim.engine.rollout_metrics`; each metric is summarised over
-the seeds where it is finite by :func:`mecanum_sim.stats.summarize`: mean,
+(``--engine local|ray|serial``, :func:`mecanum_sim.runs.engine.make_engine`), each
+job :func:`mecanum_sim.runs.engine.rollout_metrics`; each metric is summarised over
+the seeds where it is finite by :func:`mecanum_sim.runs.stats.summarize`: mean,
 sample standard deviation, BCa bootstrap CI of the mean (seeded: the same runs
 give the same interval) and interquartile mean.
 """
@@ -27,8 +27,8 @@ CONFIDENCE = 0.95
 
 
 def spread(values, seed: int = 0):
-    """The :class:`mecanum_sim.stats.Summary` of the finite ``values`` (None and NaN left out), or None if there are none."""
-    from mecanum_sim.stats import summarize
+    """The :class:`mecanum_sim.runs.stats.Summary` of the finite ``values`` (None and NaN left out), or None if there are none."""
+    from mecanum_sim.runs.stats import summarize
 
     finite = [v for v in values if isinstance(v, (int, float)) and math.isfinite(v)]
     return summarize(finite, confidence=CONFIDENCE, seed=seed) if finite else None
@@ -40,7 +40,7 @@ def _g(value: float) -> str:
 
 def spread_table(summary: dict) -> str:
     """The summaries (metric -> Summary or None) as aligned lines: label, key, mean +- sd, CI, IQM, seeds, unit."""
-    from mecanum_sim.metrics import METRIC_LABELS
+    from mecanum_sim.task.metrics import METRIC_LABELS
 
     head = ("metric", "key", "mean +- sd", f"{100 * CONFIDENCE:g} % CI of the mean", "IQM", "seeds", "unit")
     rows = [head]
@@ -69,7 +69,7 @@ def run_seeds(args: argparse.Namespace, spec, say) -> tuple[dict, int]:
         The metrics JSON document (every run and the summary) and the exit code
         (:data:`~mecanum_sim.cli.args.EXIT_PHYSICS_FAULT` if a seed faulted, said on stderr).
     """
-    from mecanum_sim.engine import default_workers, make_engine, rollout_metrics
+    from mecanum_sim.runs.engine import default_workers, make_engine, rollout_metrics
 
     specs = [replace(spec, seed=spec.seed + i, frame_rate=None) for i in range(args.seeds)]
     # No more workers than seeds; the serial engine takes no count unless one is given (then it must be 1).

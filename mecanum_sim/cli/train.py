@@ -18,7 +18,7 @@ from pathlib import Path as FilePath
 from mecanum_sim.cli.args import add_engine_options, file_name, progress_enabled, seed
 from mecanum_sim.cli.report import fmt
 from mecanum_sim.errors import ConfigError
-from mecanum_sim.files import probe_folder
+from mecanum_sim.io.files import probe_folder
 
 __all__ = ["DEFAULT_OUT_DIR", "add_parser", "run"]
 
@@ -47,8 +47,8 @@ def add_parser(sub) -> None:
 
 
 def _configs(args: argparse.Namespace):
-    from mecanum_sim.labelling import LabelConfig
-    from mecanum_sim.training import TrainConfig
+    from mecanum_sim.training.labelling import LabelConfig
+    from mecanum_sim.training.fit import TrainConfig
 
     label_kwargs = {"seed": args.seed, "backend": args.backend}
     for name, key in (("runs", "runs"), ("candidates", "candidates"), ("lookahead", "lookahead_steps")):
@@ -78,10 +78,10 @@ def _out_dir(args: argparse.Namespace) -> FilePath:
 
 def run(args: argparse.Namespace) -> int:
     """Run the ``train-anfis`` command; returns the exit code."""
-    from mecanum_sim.engine import make_engine
-    from mecanum_sim.store import ResultStore, task_name
-    from mecanum_sim.labelling import label_run
-    from mecanum_sim.training import train_and_save
+    from mecanum_sim.runs.engine import make_engine
+    from mecanum_sim.runs.store import ResultStore, task_name
+    from mecanum_sim.training.labelling import label_run
+    from mecanum_sim.training.fit import train_and_save
 
     paths = ["circle", "infinity"] if args.path == "all" else [args.path]
     for p in paths:

@@ -1,0 +1,61 @@
+"""The versions a result depends on, recorded with every result, recording and ANFIS file.
+
+A MuJoCo result is byte-reproducible only on the same machine with the same
+versions; :func:`versions` names them (packages from their installed metadata,
+a digest of this project's source and model files, Python and the platform).
+"""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+import platform
+from pathlib import Path
+
+__all__ = ["versions"]
+
+_DISTRIBUTIONS = {"mecanum_sim": "mecanum-sim", "mujoco": "mujoco", "numpy": "numpy", "osqp": "osqp", "scipy": "scipy", "gymnasium": "gymnasium"}
+
+
+def _source_digest() -> str:
+    """sha256 (first 16 hex digits) of this project's code and model files, as installed.
+
+    The package version does not change with every commit; this does, also
+    for uncommitted edits, so a resumed sweep can tell records made by other code.
+    """
+    from importlib.util import find_spec
+
+    def folder(package: str) -> Path:  # without importing it (controllers imports osqp, the model module mujoco)
+        spec = find_spec(package)
+        return Path(next(iter(spec.submodule_search_locations)))
+
+    # A source checkout keeps the models beside the package, an installed one as mecanum_sim.models.
+    source_models = Path(__file__).resolve().parents[2] / "models"
+    models = source_models if (source_models / "scene.xml").is_file() else folder("mecanum_sim.models")
+    roots = [(Path(__file__).resolve().parents[1], "*.py"), (folder("controllers"), "*.py"), (models, "*.xml"), (models, "*.json")]
+    digest = hashlib.sha256()
+    for root, pattern in roots:
+        for file in sorted(root.rglob(pattern)):
+            if root.name == "mecanum_sim" and file.relative_to(root).parts[0] == "models":
+                continue  # an installed package holds the models (and their __init__.py) inside; they count below
+            digest.update(f"{root.name}/{file.relative_to(root).as_posix()}\0".encode())
+            digest.update(file.read_bytes())
+    return digest.hexdigest()[:16]
+
+
+@functools.lru_cache(maxsize=1)
+def versions() -> dict[str, str]:
+    """Versions that can change a result: the packages (from their installed metadata), a digest of this project's source, python and the platform."""
+    from importlib import metadata
+
+    found = {}
+    for key, dist in _DISTRIBUTIONS.items():
+        try:
+            found[key] = metadata.version(dist)
+        except metadata.PackageNotFoundError:
+            found[key] = "not installed"
+    found["source"] = _source_digest()
+    found["python"] = platform.python_version()
+    found["platform"] = platform.platform()
+    found["machine"] = platform.machine()
+    return found
