@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["wrap_angle", "tracking_errors", "chord_deltas", "chord_twists"]
+__all__ = ["wrap_angle", "tracking_errors", "chord_deltas", "chord_twists", "body_frame_error"]
 
 
 def wrap_angle(angle: Any) -> Any:
@@ -82,3 +82,21 @@ def chord_twists(reference_poses: np.ndarray, period_s: float) -> np.ndarray:
     d = chord_deltas(reference_poses)
     c, s = np.cos(reference_poses[:, 2]), np.sin(reference_poses[:, 2])
     return np.stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1], d[:, 2]], axis=1) / period_s
+
+
+def body_frame_error(pose: np.ndarray, target: np.ndarray) -> np.ndarray:
+    """The error from a pose to a target expressed in the pose's body frame.
+
+    ``R(phi) (target - pose)`` with ``R`` the paper's Eq. 2 (world -> body)
+    and the heading difference wrapped.
+
+    Args:
+        pose: Pose [x, y, phi] [m, m, rad], (3,).
+        target: Target pose [x, y, phi] [m, m, rad], (3,).
+
+    Returns:
+        ``[e_x, e_y, e_phi]`` [m, m, rad], (3,), e_phi in [-pi, pi).
+    """
+    dx, dy = float(target[0]) - float(pose[0]), float(target[1]) - float(pose[1])
+    c, s = math.cos(float(pose[2])), math.sin(float(pose[2]))
+    return np.array([c * dx + s * dy, -s * dx + c * dy, wrap_angle(float(target[2]) - float(pose[2]))])
