@@ -42,7 +42,9 @@ def _parse() -> argparse.Namespace:
     parser.add_argument("--repeats", type=int, default=3, help="trainings per case; the median time is reported")
     parser.add_argument("--no-peer", action="store_true", help="skip the optional anfis-toolbox comparison")
     parser.add_argument("--no-matlab", action="store_true", help="skip the direction='gradient' reference runs")
-    parser.add_argument("--blas-threads", type=int, default=1, help="OPENBLAS_NUM_THREADS if unset (0: library default)")
+    parser.add_argument(
+        "--blas-threads", type=int, default=1, help="OPENBLAS_NUM_THREADS if unset (0: library default)"
+    )
     return parser.parse_args()
 
 
@@ -173,7 +175,9 @@ def main() -> None:
     if mpc is None:
         print("MPC step: controllers.mpc.MPCController not importable, ratio skipped")
     else:
-        print(f"MPC step (circle, default config, median): {mpc * 1e3:.3f} ms -> ANFIS evaluation = {per_call / mpc:.1%} of it")
+        print(
+            f"MPC step (circle, default config, median): {mpc * 1e3:.3f} ms -> ANFIS evaluation = {per_call / mpc:.1%} of it"
+        )
 
 
 if __name__ == "__main__":

@@ -92,7 +92,12 @@ def run(specs: list[RolloutSpec], use_ray: bool) -> None:
     fast = [(replace(s, variant="fast"), True) for s in specs]
     n = len(specs)
     runs = {}
-    for label, workers, jobs in (("pool2", 2, cached), ("pool1", 1, cached), ("pool2_nocache", 2, uncached), ("pool2_fast", 2, fast)):
+    for label, workers, jobs in (
+        ("pool2", 2, cached),
+        ("pool1", 1, cached),
+        ("pool2_nocache", 2, uncached),
+        ("pool2_fast", 2, fast),
+    ):
         with LocalEngine(workers=workers) as engine:
             wall, results, job_cpu = timed(engine, jobs)
             runs[label] = (wall, results, job_cpu, engine.start_cost_s)
@@ -103,7 +108,9 @@ def run(specs: list[RolloutSpec], use_ray: bool) -> None:
 
     def line(label: str, name: str) -> None:
         wall, _, cpu, start = runs[label]
-        print(f"  {name:<34} wall {wall:6.1f} s  {n / wall:5.2f} rollouts/s  cores used {cpu.sum() / wall:4.2f}  (start cost {start:.2f} s, not in the wall)")
+        print(
+            f"  {name:<34} wall {wall:6.1f} s  {n / wall:5.2f} rollouts/s  cores used {cpu.sum() / wall:4.2f}  (start cost {start:.2f} s, not in the wall)"
+        )
 
     print(f"rollouts: {n}")
     line("pool1", "local pool, 1 worker")
@@ -111,22 +118,36 @@ def run(specs: list[RolloutSpec], use_ray: bool) -> None:
     print(f"  -> 2 workers over 1: {runs['pool1'][0] / runs['pool2'][0]:.2f}x   (target >= 1.8)")
     if use_ray:
         line("ray2", "ray, num_cpus=2")
-        print(f"  -> ray wall / pool wall: {runs['ray2'][0] / runs['pool2'][0]:.2f}x   (target <= 1.15); ray start cost {runs['ray2'][3]:.2f} s")
+        print(
+            f"  -> ray wall / pool wall: {runs['ray2'][0] / runs['pool2'][0]:.2f}x   (target <= 1.15); ray start cost {runs['ray2'][3]:.2f} s"
+        )
     line("pool2_nocache", "local pool, 2, no cache (before)")
     line("pool2_fast", "local pool, 2, cache + fast variant")
     before = runs["pool2_nocache"][0]
-    print(f"  -> model cache: {before / runs['pool2'][0]:.2f}x rollouts/s ({n / before:.2f} -> {n / runs['pool2'][0]:.2f})")
-    print(f"  -> model cache + fast variant: {before / runs['pool2_fast'][0]:.2f}x rollouts/s ({n / before:.2f} -> {n / runs['pool2_fast'][0]:.2f})   (target >= 2)")
+    print(
+        f"  -> model cache: {before / runs['pool2'][0]:.2f}x rollouts/s ({n / before:.2f} -> {n / runs['pool2'][0]:.2f})"
+    )
+    print(
+        f"  -> model cache + fast variant: {before / runs['pool2_fast'][0]:.2f}x rollouts/s ({n / before:.2f} -> {n / runs['pool2_fast'][0]:.2f})   (target >= 2)"
+    )
     print("     CPU time per rollout in the workers, no cache -> cache -> cache + fast (independent of other load):")
     kinematic = np.array([s.backend == "kinematic" for s in specs])
     for backend, mask in (("all", np.ones(n, bool)), ("kinematic", kinematic), ("mujoco", ~kinematic)):
         b, c, f = (runs[k][2][mask].mean() for k in ("pool2_nocache", "pool2", "pool2_fast"))
         print(f"     {backend:<9} {b * 1e3:6.0f} -> {c * 1e3:6.0f} -> {f * 1e3:6.0f} ms  ({b / c:.2f}x, {b / f:.2f}x)")
     cpu_ratio = runs["pool2_nocache"][2].sum() / runs["pool2_fast"][2].sum()
-    print(f"     CPU per rollout, before over cache + fast: {cpu_ratio:.2f}x (the rate ratio a quiet machine would show)")
+    print(
+        f"     CPU per rollout, before over cache + fast: {cpu_ratio:.2f}x (the rate ratio a quiet machine would show)"
+    )
     reference = [reproducible(r) for r in runs["pool2"][1]]
-    same = {label: [reproducible(r) for r in res] == reference for label, (_, res, _, _) in runs.items() if label != "pool2_fast"}
-    print(f"bit-identical metrics (wall-clock metrics aside) across {', '.join(same)}: {'yes' if all(same.values()) else same}")
+    same = {
+        label: [reproducible(r) for r in res] == reference
+        for label, (_, res, _, _) in runs.items()
+        if label != "pool2_fast"
+    }
+    print(
+        f"bit-identical metrics (wall-clock metrics aside) across {', '.join(same)}: {'yes' if all(same.values()) else same}"
+    )
 
 
 def main() -> None:
@@ -151,10 +172,14 @@ def main() -> None:
             autogroup = "on" if fh.read().strip() == "1" else "off"
     except OSError:
         autogroup = "n/a"
-    print(f"bench_engine: {n} scenarios of {duration:g} s, {os.cpu_count()} cores, 1-min load average before: {load:.2f}, sched_autogroup {autogroup}")
+    print(
+        f"bench_engine: {n} scenarios of {duration:g} s, {os.cpu_count()} cores, 1-min load average before: {load:.2f}, sched_autogroup {autogroup}"
+    )
     run(scenarios(n, duration), use_ray)
     if hasattr(os, "getloadavg"):
-        print(f"1-min load average after: {os.getloadavg()[0]:.2f} (ratios of wall times need a machine without other load)")
+        print(
+            f"1-min load average after: {os.getloadavg()[0]:.2f} (ratios of wall times need a machine without other load)"
+        )
 
 
 if __name__ == "__main__":

@@ -75,9 +75,7 @@ def time_kinematic_bare(n_periods: int) -> float:
 
 def vec_throughput(num_envs: int, episodes_per_env: int) -> float:
     """Simulated seconds per wall second over whole episodes."""
-    envs = gym.make_vec(
-        "mecanum_sim:MecanumTrack-v1", num_envs=num_envs, vectorization_mode="async", disturbance=None
-    )
+    envs = gym.make_vec("mecanum_sim:MecanumTrack-v1", num_envs=num_envs, vectorization_mode="async", disturbance=None)
     envs.reset(seed=0)
     steps = envs.get_attr("n_steps")[0] * episodes_per_env
     u = commands(steps)
@@ -115,7 +113,9 @@ def main() -> None:
     ke, kb = min(kin_t), min(bare_t)
     print(f"env steps/s, mujoco backend        {1 / e:8.0f}")
     print(f"env steps/s, kinematic backend     {1 / ke:8.0f}")
-    print(f"kinematic env.step / bare integration {ke / kb:5.1f}   (observation, reward, info around a ~{kb * 1e6:.0f} us integration)")
+    print(
+        f"kinematic env.step / bare integration {ke / kb:5.1f}   (observation, reward, info around a ~{kb * 1e6:.0f} us integration)"
+    )
 
     one = vec_throughput(1, args.episodes)
     two = vec_throughput(2, args.episodes)

@@ -31,7 +31,14 @@ import mujoco
 import numpy as np
 
 from mecanum_sim.physics.chassis_report import REFERENCE_TWISTS, drive_twist, interleaved_speed
-from mecanum_sim.physics.model import WHEEL_NAMES, _hull_profile, kinematics_from_model, load_model, model_dir, plain_wheel_model
+from mecanum_sim.physics.model import (
+    WHEEL_NAMES,
+    _hull_profile,
+    kinematics_from_model,
+    load_model,
+    model_dir,
+    plain_wheel_model,
+)
 
 RIM = 0.127
 ROLLER_CENTRE = 0.102
@@ -67,8 +74,12 @@ def optimal_offsets(n: int, k: int, starts: int = 6) -> np.ndarray:
     best = None
     for trial in range(starts):
         x0 = np.sort(np.random.default_rng(trial).uniform(0.005, 0.08, k // 2))
-        res = minimize(lambda x: chain_ripple(n, _symmetric(k, x)), x0, method="Nelder-Mead",
-                       options=dict(xatol=1e-6, fatol=1e-9, maxiter=800))
+        res = minimize(
+            lambda x: chain_ripple(n, _symmetric(k, x)),
+            x0,
+            method="Nelder-Mead",
+            options=dict(xatol=1e-6, fatol=1e-9, maxiter=800),
+        )
         if best is None or res.fun < best.fun:
             best = res
     return _symmetric(k, best.x)
@@ -90,7 +101,7 @@ def rollers_spec(n: int, offsets, scene: str = "scene_fast.xml") -> mujoco.MjSpe
         total = mass0 * len(wheel.bodies)
         for child in list(wheel.bodies):
             spec.delete(child)
-        w = wheel_name[len("wheel_"):]
+        w = wheel_name[len("wheel_") :]
         mass = total / n
         for j in range(n):
             a = 2.0 * np.pi * j / n
@@ -100,14 +111,26 @@ def rollers_spec(n: int, offsets, scene: str = "scene_fast.xml") -> mujoco.MjSpe
             quat = np.zeros(4)
             mujoco.mju_mulQuat(quat, qy, qz)
             pos = ROLLER_CENTRE * np.array([-np.sin(a), 0.0, -np.cos(a)])  # (0, 0, -R_c) turned by a about the axle
-            body = wheel.add_body(name=f"roller_{w}_{j:02d}", pos=pos, quat=quat, mass=mass, inertia=inertia0 * mass / mass0,
-                                  explicitinertial=True, ipos=[0.0, 0.0, 0.0], iquat=[1.0, 0.0, 0.0, 0.0])
+            body = wheel.add_body(
+                name=f"roller_{w}_{j:02d}",
+                pos=pos,
+                quat=quat,
+                mass=mass,
+                inertia=inertia0 * mass / mass0,
+                explicitinertial=True,
+                ipos=[0.0, 0.0, 0.0],
+                iquat=[1.0, 0.0, 0.0, 0.0],
+            )
             body.add_joint(spec.find_default("roller"), name=f"roller_{w}_{j:02d}")
             body.add_geom(spec.find_default("roller_visual"), name=f"roller_{w}_visual_{j:02d}")
             for i, s in enumerate(offsets):
                 radius = RIM - np.hypot(ROLLER_CENTRE, s / np.sqrt(2.0))
-                body.add_geom(spec.find_default("roller_collision"), name=f"roller_{w}_c{i}_{j:02d}",
-                              size=[radius, 0.0, 0.0], pos=[0.0, 0.0, s])
+                body.add_geom(
+                    spec.find_default("roller_collision"),
+                    name=f"roller_{w}_c{i}_{j:02d}",
+                    size=[radius, 0.0, 0.0],
+                    pos=[0.0, 0.0, s],
+                )
     return spec
 
 
@@ -131,8 +154,10 @@ def main() -> None:
         for n in (6, 7, 8, 9, 10):
             for k in (3, 4, 5):
                 x = optimal_offsets(n, k)
-                print(f"  {n:2d} rollers x {k} spheres: ripple {chain_ripple(n, x) * 1e3:.3f} mm, "
-                      f"offsets {np.array2string(x, precision=4)}")
+                print(
+                    f"  {n:2d} rollers x {k} spheres: ripple {chain_ripple(n, x) * 1e3:.3f} mm, "
+                    f"offsets {np.array2string(x, precision=4)}"
+                )
         print()
 
     fast = load_model("fast")
@@ -148,11 +173,15 @@ def main() -> None:
         "default scene (10 x 5, 2 ms, dense)": load_model("default"),
     }
     dt = fast.opt.timestep
-    print(f"timestep {dt * 1e3:.0f} ms, sparse Jacobian, {args.rounds} interleaved 0.5 s rounds of pseudo-random "
-          "commands, speed = median of per-round CPU-time ratios [IQR]\n")
+    print(
+        f"timestep {dt * 1e3:.0f} ms, sparse Jacobian, {args.rounds} interleaved 0.5 s rounds of pseudo-random "
+        "commands, speed = median of per-round CPU-time ratios [IQR]\n"
+    )
     speed = interleaved_speed(chains, rounds=args.rounds)
-    print(f"{'roller chain':40s} {'steps/s':>8s} {'x real time':>11s} {'vs fast':>19s} {'hull ripple':>11s} "
-          f"{'strafe z':>9s} {'|twist-1|':>9s}")
+    print(
+        f"{'roller chain':40s} {'steps/s':>8s} {'x real time':>11s} {'vs fast':>19s} {'hull ripple':>11s} "
+        f"{'strafe z':>9s} {'|twist-1|':>9s}"
+    )
     for name, model in chains.items():
         s = speed[name]
         if "plain" in name:
@@ -163,8 +192,10 @@ def main() -> None:
             strafe = f"{drive_twist(model, kin, [0.0, 0.3, 0.0]).height_ripple * 1e3:.2f} mm"
             twist = f"{worst_twist(model):.3f}"
         steps = s.sim_per_cpu / model.opt.timestep
-        print(f"{name:40s} {steps:8.0f} {s.sim_per_cpu:11.1f} {s.ratio:9.2f} [{s.q25:.2f}-{s.q75:.2f}] "
-              f"{ripple:>11s} {strafe:>9s} {twist:>9s}")
+        print(
+            f"{name:40s} {steps:8.0f} {s.sim_per_cpu:11.1f} {s.ratio:9.2f} [{s.q25:.2f}-{s.q75:.2f}] "
+            f"{ripple:>11s} {strafe:>9s} {twist:>9s}"
+        )
 
 
 if __name__ == "__main__":

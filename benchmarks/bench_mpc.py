@@ -133,7 +133,9 @@ def main(argv=None) -> None:
     args = parser.parse_args(argv)
     cfg = MPCConfig()
     if args.n_p is not None or args.n_c is not None:
-        cfg = replace(cfg, prediction_horizon=args.n_p or cfg.prediction_horizon, control_horizon=args.n_c or cfg.control_horizon)
+        cfg = replace(
+            cfg, prediction_horizon=args.n_p or cfg.prediction_horizon, control_horizon=args.n_c or cfg.control_horizon
+        )
     M = ChassisKinematics.from_table(default_chassis_table()).body_from_wheel
     print(f"N_p={cfg.prediction_horizon} N_c={cfg.control_horizon} rounds={args.rounds}, {STEPS} steps per path")
     recorded = {path: record(M, cfg, path) for path in PATHS}
@@ -144,9 +146,9 @@ def main(argv=None) -> None:
         for path in PATHS:
             ref, poses, qps = recorded[path]
             runs = {
-                "step": lambda: time_controller(M, cfg, ref, poses),
-                "bare": lambda: time_bare(bare_solver(M, cfg, ref), qps),
-                "bare_own": lambda: time_bare(own_solver(cfg, qps), qps, warm=False),
+                "step": lambda ref=ref, poses=poses: time_controller(M, cfg, ref, poses),
+                "bare": lambda ref=ref, qps=qps: time_bare(bare_solver(M, cfg, ref), qps),
+                "bare_own": lambda qps=qps: time_bare(own_solver(cfg, qps), qps, warm=False),
             }
             # Rotate the order so no side always runs right after the same other one.
             order = sides[rnd % 3 :] + sides[: rnd % 3]
@@ -182,6 +184,7 @@ def main(argv=None) -> None:
             f"without warm_start (OSQP's own iterate): {mm['bare_own'] * 1e3:.3f} ms, "
             f"{it['bare_own'].mean():.1f} iterations | reset {np.median(resets) * 1e3:.2f} ms"
         )
+
 
 if __name__ == "__main__":
     main()

@@ -28,16 +28,26 @@ import gymnasium as gym
 import mujoco
 import rerun as rr
 
-import mecanum_sim  # noqa: F401  (registers the env)
 import controllers
+import mecanum_sim  # noqa: F401  (registers the env)
 from mecanum_sim.io.recording import Recorder
-from mecanum_sim.io.recording_scene import STEP_TIMELINE, TIMELINE, body_paths, relative_poses, step_of, time_index, xyzw
+from mecanum_sim.io.recording_scene import (
+    STEP_TIMELINE,
+    TIMELINE,
+    body_paths,
+    relative_poses,
+    step_of,
+    time_index,
+    xyzw,
+)
 from mecanum_sim.runs.runner import run_episode
 
 
 def make_controller(env):
     base = env.unwrapped
-    return controllers.MPCController(base.wheel_to_body, controllers.MPCConfig(control_period_s=base.control_period)), "MPCController"
+    return controllers.MPCController(
+        base.wheel_to_body, controllers.MPCConfig(control_period_s=base.control_period)
+    ), "MPCController"
 
 
 def rollout(frame_rate: float | None, out: Path | None) -> tuple[float, float, float]:
@@ -78,7 +88,11 @@ def columnar_speedup(result, model: mujoco.MjModel, folder: Path, max_frames: in
     rec.save(folder / "columns.rrd")
     t0 = time.perf_counter()
     for b in range(1, model.nbody):
-        rec.send_columns(paths[b], indexes=time_index(ts, result.metadata["control_period_s"]), columns=rr.Transform3D.columns(translation=rel_t[:, b], quaternion=quat[:, b]))
+        rec.send_columns(
+            paths[b],
+            indexes=time_index(ts, result.metadata["control_period_s"]),
+            columns=rr.Transform3D.columns(translation=rel_t[:, b], quaternion=quat[:, b]),
+        )
     rec.flush()
     columnar = time.perf_counter() - t0
     rec.disconnect()
@@ -101,8 +115,12 @@ def columnar_speedup(result, model: mujoco.MjModel, folder: Path, max_frames: in
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--repeats", type=int, default=7, help="rollouts of each kind (default 7)")
-    parser.add_argument("--frame-rate", type=float, default=50.0,
-                        help="body-frame sampling rate [Hz] (default 50; rounded to a multiple of the 2 ms physics step)")
+    parser.add_argument(
+        "--frame-rate",
+        type=float,
+        default=50.0,
+        help="body-frame sampling rate [Hz] (default 50; rounded to a multiple of the 2 ms physics step)",
+    )
     args = parser.parse_args()
 
     env = gym.make("mecanum_sim:MecanumTrack-v0")
@@ -131,8 +149,10 @@ def main() -> None:
     result = run_episode(env, make_controller(env)[0])
     with tempfile.TemporaryDirectory() as folder:
         columns, rows, count = columnar_speedup(result, env.unwrapped.model, Path(folder))
-    print(f"body transforms, {count} poses: send_columns {columns * 1e3:.1f} ms, one log() per pose {rows * 1e3:.1f} ms "
-          f"-> columnar {rows / columns:.0f}x faster")
+    print(
+        f"body transforms, {count} poses: send_columns {columns * 1e3:.1f} ms, one log() per pose {rows * 1e3:.1f} ms "
+        f"-> columnar {rows / columns:.0f}x faster"
+    )
 
 
 if __name__ == "__main__":

@@ -20,9 +20,9 @@ import time
 import mujoco
 import numpy as np
 
+from mecanum_sim.io.render import ChassisRenderer
 from mecanum_sim.physics.model import ChassisIndex, load_model
 from mecanum_sim.task.paths import get_path
-from mecanum_sim.io.render import ChassisRenderer
 
 CONTROL_PERIOD_S = 0.5
 

@@ -65,7 +65,13 @@ from pathlib import Path
 #: Third-party packages the default rollout cannot run without (see the docstring).
 THIRD_PARTY = ("mujoco", "numpy", "osqp", "gymnasium")
 #: The project modules holding the code the default rollout runs.
-PROJECT_MODULES = ("mecanum_sim.cli", "mecanum_sim.runs.experiments", "mecanum_sim.task.env", "mecanum_sim.runs.runner", "controllers.anfis_mpc")
+PROJECT_MODULES = (
+    "mecanum_sim.cli",
+    "mecanum_sim.runs.experiments",
+    "mecanum_sim.task.env",
+    "mecanum_sim.runs.runner",
+    "controllers.anfis_mpc",
+)
 #: The command's body-frame rate (``--frame-rate`` default) [Hz].
 FRAME_RATE = 30.0
 #: Metrics that are timings, not results: left out of the same-rollout check.
@@ -75,16 +81,23 @@ _IMPORTS = f"import {', '.join(THIRD_PARTY)}\n_floor_before = set(sys.modules)\n
 
 # Floor A: the imports, as a whole process; prints the third-party modules the project pulls in beyond
 # THIRD_PARTY's own, then exits without the interpreter's teardown (the command skips it too, cli.run).
-_FLOOR_A = "import sys\n" + _IMPORTS + """
+_FLOOR_A = (
+    "import sys\n"
+    + _IMPORTS
+    + """
 import os
 _own = ("mecanum_sim", "controllers")
 print(" ".join(sorted(m for m in set(sys.modules) - _floor_before
                       if m.split(".")[0] not in sys.stdlib_module_names and m.split(".")[0] not in _own)), flush=True)
 os._exit(0)
 """
+)
 
 # Floors B, D, C in one process, each timed in-process; prints them and the rollout's metrics as JSON.
-_FLOOR_BDC = "import sys\n" + _IMPORTS + f"""
+_FLOOR_BDC = (
+    "import sys\n"
+    + _IMPORTS
+    + f"""
 import json, time
 from mecanum_sim.runs.experiments import RolloutSpec, make_controller, make_env
 from mecanum_sim.runs.runner import run_episode
@@ -109,6 +122,7 @@ for name, (w0, c0), (w1, c1) in zip(("build", "run", "rerun_import", "write"), m
     parts[name] = (w1 - w0, c1 - c0)
 print(json.dumps({{"parts": parts, "metrics": result.metrics.to_dict()}}))
 """
+)
 
 
 def child_env(pycache: Path) -> dict[str, str]:
@@ -172,7 +186,9 @@ def top_new_packages(modules: list[str]) -> list[str]:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--repeats", type=int, default=7, help="runs of the command and of each floor part, interleaved (default 7)")
+    parser.add_argument(
+        "--repeats", type=int, default=7, help="runs of the command and of each floor part, interleaved (default 7)"
+    )
     args = parser.parse_args()
 
     load_before = os.getloadavg()
@@ -183,7 +199,9 @@ def main() -> None:
         run_child(rollout_argv(folder) + ["--metrics-json", str(folder / "metrics.json")], folder, env)
         command_metrics = json.loads((folder / "metrics.json").read_text())
         extra = run_child([sys.executable, "-c", _FLOOR_A], folder, env)[2].split()
-        floor_metrics = json.loads(run_child([sys.executable, "-c", _FLOOR_BDC, str(folder / "floor.rrd")], folder, env)[2])["metrics"]
+        floor_metrics = json.loads(
+            run_child([sys.executable, "-c", _FLOOR_BDC, str(folder / "floor.rrd")], folder, env)[2]
+        )["metrics"]
         same = {k: v for k, v in command_metrics.items() if k in floor_metrics and k not in TIMING_METRICS}
         if not same or any(floor_metrics[k] != v for k, v in same.items()):
             raise SystemExit(f"floor B ran another rollout than the command:\n{floor_metrics}\n{command_metrics}")
@@ -196,7 +214,9 @@ def main() -> None:
             rows["rollout"].append((wall, cpu))
             wall, cpu, _, _ = run_child([sys.executable, "-c", _FLOOR_A], folder, env)
             rows["A"].append((wall, cpu))
-            parts = json.loads(run_child([sys.executable, "-c", _FLOOR_BDC, str(folder / "floor.rrd")], folder, env)[2])["parts"]
+            parts = json.loads(
+                run_child([sys.executable, "-c", _FLOOR_BDC, str(folder / "floor.rrd")], folder, env)[2]
+            )["parts"]
             rows["B build"].append(tuple(parts["build"]))
             rows["B run"].append(tuple(parts["run"]))
             rows["D"].append(tuple(parts["rerun_import"]))
@@ -225,16 +245,27 @@ def main() -> None:
     print(f"{f'median of {n} interleaved runs each':50s} {'wall [ms]':>9s} {'CPU [ms]':>9s}")
     for label, (wall, cpu) in lines:
         print(f"{label:50s} {wall * 1e3:9.0f} {cpu * 1e3:9.0f}")
-    print(f"{'rollout over floor':50s} {(med['rollout'][0] - floor_wall) * 1e3:9.0f} {(med['rollout'][1] - floor_cpu) * 1e3:9.0f}")
-    print(f"{'ratio rollout / floor (of the medians)':50s} {med['rollout'][0] / floor_wall:9.2f} {med['rollout'][1] / floor_cpu:9.2f}   (target <= 1.3 wall)")
+    print(
+        f"{'rollout over floor':50s} {(med['rollout'][0] - floor_wall) * 1e3:9.0f} {(med['rollout'][1] - floor_cpu) * 1e3:9.0f}"
+    )
+    print(
+        f"{'ratio rollout / floor (of the medians)':50s} {med['rollout'][0] / floor_wall:9.2f} {med['rollout'][1] / floor_cpu:9.2f}   (target <= 1.3 wall)"
+    )
     serial = floor_wall + med["D"][0]
     print(f"{'wall ratio over A+B+C+D (D not overlapped)':50s} {med['rollout'][0] / serial:9.2f}")
     ratios = rows["ratio"]
-    print(f"ratio per repeat: wall {min(r[0] for r in ratios):.2f}-{max(r[0] for r in ratios):.2f}, "
-          f"CPU {min(r[1] for r in ratios):.2f}-{max(r[1] for r in ratios):.2f}")
-    print("floor A also imports (modules): " + (", ".join(top_new_packages(extra)) if extra else "nothing beyond the four packages' own imports"))
+    print(
+        f"ratio per repeat: wall {min(r[0] for r in ratios):.2f}-{max(r[0] for r in ratios):.2f}, "
+        f"CPU {min(r[1] for r in ratios):.2f}-{max(r[1] for r in ratios):.2f}"
+    )
+    print(
+        "floor A also imports (modules): "
+        + (", ".join(top_new_packages(extra)) if extra else "nothing beyond the four packages' own imports")
+    )
     shown = [f"{pkg} {ms:.0f} ms ({count} modules)" for pkg, ms, count in beyond if ms >= 1.0]
-    print("the command imports beyond floor A (-X importtime self times): " + ("; ".join(shown) if shown else "nothing"))
+    print(
+        "the command imports beyond floor A (-X importtime self times): " + ("; ".join(shown) if shown else "nothing")
+    )
 
 
 if __name__ == "__main__":

@@ -25,18 +25,28 @@ from mecanum_sim.physics.model import VARIANTS, kinematics_from_model, load_mode
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--variant", default="default", choices=[v for v in VARIANTS if v != "low_friction"],
-                        help="chassis variant (default: default)")
+    parser.add_argument(
+        "--variant",
+        default="default",
+        choices=[v for v in VARIANTS if v != "low_friction"],
+        help="chassis variant (default: default)",
+    )
     args = parser.parse_args()
     models = {"default": load_model(args.variant), "low_friction": load_model(args.variant, floor_friction=0.3)}
     m = models["default"]
-    print(f"variant {args.variant}: timestep {m.opt.timestep * 1e3:g} ms, {m.nbody - 6} rollers, mujoco {mujoco.__version__}")
+    print(
+        f"variant {args.variant}: timestep {m.opt.timestep * 1e3:g} ms, {m.nbody - 6} rollers, mujoco {mujoco.__version__}"
+    )
     kin = {v: kinematics_from_model(m) for v, m in models.items()}
     geo = kin["default"][1]
-    print(f"effective rolling radius {np.mean(geo.rolling_radius):.5f} m, hull ripple {np.max(geo.hull_ripple) * 1e3:.2f} mm")
+    print(
+        f"effective rolling radius {np.mean(geo.rolling_radius):.5f} m, hull ripple {np.max(geo.hull_ripple) * 1e3:.2f} mm"
+    )
     rest = drive_twist(models["default"], kin["default"][0], [0.0, 0.0, 0.0])
     print(f"at rest (2 s settle + 2 s): P at height {rest.mean_height:.5f} m (static sink = rolling radius - height)")
-    print(f"{'case':18s} {'commanded':>22s} {'measured':>26s} {'ratio':>22s} {'slip default':>13s} {'slip low-mu':>12s}")
+    print(
+        f"{'case':18s} {'commanded':>22s} {'measured':>26s} {'ratio':>22s} {'slip default':>13s} {'slip low-mu':>12s}"
+    )
     for name, twist in REFERENCE_TWISTS.items():
         r = drive_twist(models["default"], kin["default"][0], twist)
         low = drive_twist(models["low_friction"], kin["low_friction"][0], twist)
@@ -46,7 +56,9 @@ def main() -> None:
             f"{ratio:>22s} {np.sum(r.transient_slip):13.4f} {np.sum(low.transient_slip):12.4f}"
         )
     r = drive_twist(models["default"], kin["default"][0], [0.0, 0.3, 0.0])
-    print(f"strafe 0.3 m/s ride: height ripple {r.height_ripple * 1e3:.3f} mm, yaw-rate ripple {r.yaw_rate_ripple:.4f} rad/s")
+    print(
+        f"strafe 0.3 m/s ride: height ripple {r.height_ripple * 1e3:.3f} mm, yaw-rate ripple {r.yaw_rate_ripple:.4f} rad/s"
+    )
 
 
 if __name__ == "__main__":

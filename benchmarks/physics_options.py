@@ -193,9 +193,11 @@ def print_open_loop(rounds: int, random_seconds: float, seeds: int) -> None:
     speed = interleaved_speed(models, rounds=rounds)
     rows = {o.label: open_loop(o, random_seconds, seeds) for o in OPTION_SETS}
     ref = rows[OPTION_SETS[0].label]
-    header = (f"{'option set':44s} {'sim-s/CPU-s':>11s} {'speed vs default':>20s} {'|twist-1|':>9s} {'long':>6s} "
-              f"{'vs def':>7s} {'long':>6s} {'slip':>6s} {'mu 0.3':>6s} {'hull':>7s} {'strafe z':>8s} {'rest':>7s} "
-              f"{'random':>7s} {'warnings':>8s}")
+    header = (
+        f"{'option set':44s} {'sim-s/CPU-s':>11s} {'speed vs default':>20s} {'|twist-1|':>9s} {'long':>6s} "
+        f"{'vs def':>7s} {'long':>6s} {'slip':>6s} {'mu 0.3':>6s} {'hull':>7s} {'strafe z':>8s} {'rest':>7s} "
+        f"{'random':>7s} {'warnings':>8s}"
+    )
     print(header)
     for o in OPTION_SETS:
         r, s = rows[o.label], speed[o.label]
@@ -209,7 +211,9 @@ def print_open_loop(rounds: int, random_seconds: float, seeds: int) -> None:
             f"{r['strafe_ripple'] * 1e3:5.2f} mm {r['rest_penetration'] * 1e3:4.2f} mm {r['penetration'] * 1e3:4.2f} mm {warn:8d}"
         )
     print("  |twist-1|: worst |measured/commanded - 1| over the five twists (2 s window as in the tests; 'long': 6 s);")
-    print("  vs def: worst |ratio - ratio of default|; slip: transient slip summed over the twists, friction 1.0 / 0.3;")
+    print(
+        "  vs def: worst |ratio - ratio of default|; slip: transient slip summed over the twists, friction 1.0 / 0.3;"
+    )
     print("  hull: roller-chain ripple; strafe z: height ripple of P at 0.3 m/s; rest: contact penetration at rest;")
     print("  random: deepest penetration under random commands; warnings: MuJoCo warnings in all of the above.")
     for window, title in (("ratios", "2 s window"), ("long_ratios", "long window")):
@@ -229,8 +233,10 @@ def print_open_loop(rounds: int, random_seconds: float, seeds: int) -> None:
         for r in reps:
             for k, v in r.warnings.items():
                 warn[k] = warn.get(k, 0) + v
-        print(f"  {variant:14s} {scene:24s} warnings {warn or 0}, finite {all(r.finite for r in reps)}, "
-              f"min up {min(r.min_up for r in reps):.5f}, deepest penetration {max(r.max_penetration for r in reps) * 1e3:.2f} mm")
+        print(
+            f"  {variant:14s} {scene:24s} warnings {warn or 0}, finite {all(r.finite for r in reps)}, "
+            f"min up {min(r.min_up for r in reps):.5f}, deepest penetration {max(r.max_penetration for r in reps) * 1e3:.2f} mm"
+        )
 
 
 # --------------------------------------------------------------------------- ensembles
@@ -278,9 +284,25 @@ def _cli() -> str:
 def run_one(variant: str, path: str, controller: str, disturbance: str, i: int) -> dict:
     pose = start_pose(path, i)
     # --randomization none: the start is exactly the perturbed pose (no seeded start noise on top).
-    cmd = [_cli(), "rollout", "--no-record", "--quiet", "--metrics-json", "-", "--variant", variant, "--path", path,
-           "--controller", controller, "--disturbance", disturbance, "--randomization", "none",
-           "--initial-pose=" + ",".join(f"{x:.12g}" for x in pose)]
+    cmd = [
+        _cli(),
+        "rollout",
+        "--no-record",
+        "--quiet",
+        "--metrics-json",
+        "-",
+        "--variant",
+        variant,
+        "--path",
+        path,
+        "--controller",
+        controller,
+        "--disturbance",
+        disturbance,
+        "--randomization",
+        "none",
+        "--initial-pose=" + ",".join(f"{x:.12g}" for x in pose),
+    ]
     env = dict(os.environ, OPENBLAS_NUM_THREADS="1")
     with tempfile.TemporaryFile() as err:
         t0 = time.perf_counter()
@@ -294,10 +316,21 @@ def run_one(variant: str, path: str, controller: str, disturbance: str, i: int) 
             err.seek(0)
             raise RuntimeError(f"{' '.join(cmd)} failed ({proc.returncode}): {err.read().decode()[-2000:]}")
     return dict(
-        key=job_key(variant, path, controller, disturbance, i), variant=variant, path=path, controller=controller,
-        disturbance=disturbance, seed=i, initial_pose=pose.tolist(), metrics=json.loads(out),
-        cpu_s=usage.ru_utime + usage.ru_stime, wall_s=wall, command=" ".join(cmd[1:]),
-        mujoco=mujoco.__version__, python=platform.python_version(), names=NAMES, commit=_commit(),
+        key=job_key(variant, path, controller, disturbance, i),
+        variant=variant,
+        path=path,
+        controller=controller,
+        disturbance=disturbance,
+        seed=i,
+        initial_pose=pose.tolist(),
+        metrics=json.loads(out),
+        cpu_s=usage.ru_utime + usage.ru_stime,
+        wall_s=wall,
+        command=" ".join(cmd[1:]),
+        mujoco=mujoco.__version__,
+        python=platform.python_version(),
+        names=NAMES,
+        commit=_commit(),
     )
 
 
@@ -328,13 +361,21 @@ def _default_edit(name: str, chassis: str, scene: str) -> tuple[str, str]:
 
     if name == "default~12rollers":
         chassis = sub(r'<replicate count="10" euler="0 36 0"', '<replicate count="12" euler="0 30 0"', chassis, 4)
-        chassis = sub(r'mass="0.06" diaginertia="5.7e-5 5.7e-5 1.5e-5"', 'mass="0.05" diaginertia="4.75e-5 4.75e-5 1.25e-5"',
-                      chassis, 4)
+        chassis = sub(
+            r'mass="0.06" diaginertia="5.7e-5 5.7e-5 1.5e-5"',
+            'mass="0.05" diaginertia="4.75e-5 4.75e-5 1.25e-5"',
+            chassis,
+            4,
+        )
     elif name == "default~1ms":
         chassis = sub(r'timestep="0.002"', 'timestep="0.001"', chassis, 1)
     elif name == "default~4ms":
-        chassis = sub(r'timestep="0.002" integrator="implicitfast"', 'timestep="0.004" integrator="implicitfast" jacobian="sparse"',
-                      chassis, 1)
+        chassis = sub(
+            r'timestep="0.002" integrator="implicitfast"',
+            'timestep="0.004" integrator="implicitfast" jacobian="sparse"',
+            chassis,
+            1,
+        )
         chassis = sub(r'solref="0.005 1"', 'solref="0.008 1"', chassis, 1)
         scene = sub(r'solref="0.005 1"', 'solref="0.008 1"', scene, 1)
     elif name == "default~spacing":
@@ -342,9 +383,13 @@ def _default_edit(name: str, chassis: str, scene: str) -> tuple[str, str]:
 
         def sphere(match: re.Match) -> str:
             s = offsets[int(match.group(2))]
-            return f'{match.group(1)} pos="0 0 {s:.10f}" size="{RIM - np.hypot(ROLLER_CENTRE, s / np.sqrt(2.0)):.10f}"/>'
+            return (
+                f'{match.group(1)} pos="0 0 {s:.10f}" size="{RIM - np.hypot(ROLLER_CENTRE, s / np.sqrt(2.0)):.10f}"/>'
+            )
 
-        chassis = sub(r'(<geom name="roller_\w\w_c(\d)" class="roller_collision") pos="[^"]*" size="[^"]*"/>', sphere, chassis, 20)
+        chassis = sub(
+            r'(<geom name="roller_\w\w_c(\d)" class="roller_collision") pos="[^"]*" size="[^"]*"/>', sphere, chassis, 20
+        )
     return chassis, scene
 
 
@@ -357,8 +402,9 @@ def _sensitivity_init(tmpdir: str) -> None:
         tag = name.replace("~", "_")
         path = Path(tmpdir) / f"scene_{tag}.xml"
         if not path.exists():
-            chassis, scene = _default_edit(name, (model_dir() / "mecanum.xml").read_text(),
-                                           (model_dir() / "scene.xml").read_text())
+            chassis, scene = _default_edit(
+                name, (model_dir() / "mecanum.xml").read_text(), (model_dir() / "scene.xml").read_text()
+            )
             scene = sub_include(scene, f"mecanum_{tag}.xml")
             for file, text in ((Path(tmpdir) / f"mecanum_{tag}.xml", chassis), (path, scene)):
                 tmp = file.with_suffix(f".{os.getpid()}.tmp")
@@ -382,14 +428,37 @@ def _sensitivity_one(job: tuple) -> dict:
     variant, friction = ("default", 0.9) if name == "default~mu0.9" else (name, None)
     pose = start_pose(path, i)
     c0 = time.process_time()
-    r = run_spec(RolloutSpec(path=path, controller=controller, variant=variant, floor_friction=friction,
-                             disturbance=disturbance if disturbance != "none" else None, initial_pose=tuple(pose),
-                             randomization="none"))
-    metrics = {k: float(v) if isinstance(v, (int, float, np.floating, np.integer)) else v for k, v in vars(r.metrics).items()}
-    return dict(key=job_key(name, path, controller, disturbance, i), variant=name, path=path, controller=controller,
-                disturbance=disturbance, seed=i, initial_pose=pose.tolist(), metrics=metrics,
-                cpu_s=time.process_time() - c0, wall_s=float("nan"), command=f"in-process run_spec: {SENSITIVITY[name]}",
-                mujoco=mujoco.__version__, python=platform.python_version(), names=NAMES, commit=_commit())
+    r = run_spec(
+        RolloutSpec(
+            path=path,
+            controller=controller,
+            variant=variant,
+            floor_friction=friction,
+            disturbance=disturbance if disturbance != "none" else None,
+            initial_pose=tuple(pose),
+            randomization="none",
+        )
+    )
+    metrics = {
+        k: float(v) if isinstance(v, (int, float, np.floating, np.integer)) else v for k, v in vars(r.metrics).items()
+    }
+    return dict(
+        key=job_key(name, path, controller, disturbance, i),
+        variant=name,
+        path=path,
+        controller=controller,
+        disturbance=disturbance,
+        seed=i,
+        initial_pose=pose.tolist(),
+        metrics=metrics,
+        cpu_s=time.process_time() - c0,
+        wall_s=float("nan"),
+        command=f"in-process run_spec: {SENSITIVITY[name]}",
+        mujoco=mujoco.__version__,
+        python=platform.python_version(),
+        names=NAMES,
+        commit=_commit(),
+    )
 
 
 def _refuse_legacy(store: Path) -> None:
@@ -411,8 +480,11 @@ def run_sensitivity(n: int, store: Path, workers: int) -> None:
     no_push = [c for c in cells() if c[2] == "none"]
     jobs = [(v, *c, i) for i in range(1, n + 1) for c in no_push for v in SENSITIVITY if job_key(v, *c, i) not in done]
     print(f"sensitivity references: {len(jobs)} rollouts to run, {workers} at a time", flush=True)
-    with tempfile.TemporaryDirectory() as tmpdir, get_context("spawn").Pool(workers, _sensitivity_init, (tmpdir,)) as pool, \
-            store.open("a") as fh:
+    with (
+        tempfile.TemporaryDirectory() as tmpdir,
+        get_context("spawn").Pool(workers, _sensitivity_init, (tmpdir,)) as pool,
+        store.open("a") as fh,
+    ):
         for k, row in enumerate(pool.imap_unordered(_sensitivity_one, jobs), 1):
             fh.write(json.dumps(row) + "\n")
             fh.flush()
@@ -428,7 +500,7 @@ def _legacy_name(variant: str) -> str:
     if variant in LEGACY_NAMES:
         return LEGACY_NAMES[variant]
     if variant.startswith("fine~"):
-        return "default~" + variant[len("fine~"):]
+        return "default~" + variant[len("fine~") :]
     raise ValueError(f"unknown variant {variant!r} in a legacy ensemble row")
 
 
@@ -449,7 +521,9 @@ def read_store(store: Path) -> dict[str, dict]:
                 if row.get("names") != NAMES:
                     recorded = row["variant"]
                     row = dict(row, variant=_legacy_name(recorded), recorded_variant=recorded)
-                    row["key"] = job_key(row["variant"], row["path"], row["controller"], row["disturbance"], row["seed"])
+                    row["key"] = job_key(
+                        row["variant"], row["path"], row["controller"], row["disturbance"], row["seed"]
+                    )
                 done[row["key"]] = row
     return done
 
@@ -484,8 +558,9 @@ def _ci(x: np.ndarray, rng_seed: int = 0) -> tuple[float, float]:
 
     if np.ptp(x) == 0.0:
         return float(x[0]), float(x[0])
-    res = bootstrap((x,), np.mean, confidence_level=0.95, n_resamples=9999, method="BCa",
-                    rng=np.random.default_rng(rng_seed))
+    res = bootstrap(
+        (x,), np.mean, confidence_level=0.95, n_resamples=9999, method="BCa", rng=np.random.default_rng(rng_seed)
+    )
     return float(res.confidence_interval.low), float(res.confidence_interval.high)
 
 
@@ -500,11 +575,18 @@ def print_ensemble(store: Path, variants: list[str], threshold: float) -> None:
     print(f"\nclosed-loop ensembles from {store} (mujoco, python: {versions}); paired seeds, 95 % BCa bootstrap CIs")
     print(f"'matters' = the paired CI excludes 0 and |mean difference| >= {threshold:.0%} of the {base} mean")
     for other in others:
-        print(f"\n{'cell':34s} {'metric':9s} {'n':>3s} {base + ' mean [CI]':>22s} {other + ' mean [CI]':>22s} "
-              f"{other + ' - ' + base + ' [CI]':>26s} {'relative [CI]':>20s}  matters")
+        print(
+            f"\n{'cell':34s} {'metric':9s} {'n':>3s} {base + ' mean [CI]':>22s} {other + ' mean [CI]':>22s} "
+            f"{other + ' - ' + base + ' [CI]':>26s} {'relative [CI]':>20s}  matters"
+        )
         for path, controller, dist in cells():
-            pairs = [(rows.get(job_key(base, path, controller, dist, i)), rows.get(job_key(other, path, controller, dist, i)))
-                     for i in seeds]
+            pairs = [
+                (
+                    rows.get(job_key(base, path, controller, dist, i)),
+                    rows.get(job_key(other, path, controller, dist, i)),
+                )
+                for i in seeds
+            ]
             pairs = [(a, b) for a, b in pairs if a and b]
             if not pairs:
                 continue
@@ -518,50 +600,86 @@ def print_ensemble(store: Path, variants: list[str], threshold: float) -> None:
                 ld, hd = _ci(d)
                 m0 = a.mean()
                 matters = (ld > 0 or hd < 0) and abs(d.mean()) >= threshold * abs(m0)
-                print(f"{cell:34s} {metric:9s} {len(d):3d} {a.mean():7.3f} [{la:6.3f},{ha:6.3f}] {b.mean():7.3f} [{lb:6.3f},{hb:6.3f}] "
-                      f"{d.mean():+8.3f} [{ld:+7.3f},{hd:+7.3f}] {d.mean() / m0:+6.1%} [{ld / m0:+6.1%},{hd / m0:+6.1%}]  "
-                      f"{'YES' if matters else 'no'}")
+                print(
+                    f"{cell:34s} {metric:9s} {len(d):3d} {a.mean():7.3f} [{la:6.3f},{ha:6.3f}] {b.mean():7.3f} [{lb:6.3f},{hb:6.3f}] "
+                    f"{d.mean():+8.3f} [{ld:+7.3f},{hd:+7.3f}] {d.mean() / m0:+6.1%} [{ld / m0:+6.1%},{hd / m0:+6.1%}]  "
+                    f"{'YES' if matters else 'no'}"
+                )
         # The paper's verdict on each model: ANFIS-MPC vs fixed-q MPC, optimisation ratio of the means.
-        print(f"\nANFIS-MPC vs MPC on each model: P_or = (mpc - anfis) / mpc of the ensemble means")
+        print("\nANFIS-MPC vs MPC on each model: P_or = (mpc - anfis) / mpc of the ensemble means")
         print(f"{'path / push':22s} {'metric':9s} {base:>8s} {other:>8s}")
         for path in ("circle", "infinity"):
             for dist in ("paper", "none"):
                 for metric in METRICS:
                     por = []
                     for v in (base, other):
-                        an = [rows[job_key(v, path, "anfis-mpc", dist, i)]["metrics"][metric] for i in seeds
-                              if job_key(v, path, "anfis-mpc", dist, i) in rows]
-                        mp = [rows[job_key(v, path, "mpc", dist, i)]["metrics"][metric] for i in seeds
-                              if job_key(v, path, "mpc", dist, i) in rows]
+                        an = [
+                            rows[job_key(v, path, "anfis-mpc", dist, i)]["metrics"][metric]
+                            for i in seeds
+                            if job_key(v, path, "anfis-mpc", dist, i) in rows
+                        ]
+                        mp = [
+                            rows[job_key(v, path, "mpc", dist, i)]["metrics"][metric]
+                            for i in seeds
+                            if job_key(v, path, "mpc", dist, i) in rows
+                        ]
                         por.append((np.mean(mp) - np.mean(an)) / np.mean(mp) if an and mp else np.nan)
-                    print(f"{path + (' push' if dist == 'paper' else ' no push'):22s} {metric:9s} {por[0]:+8.1%} {por[1]:+8.1%}")
+                    print(
+                        f"{path + (' push' if dist == 'paper' else ' no push'):22s} {metric:9s} {por[0]:+8.1%} {por[1]:+8.1%}"
+                    )
         cpu = {v: np.array([r["cpu_s"] for r in rows.values() if r["variant"] == v]) for v in (base, other)}
-        paired = [(rows[job_key(base, *c, i)]["cpu_s"], rows[job_key(other, *c, i)]["cpu_s"]) for c in cells() for i in seeds
-                  if job_key(base, *c, i) in rows and job_key(other, *c, i) in rows]
+        paired = [
+            (rows[job_key(base, *c, i)]["cpu_s"], rows[job_key(other, *c, i)]["cpu_s"])
+            for c in cells()
+            for i in seeds
+            if job_key(base, *c, i) in rows and job_key(other, *c, i) in rows
+        ]
         ratio = np.array([a / b for a, b in paired])
         if other in SENSITIVITY:
             continue  # in-process runs: no CLI CPU time, and the worst cases are the shipped models' business
-        print(f"\nCPU per rollout (whole CLI process): {base} {cpu[base].mean():.2f} s, {other} {cpu[other].mean():.2f} s; "
-              f"paired ratio {base}/{other} median {np.median(ratio):.2f} [IQR {np.percentile(ratio, 25):.2f}-{np.percentile(ratio, 75):.2f}]")
+        print(
+            f"\nCPU per rollout (whole CLI process): {base} {cpu[base].mean():.2f} s, {other} {cpu[other].mean():.2f} s; "
+            f"paired ratio {base}/{other} median {np.median(ratio):.2f} [IQR {np.percentile(ratio, 25):.2f}-{np.percentile(ratio, 75):.2f}]"
+        )
         print("tests/test_tracking.py bounds (single runs) against the ensembles: share of seeds beyond the bound")
-        for (path, controller, dist), bounds in {("circle", "mpc", "none"): {"dl_peak": 5.5, "dl_rms": 2.4, "dphi_peak": 4.0},
-                                                 ("circle", "anfis-mpc", "paper"): {"dl_peak": 6.0},
-                                                 ("infinity", "anfis-mpc", "paper"): {"dl_peak": 6.0}}.items():
+        for (path, controller, dist), bounds in {
+            ("circle", "mpc", "none"): {"dl_peak": 5.5, "dl_rms": 2.4, "dphi_peak": 4.0},
+            ("circle", "anfis-mpc", "paper"): {"dl_peak": 6.0},
+            ("infinity", "anfis-mpc", "paper"): {"dl_peak": 6.0},
+        }.items():
             for metric, bound in bounds.items():
                 share = []
                 for v in (base, other):
-                    x = np.array([rows[job_key(v, path, controller, dist, i)]["metrics"][metric] for i in seeds
-                                  if job_key(v, path, controller, dist, i) in rows])
+                    x = np.array(
+                        [
+                            rows[job_key(v, path, controller, dist, i)]["metrics"][metric]
+                            for i in seeds
+                            if job_key(v, path, controller, dist, i) in rows
+                        ]
+                    )
                     share.append(f"{v} {np.mean(x > bound):.0%} (max {x.max():.2f})" if len(x) else f"{v} -")
-                print(f"  {path} {controller} {'push' if dist == 'paper' else 'no push'} {metric} < {bound}: {', '.join(share)}")
+                print(
+                    f"  {path} {controller} {'push' if dist == 'paper' else 'no push'} {metric} < {bound}: {', '.join(share)}"
+                )
         print(f"worst case over the ensemble (for the test bounds), {other}:")
         for path, controller, dist in cells():
-            vals = [rows[job_key(other, path, controller, dist, i)]["metrics"] for i in seeds
-                    if job_key(other, path, controller, dist, i) in rows]
-            base_vals = [rows[job_key(base, path, controller, dist, i)]["metrics"] for i in seeds
-                         if job_key(base, path, controller, dist, i) in rows]
-            fmt = lambda vs: " ".join(f"{m} {max(v[m] for v in vs):.2f}" for m in METRICS)
-            print(f"  {path} {controller} {'push' if dist == 'paper' else 'no push'}: max {other}: {fmt(vals)} | max {base}: {fmt(base_vals)}")
+            vals = [
+                rows[job_key(other, path, controller, dist, i)]["metrics"]
+                for i in seeds
+                if job_key(other, path, controller, dist, i) in rows
+            ]
+            base_vals = [
+                rows[job_key(base, path, controller, dist, i)]["metrics"]
+                for i in seeds
+                if job_key(base, path, controller, dist, i) in rows
+            ]
+
+            def fmt(vs):
+                return " ".join(f"{m} {max(v[m] for v in vs):.2f}" for m in METRICS)
+
+            print(
+                f"  {path} {controller} {'push' if dist == 'paper' else 'no push'}: max {other}: {fmt(vals)} | max {base}: {fmt(base_vals)}"
+            )
 
 
 def print_summary(store: Path, variants: list[str], threshold: float) -> None:
@@ -569,14 +687,20 @@ def print_summary(store: Path, variants: list[str], threshold: float) -> None:
     rows = read_store(store)
     base, others = variants[0], [v for v in variants[1:] if any(r["variant"] == v for r in rows.values())]
     seeds = sorted({r["seed"] for r in rows.values()})
-    print(f"\nsummary: paired (variant - {base}) / {base} mean, 95 % BCa CI; * = matters (CI excludes 0 and >= {threshold:.0%})")
+    print(
+        f"\nsummary: paired (variant - {base}) / {base} mean, 95 % BCa CI; * = matters (CI excludes 0 and >= {threshold:.0%})"
+    )
     print(f"{'cell':28s} {'metric':9s} {base + ' mean':>10s} " + " ".join(f"{v:>24s}" for v in others))
     for path, controller, dist in cells():
         for metric in METRICS:
             cols, m0 = [], None
             for v in others:
-                pairs = [(rows[job_key(base, path, controller, dist, i)], rows[job_key(v, path, controller, dist, i)])
-                         for i in seeds if job_key(base, path, controller, dist, i) in rows and job_key(v, path, controller, dist, i) in rows]
+                pairs = [
+                    (rows[job_key(base, path, controller, dist, i)], rows[job_key(v, path, controller, dist, i)])
+                    for i in seeds
+                    if job_key(base, path, controller, dist, i) in rows
+                    and job_key(v, path, controller, dist, i) in rows
+                ]
                 if not pairs:
                     cols.append(f"{'-':>24s}")
                     continue
@@ -595,21 +719,43 @@ def print_summary(store: Path, variants: list[str], threshold: float) -> None:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--rounds", type=int, default=200, help="interleaved speed rounds (default 200)")
-    parser.add_argument("--random-seconds", type=float, default=10.0, help="seconds per random-control run (default 10)")
+    parser.add_argument(
+        "--random-seconds", type=float, default=10.0, help="seconds per random-control run (default 10)"
+    )
     parser.add_argument("--seeds", type=int, default=3, help="random-control seeds per scene (default 3)")
-    parser.add_argument("--ensemble", type=int, default=0, metavar="N", help="closed-loop seeds per cell (default 0: none)")
-    parser.add_argument("--variants", default="default,fast", help="variants compared, the first is the baseline (default: default,fast)")
-    parser.add_argument("--store", type=Path, default=DEFAULT_STORE, help=f"ensemble results (default {DEFAULT_STORE.relative_to(ROOT)})")
+    parser.add_argument(
+        "--ensemble", type=int, default=0, metavar="N", help="closed-loop seeds per cell (default 0: none)"
+    )
+    parser.add_argument(
+        "--variants",
+        default="default,fast",
+        help="variants compared, the first is the baseline (default: default,fast)",
+    )
+    parser.add_argument(
+        "--store",
+        type=Path,
+        default=DEFAULT_STORE,
+        help=f"ensemble results (default {DEFAULT_STORE.relative_to(ROOT)})",
+    )
     parser.add_argument("--workers", type=int, default=2, help="rollout processes at a time (default 2)")
     parser.add_argument("--threshold", type=float, default=0.10, help="relative difference that matters (default 0.10)")
-    parser.add_argument("--sensitivity", type=int, default=0, metavar="N",
-                        help="also run N seeds per no-push cell of the default model's sensitivity references (default 0)")
+    parser.add_argument(
+        "--sensitivity",
+        type=int,
+        default=0,
+        metavar="N",
+        help="also run N seeds per no-push cell of the default model's sensitivity references (default 0)",
+    )
     parser.add_argument("--table-only", action="store_true", help="only print the ensemble table from the store")
-    parser.add_argument("--no-open-loop", action="store_true", help="skip the open-loop table (run or print ensembles only)")
+    parser.add_argument(
+        "--no-open-loop", action="store_true", help="skip the open-loop table (run or print ensembles only)"
+    )
     args = parser.parse_args()
     variants = args.variants.split(",")
-    print(f"mujoco {mujoco.__version__}, numpy {np.__version__}, python {platform.python_version()}, "
-          f"{platform.machine()}, {os.cpu_count()} CPUs, {time.strftime('%Y-%m-%d')}")
+    print(
+        f"mujoco {mujoco.__version__}, numpy {np.__version__}, python {platform.python_version()}, "
+        f"{platform.machine()}, {os.cpu_count()} CPUs, {time.strftime('%Y-%m-%d')}"
+    )
     if not args.table_only:
         if not args.no_open_loop:
             print_open_loop(args.rounds, args.random_seconds, args.seeds)

@@ -32,10 +32,10 @@ import time
 import mujoco
 import numpy as np
 
-from mecanum_sim.physics.disturbance import Disturbance
-from mecanum_sim.task.env import MecanumTrackEnv
 from mecanum_sim.errors import ConfigError
+from mecanum_sim.physics.disturbance import Disturbance
 from mecanum_sim.physics.push import apply_push
+from mecanum_sim.task.env import MecanumTrackEnv
 
 FLOORS = ("default", "low_friction")
 #: Start states: at rest, and an open-loop drive (body twist [m/s, m/s, rad/s]) while turning.
@@ -45,7 +45,13 @@ LOOK_LATER_STEPS = 100  # 0.2 s at the 2 ms timestep
 
 def start_env(variant: str, twist: np.ndarray, heading: float = 0.3, edit=None) -> MecanumTrackEnv:
     """An env 1 s into a constant command (heading 0.3 rad: push directions are off the body axes)."""
-    env = MecanumTrackEnv(disturbance=None, variant=variant, initial_pose=np.array([0.0, 0.0, heading]), max_distance_error=None, randomization="none")
+    env = MecanumTrackEnv(
+        disturbance=None,
+        variant=variant,
+        initial_pose=np.array([0.0, 0.0, heading]),
+        max_distance_error=None,
+        randomization="none",
+    )
     if edit is not None:
         edit(env.model)
     env.reset(seed=0)
@@ -131,8 +137,15 @@ def _light_wheels(model):
 
 
 def kick_mechanism_table(angles) -> list[str]:
-    lines = ["| model (0.2 m push from rest) | " + " | ".join(f"{a} deg" for a in angles) + " |", "|---|" + "---|" * len(angles)]
-    for label, edit in (("shipped", None), ("chassis mass centre at floor height", _com_at_floor), ("wheel spin inertia x 0.01", _light_wheels)):
+    lines = [
+        "| model (0.2 m push from rest) | " + " | ".join(f"{a} deg" for a in angles) + " |",
+        "|---|" + "---|" * len(angles),
+    ]
+    for label, edit in (
+        ("shipped", None),
+        ("chassis mass centre at floor height", _com_at_floor),
+        ("wheel spin inertia x 0.01", _light_wheels),
+    ):
         env = start_env("default", np.zeros(3), heading=0.0, edit=edit)
         kicks = []
         for deg in angles:
@@ -150,10 +163,14 @@ def main() -> None:
     magnitudes = (0.05, 0.2, 1.0) if args.quick else (0.05, 0.1, 0.2, 0.5, 1.0, 1.5)
     directions = (0, 90, 225) if args.quick else (0, 45, 90, 135, 225, 300)
     t0 = time.perf_counter()
-    print(f"mujoco {mujoco.__version__}; {len(directions)} directions x {len(STARTS)} start states "
-          f"({', '.join(STARTS)}) per row; pulse 0.3 s; measured at the end of the pulse\n")
+    print(
+        f"mujoco {mujoco.__version__}; {len(directions)} directions x {len(STARTS)} start states "
+        f"({', '.join(STARTS)}) per row; pulse 0.3 s; measured at the end of the pulse\n"
+    )
     print("\n".join(accuracy_table(magnitudes, directions)))
-    print("\nHeading kick vs push direction in the chassis frame, from an exactly symmetric rest (kick = 0 by mirror symmetry at 0 and 90 deg):\n")
+    print(
+        "\nHeading kick vs push direction in the chassis frame, from an exactly symmetric rest (kick = 0 by mirror symmetry at 0 and 90 deg):\n"
+    )
     print("\n".join(kick_mechanism_table((0, 15, 30, 45, 60, 75, 90))))
     print(f"\n({time.perf_counter() - t0:.0f} s)")
 

@@ -25,7 +25,9 @@ def episode_return(env, policy: str, seed: int) -> tuple[float, bool]:
     _, info = env.reset(seed=seed)
     mpc = None
     if policy == "mpc":
-        mpc = MPCController(base.wheel_to_body, MPCConfig(control_period_s=base.control_period, weight_ratio_q=base.path.default_q))
+        mpc = MPCController(
+            base.wheel_to_body, MPCConfig(control_period_s=base.control_period, weight_ratio_q=base.path.default_q)
+        )
         mpc.reset(base.reference_samples(REFERENCE_MARGIN_STEPS))
     away = np.linalg.pinv(base.wheel_to_body)
     total, k = 0.0, 0
@@ -53,7 +55,9 @@ def main(argv=None) -> int:
     parser.add_argument("--tasks", default=",".join(TASKS))
     args = parser.parse_args(argv)
     bad = 0
-    print(f"{'task':28s} {'threshold':>9s} {'mpc min':>8s} {'mpc mean':>8s} {'zero max':>8s} {'away max':>8s} {'mpc success':>11s}")
+    print(
+        f"{'task':28s} {'threshold':>9s} {'mpc min':>8s} {'mpc mean':>8s} {'zero max':>8s} {'away max':>8s} {'mpc success':>11s}"
+    )
     for name in args.tasks.split(","):
         task = TASKS[name]
         env = gym.make(task.env_id)
@@ -64,7 +68,9 @@ def main(argv=None) -> int:
         ok = task.reward_threshold is not None and mpc.min() > task.reward_threshold > zero
         bad += not ok
         succ = sum(s for _, s in res["mpc"])
-        print(f"{name:28s} {task.reward_threshold!s:>9s} {mpc.min():8.2f} {mpc.mean():8.2f} {zero:8.2f} {away:8.2f} {succ:>5d}/{args.seeds:<5d}{'' if ok else '  <-- threshold not between'}")
+        print(
+            f"{name:28s} {task.reward_threshold!s:>9s} {mpc.min():8.2f} {mpc.mean():8.2f} {zero:8.2f} {away:8.2f} {succ:>5d}/{args.seeds:<5d}{'' if ok else '  <-- threshold not between'}"
+        )
     return 1 if bad else 0
 
 

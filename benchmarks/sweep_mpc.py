@@ -140,8 +140,13 @@ def main(argv=None) -> None:
         for params in grid:
             if params[1] >= params[0]:
                 continue
-            cfg = replace(base, prediction_horizon=params[0], control_horizon=params[1],
-                          input_rate_weight=params[2], slack_weight_rho=params[3])
+            cfg = replace(
+                base,
+                prediction_horizon=params[0],
+                control_horizon=params[1],
+                input_rate_weight=params[2],
+                slack_weight_rho=params[3],
+            )
             print(fmt_row(params, evaluate(M, cfg, path)), flush=True)
 
 

@@ -101,7 +101,9 @@ class ANFISMPCController:
         if not isinstance(anfis, ANFIS):
             anfis = ANFIS.load(anfis)
         if anfis.n_inputs != 2:
-            raise ControllerConfigError(f"ANFIS-MPC needs a 2-input ANFIS (dl, dphi); this one has {anfis.n_inputs} inputs")
+            raise ControllerConfigError(
+                f"ANFIS-MPC needs a 2-input ANFIS (dl, dphi); this one has {anfis.n_inputs} inputs"
+            )
         q_min, q_max = WEIGHT_RATIO_Q_RANGE
         valid = f"q_range must be a pair (low, high) with {q_min:g} <= low <= high <= {q_max:g}, got {q_range!r}"
         try:
@@ -158,8 +160,18 @@ class ANFISMPCController:
         t_anfis = time.perf_counter() - t0
         s = self.mpc.step(k, pose, q=q)
         return ANFISMPCStep(
-            u=s.u, q=q, q_raw=q_raw, dl=dl, dphi=dphi, ok=s.ok, status=s.status, iterations=s.iterations,
-            solve_time_s=s.solve_time_s, predicted_poses=s.predicted_poses, anfis_time_s=t_anfis, mpc=s,
+            u=s.u,
+            q=q,
+            q_raw=q_raw,
+            dl=dl,
+            dphi=dphi,
+            ok=s.ok,
+            status=s.status,
+            iterations=s.iterations,
+            solve_time_s=s.solve_time_s,
+            predicted_poses=s.predicted_poses,
+            anfis_time_s=t_anfis,
+            mpc=s,
         )
 
     def snapshot(self) -> MPCSnapshot:

@@ -91,4 +91,3 @@ class BasicStep:
     iterations: int = 0
     solve_time_s: float = 0.0
     predicted_poses: np.ndarray | None = field(default=None, repr=False)
-

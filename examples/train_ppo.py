@@ -69,16 +69,24 @@ def require_rl():
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = argparse.ArgumentParser(
+        description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     p.add_argument("--task", default=DEFAULT_TASK, help=f"suite task name or id (default {DEFAULT_TASK})")
     p.add_argument("--timesteps", type=int, default=500_000, help="PPO environment steps (default 500000)")
     p.add_argument("--seed", type=int, default=0, help="seed of PPO, its envs and torch (default 0)")
     p.add_argument("--n-envs", type=int, default=4, help="parallel envs in one process (DummyVecEnv, default 4)")
     p.add_argument("--save", default="ppo_mecanum.zip", help="where to save the model (.zip; default ppo_mecanum.zip)")
     p.add_argument("--load", default=None, help="evaluate this saved model instead of training")
-    p.add_argument("--torch-threads", type=int, default=1, help="torch threads (default 1: more oversubscribe small machines)")
-    p.add_argument("--eval-task", default=None, help="score the policies on this task instead (same observation and action "
-                   "spaces, e.g. the MuJoCo twin MecanumCircle-v1 of the default task; ~80x slower to step)")
+    p.add_argument(
+        "--torch-threads", type=int, default=1, help="torch threads (default 1: more oversubscribe small machines)"
+    )
+    p.add_argument(
+        "--eval-task",
+        default=None,
+        help="score the policies on this task instead (same observation and action "
+        "spaces, e.g. the MuJoCo twin MecanumCircle-v1 of the default task; ~80x slower to step)",
+    )
     p.add_argument("--eval-seeds", type=int, default=20, help="evaluation episodes per policy (default 20)")
     p.add_argument("--eval-seed-base", type=int, default=1000, help="first evaluation seed (held out from training)")
     p.add_argument("--no-mpc", action="store_true", help="skip the MPC baseline")
@@ -122,9 +130,17 @@ def run_episode(env, act, seed: int) -> Episode:
             du = np.abs(np.diff(u, axis=0)).max(axis=1)
             m = base.wheel_to_body
             null = u[1:] - (np.linalg.pinv(m) @ (m @ u[1:].T)).T  # the part of the command that moves nothing
-            return Episode(total, bool(info.get("is_success", False)), k, float(np.mean(dls)),
-                           float(np.mean(tail)) if tail else nan, float(max(tail)) if tail else nan,
-                           float(du[0]), float(du[1:].max()) if len(du) > 1 else nan, float(np.sqrt(np.mean(null**2))))
+            return Episode(
+                total,
+                bool(info.get("is_success", False)),
+                k,
+                float(np.mean(dls)),
+                float(np.mean(tail)) if tail else nan,
+                float(max(tail)) if tail else nan,
+                float(du[0]),
+                float(du[1:].max()) if len(du) > 1 else nan,
+                float(np.sqrt(np.mean(null**2))),
+            )
 
 
 def zero_policy(env, seed):
@@ -144,7 +160,9 @@ def mpc_policy(env, seed):
     from mecanum_sim.runs.runner import REFERENCE_MARGIN_STEPS
 
     base = env.unwrapped
-    mpc = MPCController(base.wheel_to_body, MPCConfig(control_period_s=base.control_period, weight_ratio_q=base.path.default_q))
+    mpc = MPCController(
+        base.wheel_to_body, MPCConfig(control_period_s=base.control_period, weight_ratio_q=base.path.default_q)
+    )
     state = {"reset": False}
 
     def act(obs, info, k):
@@ -178,19 +196,28 @@ def summarise(name: str, episodes: list[Episode]) -> dict:
 
 def print_table(rows: list[dict], n_steps: int) -> None:
     """Return and success per episode; dl [cm]: mean over the episode, mean and max (worst episode) from T/4 on."""
-    print(f"\n{'policy':8s} {'return':>14s} {'success':>8s} {'steps':>8s} {'dl mean':>8s} {'dl mean t>T/4':>14s} {'dl max t>T/4':>13s} {'max |du|':>11s} {'u_null':>7s}")
+    print(
+        f"\n{'policy':8s} {'return':>14s} {'success':>8s} {'steps':>8s} {'dl mean':>8s} {'dl mean t>T/4':>14s} {'dl max t>T/4':>13s} {'max |du|':>11s} {'u_null':>7s}"
+    )
     for r in rows:
-        tail = ("off path", "-") if r["dl_max_after_quarter_cm"] is None else (
-            f"{r['dl_mean_after_quarter_cm']:.2f}", f"{r['dl_max_after_quarter_cm']:.2f}")
+        tail = (
+            ("off path", "-")
+            if r["dl_max_after_quarter_cm"] is None
+            else (f"{r['dl_mean_after_quarter_cm']:.2f}", f"{r['dl_max_after_quarter_cm']:.2f}")
+        )
         ret = f"{r['return_mean']:.2f} +- {r['return_std']:.2f}"
         steps = f"{r['steps_mean']:.1f}/{n_steps}"
         du = f"{r['du_first_step_max_rad_s']:.2f}/{r['du_later_max_rad_s']:.2f}"
-        print(f"{r['policy']:8s} {ret:>14s} {r['success_rate']:>8.0%} {steps:>8s} {r['dl_mean_cm']:>8.2f} {tail[0]:>14s} {tail[1]:>13s} {du:>11s} {r['u_null_rms_rad_s']:>7.2f}")
-    print("(return: mean +- std over seeds; dl = 100 x distance error [cm]; max: worst step of the worst episode;\n"
-          " 'off path': every episode left the path (> 2 m) before T/4; max |du|: largest change of a wheel-speed command\n"
-          " [rad/s] in the first step (from rest) / in later steps; the MPC's limit is 3 (paper Eq. 31), PPO's and random's\n"
-          " none; u_null: RMS wheel speed [rad/s] in the null space of the wheel-to-body matrix (wheels working against\n"
-          " each other: no motion on the ideal model, roller slip on a real one))")
+        print(
+            f"{r['policy']:8s} {ret:>14s} {r['success_rate']:>8.0%} {steps:>8s} {r['dl_mean_cm']:>8.2f} {tail[0]:>14s} {tail[1]:>13s} {du:>11s} {r['u_null_rms_rad_s']:>7.2f}"
+        )
+    print(
+        "(return: mean +- std over seeds; dl = 100 x distance error [cm]; max: worst step of the worst episode;\n"
+        " 'off path': every episode left the path (> 2 m) before T/4; max |du|: largest change of a wheel-speed command\n"
+        " [rad/s] in the first step (from rest) / in later steps; the MPC's limit is 3 (paper Eq. 31), PPO's and random's\n"
+        " none; u_null: RMS wheel speed [rad/s] in the null space of the wheel-to-body matrix (wheels working against\n"
+        " each other: no motion on the ideal model, roller slip on a real one))"
+    )
 
 
 # ---------------------------------------------------------------------------- training
@@ -218,8 +245,19 @@ def train(args, env_id: str, torch, sb3) -> tuple[object, object, dict]:
     venv = make_vec_env(lambda: make_env(env_id), n_envs=args.n_envs, seed=args.seed)
     venv = VecNormalize(venv, norm_obs=True, norm_reward=True, clip_obs=10.0, gamma=0.99)
     model = PPO(
-        "MlpPolicy", venv, seed=args.seed, n_steps=512, batch_size=128, n_epochs=10, learning_rate=3e-4,
-        gamma=0.99, gae_lambda=0.95, clip_range=0.2, ent_coef=0.0, device="cpu", verbose=0,
+        "MlpPolicy",
+        venv,
+        seed=args.seed,
+        n_steps=512,
+        batch_size=128,
+        n_epochs=10,
+        learning_rate=3e-4,
+        gamma=0.99,
+        gae_lambda=0.95,
+        clip_range=0.2,
+        ent_coef=0.0,
+        device="cpu",
+        verbose=0,
     )
 
     class Progress(BaseCallback):
@@ -234,7 +272,10 @@ def train(args, env_id: str, torch, sb3) -> tuple[object, object, dict]:
                 self.next += self.every
                 rets = [e["r"] for e in self.model.ep_info_buffer]
                 mean = f"{np.mean(rets):.2f}" if rets else "n/a"
-                print(f"  {self.num_timesteps:>8d} steps  {time.perf_counter() - t0:6.1f} s  episode return {mean}", flush=True)
+                print(
+                    f"  {self.num_timesteps:>8d} steps  {time.perf_counter() - t0:6.1f} s  episode return {mean}",
+                    flush=True,
+                )
             return True
 
     t0 = time.perf_counter()
@@ -246,8 +287,15 @@ def train(args, env_id: str, torch, sb3) -> tuple[object, object, dict]:
     save.parent.mkdir(parents=True, exist_ok=True)
     model.save(save)
     venv.save(vecnormalize_path(save))
-    stats = {"timesteps": int(model.num_timesteps), "train_wall_s": wall, "steps_per_s": model.num_timesteps / wall, "model": str(save)}
-    print(f"trained {model.num_timesteps} steps in {wall:.1f} s ({stats['steps_per_s']:.0f} steps/s); saved {save} and {vecnormalize_path(save).name}")
+    stats = {
+        "timesteps": int(model.num_timesteps),
+        "train_wall_s": wall,
+        "steps_per_s": model.num_timesteps / wall,
+        "model": str(save),
+    }
+    print(
+        f"trained {model.num_timesteps} steps in {wall:.1f} s ({stats['steps_per_s']:.0f} steps/s); saved {save} and {vecnormalize_path(save).name}"
+    )
     return model, venv, stats
 
 
@@ -277,7 +325,9 @@ def main(argv=None) -> int:
     t = suite_task(args.task)  # fails with the list of tasks before anything heavy is imported
     torch, sb3 = require_rl()
     print(f"task {t.env_id} ({t.tests}); reward_threshold {t.reward_threshold}, {t.max_episode_steps} steps/episode")
-    print(f"stable-baselines3 {sb3.__version__}, torch {torch.__version__}, gymnasium {gym.__version__}, mecanum-sim {mecanum_sim.__version__}")
+    print(
+        f"stable-baselines3 {sb3.__version__}, torch {torch.__version__}, gymnasium {gym.__version__}, mecanum-sim {mecanum_sim.__version__}"
+    )
     stats: dict = {}
     if args.load:
         model, vecnorm = load(args.load, t.env_id, torch, args.torch_threads)
@@ -288,7 +338,9 @@ def main(argv=None) -> int:
     ev = suite_task(args.eval_task) if args.eval_task else t
     probe, trained = gym.make(ev.env_id), gym.make(t.env_id)
     if (probe.observation_space.shape, probe.action_space) != (trained.observation_space.shape, trained.action_space):
-        raise SystemExit(f"--eval-task {ev.env_id} has other observation or action spaces than {t.env_id}; pick a twin of it.")
+        raise SystemExit(
+            f"--eval-task {ev.env_id} has other observation or action spaces than {t.env_id}; pick a twin of it."
+        )
     n_steps = probe.unwrapped.n_steps
     if ev is not t:
         print(f"scoring on {ev.env_id} ({ev.tests})")
@@ -311,16 +363,31 @@ def main(argv=None) -> int:
     print_table(rows, n_steps)
     ppo, zero, rnd = rows[0], rows[1], rows[2]
     beats = all(ppo["return_mean"] > r["return_mean"] and ppo["dl_mean_cm"] < r["dl_mean_cm"] for r in (zero, rnd))
-    print(f"\nPPO beats the zero and random policies on return and mean dl: {'yes' if beats else 'NO'}; "
-          f"reward_threshold {ev.reward_threshold}: {'reached' if ppo['return_mean'] >= (ev.reward_threshold or np.inf) else 'not reached'}")
+    print(
+        f"\nPPO beats the zero and random policies on return and mean dl: {'yes' if beats else 'NO'}; "
+        f"reward_threshold {ev.reward_threshold}: {'reached' if ppo['return_mean'] >= (ev.reward_threshold or np.inf) else 'not reached'}"
+    )
     if "train_wall_s" in stats:
-        print(f"training: {stats['timesteps']} steps, {stats['train_wall_s']:.1f} s wall ({stats['steps_per_s']:.0f} steps/s); "
-              f"evaluation {stats['eval_wall_s']:.1f} s")
+        print(
+            f"training: {stats['timesteps']} steps, {stats['train_wall_s']:.1f} s wall ({stats['steps_per_s']:.0f} steps/s); "
+            f"evaluation {stats['eval_wall_s']:.1f} s"
+        )
     if args.json:
-        out = {"task": t.env_id, "eval_task": ev.env_id, "seed": args.seed, "eval_seeds": list(seeds), **stats,
-               "versions": {"stable_baselines3": sb3.__version__, "torch": torch.__version__, "gymnasium": gym.__version__,
-                            "mecanum_sim": mecanum_sim.__version__, "numpy": np.__version__},
-               "results": rows}
+        out = {
+            "task": t.env_id,
+            "eval_task": ev.env_id,
+            "seed": args.seed,
+            "eval_seeds": list(seeds),
+            **stats,
+            "versions": {
+                "stable_baselines3": sb3.__version__,
+                "torch": torch.__version__,
+                "gymnasium": gym.__version__,
+                "mecanum_sim": mecanum_sim.__version__,
+                "numpy": np.__version__,
+            },
+            "results": rows,
+        }
         Path(args.json).write_text(json.dumps(out, indent=2))
     return 0 if beats else 1
 

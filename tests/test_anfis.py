@@ -58,7 +58,9 @@ def test_premise_gradient_matches_finite_differences(mf_type):
         up, down = p0.copy(), p0.copy()
         up[k] += h
         down[k] -= h
-        numeric[k] = (with_premise(model, up).sse_gradient(X, y)[0] - with_premise(model, down).sse_gradient(X, y)[0]) / (2 * h)
+        numeric[k] = (
+            with_premise(model, up).sse_gradient(X, y)[0] - with_premise(model, down).sse_gradient(X, y)[0]
+        ) / (2 * h)
     # centres, widths and (bell) slopes all covered
     assert grad.size == (3 if mf_type == "bell" else 2) * sum(model.n_mfs)
     np.testing.assert_allclose(grad, numeric, rtol=1e-5, atol=1e-7 * np.abs(numeric).max())

@@ -14,10 +14,10 @@ from controllers.anfis_mpc import ANFISMPCController, paper_errors
 from controllers.types import ControllerConfigError
 from mecanum_sim.cli import main
 from mecanum_sim.physics.kinematics import ChassisKinematics, default_chassis_table
-from mecanum_sim.task.paths import get_path
-from mecanum_sim.training.labelling import LabelConfig, MuJoCoPlant, collect, label_step
 from mecanum_sim.physics.model import anfis_file
+from mecanum_sim.task.paths import get_path
 from mecanum_sim.training.fit import TrainConfig, train
+from mecanum_sim.training.labelling import LabelConfig, MuJoCoPlant, collect, label_step
 
 M = ChassisKinematics.from_table(default_chassis_table()).body_from_wheel
 REF = get_path("circle").sample(0.5 * np.arange(120))
@@ -67,7 +67,8 @@ def test_bad_anfis_and_range_are_rejected():
 
 
 @pytest.mark.parametrize(
-    "bounds", [[[np.nan, 10.0], [-5.0, 5.0]], [[0.0, np.inf], [-5.0, 5.0]], [[10.0, 0.0], [-5.0, 5.0]], [[0.0, 10.0]], "wide"]
+    "bounds",
+    [[[np.nan, 10.0], [-5.0, 5.0]], [[0.0, np.inf], [-5.0, 5.0]], [[10.0, 0.0], [-5.0, 5.0]], [[0.0, 10.0]], "wide"],
 )
 def test_bad_input_range_in_code_is_refused(bounds):
     """The universe of discourse must be finite, ordered pairs, one per input (a file is checked at load)."""
@@ -77,7 +78,9 @@ def test_bad_input_range_in_code_is_refused(bounds):
 
 @pytest.mark.parametrize("q_range", [(0.0, 50.0), (13.0, 1e7), (1e-9, 1.0)])
 def test_q_range_must_lie_in_the_mpc_weight_range(q_range):
-    with pytest.raises(ControllerConfigError, match=r"q_range must be a pair \(low, high\) with 1e-06 <= low <= high <= 1e\+06"):
+    with pytest.raises(
+        ControllerConfigError, match=r"q_range must be a pair \(low, high\) with 1e-06 <= low <= high <= 1e\+06"
+    ):
         ANFISMPCController(M, _constant_anfis(20), q_range)
 
 
@@ -110,7 +113,9 @@ def test_mujoco_lookahead_runs_each_candidate_from_the_real_state_and_leaves_it_
     """Each candidate's MuJoCo lookahead starts from the real run's state; the real run is not disturbed by it."""
     from mecanum_sim.task.env import MecanumTrackEnv
 
-    kwargs = dict(path="circle", backend="mujoco", duration=6.0, randomization="none", disturbance=None, max_distance_error=None)
+    kwargs = dict(
+        path="circle", backend="mujoco", duration=6.0, randomization="none", disturbance=None, max_distance_error=None
+    )
     env, twin = (MecanumTrackEnv(initial_pose=[0.1, -0.1, 0.2], **kwargs) for _ in range(2))
     ref = env.reference_samples(4)
     mpc = MPCController(env.wheel_to_body, MPCConfig())
@@ -124,7 +129,9 @@ def test_mujoco_lookahead_runs_each_candidate_from_the_real_state_and_leaves_it_
     k, pose, candidates = 2, info["pose"], np.geomspace(13, 50, 4)
     q, costs = label_step(mpc, ref, k, pose, candidates, 3, env.wheel_to_body, 0.5, plant=MuJoCoPlant(env))
     q_again, costs_again = label_step(mpc, ref, k, pose, candidates, 3, env.wheel_to_body, 0.5, plant=MuJoCoPlant(env))
-    np.testing.assert_allclose(costs, costs_again, rtol=1e-9)  # every lookahead restarts from the same state (OSQP rounding aside)
+    np.testing.assert_allclose(
+        costs, costs_again, rtol=1e-9
+    )  # every lookahead restarts from the same state (OSQP rounding aside)
     assert np.ptp(costs) > 1e-3 * np.max(costs)  # the candidates really differ here
     assert 13 <= q <= 50
     u = mpc.step(k, pose).u
@@ -150,14 +157,34 @@ def test_committed_anfis_files_match_the_current_settings(path):
     labelling = {k: v for k, v in meta["labelling"].items() if k != "rule"}
     assert labelling == asdict(LabelConfig()), "defaults changed: rerun `mecanum-sim train-anfis --out-dir models`"
     assert meta["training"]["train_config"] == asdict(TrainConfig())
-    assert meta["mpc_config"] == asdict(MPCConfig()), "MPC defaults changed: rerun `mecanum-sim train-anfis --out-dir models`"
+    assert meta["mpc_config"] == asdict(MPCConfig()), (
+        "MPC defaults changed: rerun `mecanum-sim train-anfis --out-dir models`"
+    )
     assert meta["data_size"] == 20 * 60 and meta["q_range"] == list(get_path(path).q_range)
     model = ANFIS.load(anfis_file(path))
     assert model.n_rules == 64 and model.n_inputs == 2
 
 
 def test_train_anfis_cli_writes_files(tmp_path, capsys):
-    assert main(["train-anfis", "--path", "infinity", "--runs", "1", "--epochs", "3", "--out-dir", str(tmp_path), "--data-csv", "--workers", "1"]) == 0
+    assert (
+        main(
+            [
+                "train-anfis",
+                "--path",
+                "infinity",
+                "--runs",
+                "1",
+                "--epochs",
+                "3",
+                "--out-dir",
+                str(tmp_path),
+                "--data-csv",
+                "--workers",
+                "1",
+            ]
+        )
+        == 0
+    )
     out = capsys.readouterr().out
     assert "infinity: 60 samples" in out
     assert sorted(p.name for p in tmp_path.iterdir()) == ["anfis_infinity.json", "anfis_infinity_data.csv"]
@@ -166,7 +193,23 @@ def test_train_anfis_cli_writes_files(tmp_path, capsys):
 
 def test_train_anfis_resumes_from_its_store_with_the_same_data(tmp_path, capsys):
     store = tmp_path / "labels.jsonl"
-    args = ["train-anfis", "--path", "infinity", "--runs", "2", "--epochs", "2", "--out-dir", str(tmp_path), "--data-csv", "--engine", "serial", "--quiet", "--store", str(store)]
+    args = [
+        "train-anfis",
+        "--path",
+        "infinity",
+        "--runs",
+        "2",
+        "--epochs",
+        "2",
+        "--out-dir",
+        str(tmp_path),
+        "--data-csv",
+        "--engine",
+        "serial",
+        "--quiet",
+        "--store",
+        str(store),
+    ]
     assert main(args) == 0
     first = (tmp_path / "anfis_infinity_data.csv").read_bytes()
     lines = store.read_text().splitlines()
@@ -201,15 +244,65 @@ def test_train_anfis_refuses_the_store_of_another_command(tmp_path, capsys):
     with SerialEngine() as engine, ResultStore(store) as opened:
         engine.map(_doubled, [{"x": 1}], progress=False, store=opened)
     before = store.read_text()
-    code = main(["train-anfis", "--path", "infinity", "--runs", "1", "--epochs", "2", "--out-dir", str(tmp_path), "--engine", "serial", "--quiet", "--store", str(store), "--resume"])
+    code = main(
+        [
+            "train-anfis",
+            "--path",
+            "infinity",
+            "--runs",
+            "1",
+            "--epochs",
+            "2",
+            "--out-dir",
+            str(tmp_path),
+            "--engine",
+            "serial",
+            "--quiet",
+            "--store",
+            str(store),
+            "--resume",
+        ]
+    )
     assert code == 2 and "holds the records of another command" in capsys.readouterr().err
     assert store.read_text() == before
 
 
 def test_compare_takes_the_anfis_files_of_a_folder(tmp_path, capsys):
-    assert main(["compare", "--backend", "kinematic", "--paths", "infinity", "--seeds", "4", "--anfis-dir", str(tmp_path), "--quiet"]) == 2
+    assert (
+        main(
+            [
+                "compare",
+                "--backend",
+                "kinematic",
+                "--paths",
+                "infinity",
+                "--seeds",
+                "4",
+                "--anfis-dir",
+                str(tmp_path),
+                "--quiet",
+            ]
+        )
+        == 2
+    )
     assert "train-anfis --out-dir DIR" in capsys.readouterr().err
-    assert main(["compare", "--backend", "kinematic", "--paths", "infinity", "--seeds", "4", "--anfis-dir", str(tmp_path / "nope"), "--quiet"]) == 2
+    assert (
+        main(
+            [
+                "compare",
+                "--backend",
+                "kinematic",
+                "--paths",
+                "infinity",
+                "--seeds",
+                "4",
+                "--anfis-dir",
+                str(tmp_path / "nope"),
+                "--quiet",
+            ]
+        )
+        == 2
+    )
     assert "is not a folder" in capsys.readouterr().err
 
 
@@ -217,7 +310,24 @@ def test_compare_runs_the_anfis_files_of_a_folder(tmp_path, capsys):
     import shutil
 
     shutil.copy(anfis_file("infinity"), tmp_path / "anfis_infinity_mine.json")
-    args = ["compare", "--backend", "kinematic", "--paths", "infinity", "--seeds", "4", "--duration", "20", "--anfis-dir", str(tmp_path), "--anfis-tag", "mine", "--quiet", "--engine", "serial"]
+    args = [
+        "compare",
+        "--backend",
+        "kinematic",
+        "--paths",
+        "infinity",
+        "--seeds",
+        "4",
+        "--duration",
+        "20",
+        "--anfis-dir",
+        str(tmp_path),
+        "--anfis-tag",
+        "mine",
+        "--quiet",
+        "--engine",
+        "serial",
+    ]
     assert main(args + ["--json", str(tmp_path / "c.json")]) == 0
     cells = json.loads((tmp_path / "c.json").read_text())["cells"]
     assert cells and "88 rollouts (88 run)" in capsys.readouterr().out

@@ -25,8 +25,10 @@ from controllers import (
     PIDController,
     PreviewPointController,
     StepReport,
+    fuzzy_pid,
+    pid,
+    preview,
 )
-from controllers import fuzzy_pid, pid, preview
 
 ALPHA = np.deg2rad([45.0, 135.0, -135.0, -45.0])
 J1 = np.stack([np.sin(ALPHA), -np.cos(ALPHA), np.full(4, -0.291)], axis=1)

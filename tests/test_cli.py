@@ -18,8 +18,8 @@ import pyarrow as pa
 import pytest
 from rerun.chunk import RrdReader
 
-from mecanum_sim.io import recording
 from mecanum_sim.cli import main
+from mecanum_sim.io import recording
 from mecanum_sim.runs.experiments import RolloutSpec, run_spec
 
 
@@ -34,14 +34,34 @@ def _table_values(stdout: str) -> dict:
     return out
 
 
-EXPECTED_KEYS = {"dl_peak", "dphi_peak", "dl_peak_to_peak", "dphi_peak_to_peak", "settling_time_s", "solver_failures", "dl_rms"}
+EXPECTED_KEYS = {
+    "dl_peak",
+    "dphi_peak",
+    "dl_peak_to_peak",
+    "dphi_peak_to_peak",
+    "settling_time_s",
+    "solver_failures",
+    "dl_rms",
+}
 
 
 @pytest.fixture(scope="module")
 def cli_run(tmp_path_factory):
     folder = tmp_path_factory.mktemp("cli")
     rrd, js = folder / "run.rrd", folder / "m.json"
-    argv = ["rollout", "--controller", "mpc", "--backend", "kinematic", "--duration", "12", "--out", str(rrd), "--metrics-json", str(js)]
+    argv = [
+        "rollout",
+        "--controller",
+        "mpc",
+        "--backend",
+        "kinematic",
+        "--duration",
+        "12",
+        "--out",
+        str(rrd),
+        "--metrics-json",
+        str(js),
+    ]
     return argv, rrd, js
 
 
@@ -80,7 +100,23 @@ def test_rollout_writes_recording_and_metrics_json(cli_run, capsys):
 
 
 def test_metrics_json_to_stdout_is_pure_json(capsys):
-    assert main(["rollout", "--controller", "mpc", "--backend", "kinematic", "--duration", "3", "--no-record", "--metrics-json", "-"]) == 0
+    assert (
+        main(
+            [
+                "rollout",
+                "--controller",
+                "mpc",
+                "--backend",
+                "kinematic",
+                "--duration",
+                "3",
+                "--no-record",
+                "--metrics-json",
+                "-",
+            ]
+        )
+        == 0
+    )
     captured = capsys.readouterr()
     doc = json.loads(captured.out)  # nothing but the JSON on stdout
     assert doc["solver_failures"] == 0 and doc["termination_reason"] == "duration" and doc["end_time_s"] == 3.0
@@ -88,7 +124,10 @@ def test_metrics_json_to_stdout_is_pure_json(capsys):
 
 
 def test_early_end_is_flagged(capsys):
-    assert main(["rollout", "--controller", "feedforward", "--backend", "kinematic", "--no-record", "--metrics-json", "-"]) == 0
+    assert (
+        main(["rollout", "--controller", "feedforward", "--backend", "kinematic", "--no-record", "--metrics-json", "-"])
+        == 0
+    )
     captured = capsys.readouterr()
     assert json.loads(captured.out)["termination_reason"] == "off_path"
     assert "WARNING: the episode ended early" in captured.err
@@ -177,7 +216,11 @@ def _default_sigint() -> None:
 
 def _cli(args: list[str], cwd: Path) -> subprocess.Popen:
     return subprocess.Popen(
-        [sys.executable, "-m", "mecanum_sim.cli", *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=cwd,
+        [sys.executable, "-m", "mecanum_sim.cli", *args],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        cwd=cwd,
         preexec_fn=_default_sigint,
     )
 
@@ -209,10 +252,15 @@ def test_a_signal_during_a_rollout_leaves_no_file(sig, code, word, tmp_path):
 
 
 def test_sigterm_stops_compare_and_its_workers(tmp_path):
-    proc = _cli(["compare", "--backend", "mujoco", "--paths", "circle", "--seeds", "4", "--workers", "2", "--json", "c.json"], tmp_path)
+    proc = _cli(
+        ["compare", "--backend", "mujoco", "--paths", "circle", "--seeds", "4", "--workers", "2", "--json", "c.json"],
+        tmp_path,
+    )
 
     def workers() -> set[int]:
-        return {c for c in _children(proc.pid) if "spawn_main" in Path(f"/proc/{c}/cmdline").read_text(errors="replace")}
+        return {
+            c for c in _children(proc.pid) if "spawn_main" in Path(f"/proc/{c}/cmdline").read_text(errors="replace")
+        }
 
     _wait_for(lambda: len(workers()) >= 2 or proc.poll() is not None, what="two worker processes")
     children = _children(proc.pid)
@@ -233,7 +281,9 @@ def test_sigterm_while_writing_the_recording_leaves_no_file(tmp_path, monkeypatc
 
     monkeypatch.setattr(recording, "_log_paths", terminated_midway)
     monkeypatch.chdir(tmp_path)
-    assert main(["rollout", "--backend", "kinematic", "--controller", "mpc", "--duration", "3", "--out", "run.rrd"]) == 143
+    assert (
+        main(["rollout", "--backend", "kinematic", "--controller", "mpc", "--duration", "3", "--out", "run.rrd"]) == 143
+    )
     assert "terminated" in capsys.readouterr().err
     assert list(tmp_path.iterdir()) == []
     assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL
@@ -251,7 +301,18 @@ def test_metrics_json_stdout_stays_pure_when_a_library_prints(tmp_path, monkeypa
 
     monkeypatch.setattr(runner, "run_episode", noisy)
     monkeypatch.chdir(tmp_path)
-    argv = ["rollout", "--backend", "kinematic", "--controller", "mpc", "--duration", "3", "--no-record", "--metrics-json", "-"]
+    argv = [
+        "rollout",
+        "--backend",
+        "kinematic",
+        "--controller",
+        "mpc",
+        "--duration",
+        "3",
+        "--no-record",
+        "--metrics-json",
+        "-",
+    ]
     assert main(argv) == 0
     out, err = capfd.readouterr()
     assert "ERROR in some_c_library" in err
@@ -271,29 +332,45 @@ def test_outputs_that_are_one_file_through_a_link_are_refused(link, tmp_path, mo
 def test_metrics_json_on_the_default_recording_is_refused(tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
     (tmp_path / "out").mkdir()
-    assert main(["rollout", "--backend", "kinematic", "--metrics-json", "out/rollout_circle_anfis-mpc_kinematic.rrd"]) == 2
-    assert "the default recording 'out/rollout_circle_anfis-mpc_kinematic.rrd' and --metrics-json" in capsys.readouterr().err
+    assert (
+        main(["rollout", "--backend", "kinematic", "--metrics-json", "out/rollout_circle_anfis-mpc_kinematic.rrd"]) == 2
+    )
+    assert (
+        "the default recording 'out/rollout_circle_anfis-mpc_kinematic.rrd' and --metrics-json"
+        in capsys.readouterr().err
+    )
     assert list((tmp_path / "out").iterdir()) == []
 
 
 def test_default_recording_names_differ_by_scenario(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     common = ["rollout", "--backend", "kinematic", "--controller", "mpc", "--duration", "12", "--frame-rate", "5"]
-    for extra in ([], ["--disturbance", "none"], ["--disturbance", "0.3,11"], ["--disturbance", "0.2"], ["--q", "30"], ["--seed", "1"]):
+    for extra in (
+        [],
+        ["--disturbance", "none"],
+        ["--disturbance", "0.3,11"],
+        ["--disturbance", "0.2"],
+        ["--q", "30"],
+        ["--seed", "1"],
+    ):
         assert main(common + extra) == 0
     names = sorted(p.name for p in (tmp_path / "out").iterdir())
-    assert names == sorted([
-        "rollout_circle_mpc_kinematic_dur12s.rrd",  # the paper's push, also what --disturbance 0.2 is on the circle
-        "rollout_circle_mpc_kinematic_nopush_dur12s.rrd",
-        "rollout_circle_mpc_kinematic_push0.3m-at11s_dur12s.rrd",
-        "rollout_circle_mpc_kinematic_q30_dur12s.rrd",
-        "rollout_circle_mpc_kinematic_dur12s_seed1.rrd",
-    ])
+    assert names == sorted(
+        [
+            "rollout_circle_mpc_kinematic_dur12s.rrd",  # the paper's push, also what --disturbance 0.2 is on the circle
+            "rollout_circle_mpc_kinematic_nopush_dur12s.rrd",
+            "rollout_circle_mpc_kinematic_push0.3m-at11s_dur12s.rrd",
+            "rollout_circle_mpc_kinematic_q30_dur12s.rrd",
+            "rollout_circle_mpc_kinematic_dur12s_seed1.rrd",
+        ]
+    )
 
 
 def _unstable_step(_=None) -> int:
     """Step a free ball with a NaN velocity: MuJoCo warns (and by default appends to MUJOCO_LOG.TXT)."""
-    model = mujoco.MjModel.from_xml_string("<mujoco><worldbody><body><freejoint/><geom size='.1'/></body></worldbody></mujoco>")
+    model = mujoco.MjModel.from_xml_string(
+        "<mujoco><worldbody><body><freejoint/><geom size='.1'/></body></worldbody></mujoco>"
+    )
     data = mujoco.MjData(model)
     data.qvel[0] = np.nan
     mujoco.mj_step(model, data)
@@ -319,7 +396,11 @@ def test_mujoco_warnings_go_to_stderr_not_to_a_log_file(tmp_path, monkeypatch, c
 
 
 def test_help_explains_units_and_defaults():
-    out = " ".join(subprocess.run([sys.executable, "-m", "mecanum_sim.cli", "rollout", "--help"], capture_output=True, text=True, check=True).stdout.split())
+    out = " ".join(
+        subprocess.run(
+            [sys.executable, "-m", "mecanum_sim.cli", "rollout", "--help"], capture_output=True, text=True, check=True
+        ).stdout.split()
+    )
     for fragment in ("--disturbance", "[s]", "default: anfis-mpc", "--metrics-json", "--no-record"):
         assert fragment in out
 
@@ -348,6 +429,11 @@ def test_the_command_exit_keeps_the_code_and_flushes_every_stream(code):
 
 
 def test_the_command_exit_waits_for_a_non_daemon_thread():
-    script = _RUN_EXIT.replace("    return int", "    import threading, time\n    threading.Thread(target=lambda: (time.sleep(0.5), print(' thread'))).start()\n    return int")
+    script = _RUN_EXIT.replace(
+        "    return int",
+        "    import threading, time\n    threading.Thread(target=lambda: (time.sleep(0.5), print(' thread'))).start()\n    return int",
+    )
     done = subprocess.run([sys.executable, "-c", script, "0"], capture_output=True, text=True, timeout=60)
-    assert done.returncode == 0 and all(part in done.stdout for part in ("from python", "from C", " thread", " from atexit"))
+    assert done.returncode == 0 and all(
+        part in done.stdout for part in ("from python", "from C", " thread", " from atexit")
+    )

@@ -8,11 +8,12 @@ import sys
 
 import numpy as np
 import pytest
-from mecanum_sim.runs import runner
+
 from mecanum_sim.cli import main
 from mecanum_sim.cli.seeds import spread
-from mecanum_sim.runs.engine.jobs import reproducible
 from mecanum_sim.io.gl_backend import RenderError, select_gl_backend
+from mecanum_sim.runs import runner
+from mecanum_sim.runs.engine.jobs import reproducible
 
 KINEMATIC = ["rollout", "--backend", "kinematic", "--controller", "mpc", "--duration", "6"]
 
@@ -35,7 +36,9 @@ def test_video_of_a_rollout(tmp_path, monkeypatch, capsys):
     assert "video: run.mp4 (16 frames at 5 fps" in capsys.readouterr().out  # t = 0, 0.2, ..., 3 s
     reader = imageio.get_reader(tmp_path / "run.mp4")
     frames = list(reader.iter_data())
-    assert len(frames) == 16 and frames[0].shape == (480, 480, 3) and reader.get_meta_data()["fps"] == pytest.approx(5.0)
+    assert (
+        len(frames) == 16 and frames[0].shape == (480, 480, 3) and reader.get_meta_data()["fps"] == pytest.approx(5.0)
+    )
     assert not np.array_equal(frames[0], frames[-1])  # the chassis moved, the camera followed
     assert [p.name for p in tmp_path.iterdir()] == ["run.mp4"]
 
@@ -60,11 +63,19 @@ def test_seeds_summarise_the_runs_of_consecutive_seeds(tmp_path, capsys):
     assert doc["seeds"] == [3, 4, 5, 6] and [run["seed"] for run in doc["runs"]] == [3, 4, 5, 6]
     dl = [run["dl_rms"] for run in doc["runs"]]
     summary = doc["summary"]["dl_rms"]
-    assert summary["n"] == 4 and summary["mean"] == pytest.approx(np.mean(dl)) and summary["sd"] == pytest.approx(np.std(dl, ddof=1))
+    assert (
+        summary["n"] == 4
+        and summary["mean"] == pytest.approx(np.mean(dl))
+        and summary["sd"] == pytest.approx(np.std(dl, ddof=1))
+    )
     assert summary["sd"] > 0  # the default randomisation draws another start per seed
     assert summary["ci_low"] <= summary["mean"] <= summary["ci_high"]
     table = capsys.readouterr().out
-    assert "4 seeds on 1 worker(s) (serial engine) | end: 4x duration" in table and "95 % CI of the mean" in table and "dl_rms" in table
+    assert (
+        "4 seeds on 1 worker(s) (serial engine) | end: 4x duration" in table
+        and "95 % CI of the mean" in table
+        and "dl_rms" in table
+    )
     # Each run is the single rollout of its seed.
     single = tmp_path / "single.json"
     assert main([*KINEMATIC, "--seed", "5", "--no-record", "--metrics-json", str(single)]) == 0
@@ -82,6 +93,7 @@ def test_seeds_on_another_engine_give_the_same_runs(tmp_path, engine):
     one = _seeds(tmp_path)
     out = tmp_path / "other.json"
     assert main([*KINEMATIC, "--seeds", "4", *engine, "--metrics-json", str(out)]) == 0
+
     def physics(runs):  # the controller's wall time differs from run to run
         return [reproducible(run) for run in runs]
 
@@ -95,7 +107,9 @@ def test_the_summary_is_the_stats_modules(tmp_path):
     for key in ("dl_peak", "dphi_rms", "solver_failures"):
         expected = summarize([run[key] for run in doc["runs"]], seed=3)
         got = doc["summary"][key]
-        assert (got["mean"], got["sd"], got["ci_low"], got["ci_high"], got["iqm"]) == pytest.approx((expected.mean, expected.sd, *expected.ci, expected.iqm))
+        assert (got["mean"], got["sd"], got["ci_low"], got["ci_high"], got["iqm"]) == pytest.approx(
+            (expected.mean, expected.sd, *expected.ci, expected.iqm)
+        )
     assert spread([None, float("nan")]) is None
     assert spread([2.0, None]).n == 1
 
@@ -126,7 +140,9 @@ def test_a_physics_fault_is_exit_3_with_the_outputs_written(tmp_path, monkeypatc
 
 def test_help_lists_the_exit_codes():
     for argv in (["--help"], ["rollout", "--help"]):
-        out = subprocess.run([sys.executable, "-m", "mecanum_sim", *argv], capture_output=True, text=True, check=True).stdout
+        out = subprocess.run(
+            [sys.executable, "-m", "mecanum_sim", *argv], capture_output=True, text=True, check=True
+        ).stdout
         for code in ("0 ", "2 ", "3 ", "130", "143"):
             assert f"\n  {code}" in out, (argv, code)
         assert "physics_fault" in out
@@ -135,4 +151,6 @@ def test_help_lists_the_exit_codes():
 def test_the_default_recording_name_tags_a_randomization_other_than_the_default(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     assert main([*KINEMATIC, "--frame-rate", "5", "--randomization", "none"]) == 0
-    assert [p.name for p in (tmp_path / "out").iterdir()] == ["rollout_circle_mpc_kinematic_nopush_dur6s_randnone.rrd"]  # the push at 10 s is past 6 s
+    assert [p.name for p in (tmp_path / "out").iterdir()] == [
+        "rollout_circle_mpc_kinematic_nopush_dur6s_randnone.rrd"
+    ]  # the push at 10 s is past 6 s

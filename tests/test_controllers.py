@@ -176,8 +176,19 @@ def test_anfis_argument_errors_are_config_errors_that_say_what_is_valid(call, ma
 def test_public_import_paths():
     import importlib
 
-    before = {"ANFIS", "ANFISFormatError", "ANFISMPCController", "ANFISMPCStep", "FeedForwardController",
-              "ControllerConfigError", "ControllerError", "MPCConfig", "MPCController", "MPCStep", "REFERENCE_SELECTIONS"}
+    before = {
+        "ANFIS",
+        "ANFISFormatError",
+        "ANFISMPCController",
+        "ANFISMPCStep",
+        "FeedForwardController",
+        "ControllerConfigError",
+        "ControllerError",
+        "MPCConfig",
+        "MPCController",
+        "MPCStep",
+        "REFERENCE_SELECTIONS",
+    }
     assert before <= set(controllers.__all__)
     assert all(hasattr(controllers, name) for name in controllers.__all__)
     for module, names in {

@@ -15,11 +15,11 @@ import mujoco
 import numpy as np
 import pytest
 
-from mecanum_sim.physics.disturbance import Disturbance, PushReport, check_push_fits, parse_disturbance
-from mecanum_sim.task.env import MecanumTrackEnv
 from mecanum_sim.errors import ConfigError
-from mecanum_sim.runs.experiments import RolloutSpec, make_env, run_spec
+from mecanum_sim.physics.disturbance import Disturbance, PushReport, check_push_fits, parse_disturbance
 from mecanum_sim.physics.push import MAX_TILT_RAD, apply_jump, apply_push, calibrate_push, plan_push, start_push
+from mecanum_sim.runs.experiments import RolloutSpec, make_env, run_spec
+from mecanum_sim.task.env import MecanumTrackEnv
 
 #: Accepted relative miss of the realised displacement, per floor (the issue's acceptance bounds).
 FLOORS = {"default": 0.05, "low_friction": 0.10}
@@ -33,7 +33,12 @@ START = np.array([0.0, 0.0, 0.3])  # heading 0.3 rad: the push directions are no
 def _open_loop(disturbance, variant="default", duration=1.5, action=None):
     """An open-loop episode (constant wheel command) with frames at 100 Hz; returns (env, push report, poses)."""
     env = MecanumTrackEnv(
-        disturbance=disturbance, variant=variant, duration=duration, initial_pose=START, frame_rate=100.0, max_distance_error=None
+        disturbance=disturbance,
+        variant=variant,
+        duration=duration,
+        initial_pose=START,
+        frame_rate=100.0,
+        max_distance_error=None,
     )
     if action is None:
         action = env.kinematics.wheel_from_body @ DRIVE
@@ -46,7 +51,7 @@ def _open_loop(disturbance, variant="default", duration=1.5, action=None):
     return env, push, np.array(poses)
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _counterfactual(variant: str, duration: float = 1.5):
     env, _, poses = _open_loop(None, variant, duration)
     return env.frames, poses
@@ -71,7 +76,7 @@ def _direction(angle_deg: float) -> tuple[float, float]:
     return float(np.cos(a)), float(np.sin(a))
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _driving(variant: str) -> MecanumTrackEnv:
     """An env 1 s into an open-loop drive (the state every grid push starts from)."""
     env = MecanumTrackEnv(disturbance=None, variant=variant, initial_pose=START, max_distance_error=None)
@@ -147,7 +152,9 @@ def test_pure_translation_does_not_turn_the_chassis(variant):
     assert plan.peak_torque_nm > 0
     # Without the counter-torque the same push turns the chassis measurably (contact physics).
     env = _driving(variant)
-    free = plan_push(env.model, env.data, env.robot.index.body, env.robot.index.qpos, replace(dist, pure_translation=False))
+    free = plan_push(
+        env.model, env.data, env.robot.index.body, env.robot.index.qpos, replace(dist, pure_translation=False)
+    )
     assert abs(free.heading_kick_rad) > 5 * PURE_KICK_BOUND
 
 
@@ -156,12 +163,16 @@ def test_heading_kick_needs_asymmetry():
     1 mrad of heading off the axis is enough for a kick of tens of mrad (the balance is fragile)."""
     kick = {}
     for heading in (0.0, 1e-3):
-        env = MecanumTrackEnv(disturbance=None, initial_pose=np.array([0.0, 0.0, heading]), max_distance_error=None, randomization="none")
+        env = MecanumTrackEnv(
+            disturbance=None, initial_pose=np.array([0.0, 0.0, heading]), max_distance_error=None, randomization="none"
+        )
         env.reset(seed=0)
         env.step(np.zeros(4))
         for angle in (0, 90):
             dist = Disturbance(0.2, direction=_direction(angle))
-            kick[heading, angle] = plan_push(env.model, env.data, env.robot.index.body, env.robot.index.qpos, dist).heading_kick_rad
+            kick[heading, angle] = plan_push(
+                env.model, env.data, env.robot.index.body, env.robot.index.qpos, dist
+            ).heading_kick_rad
     assert abs(kick[0.0, 0]) < 1e-6 and abs(kick[0.0, 90]) < 1e-6
     assert abs(kick[1e-3, 0]) > 1e-2
 
@@ -173,7 +184,9 @@ def test_closed_loop_push_with_mpc(pure, period):
     At T = 0.1 s the controller changes the commands twice during the 0.3 s pulse.
     """
     dist = {"displacement_m": 0.2, "time_s": 2.0, "pure_translation": pure}
-    spec = RolloutSpec(path="circle", controller="mpc", disturbance=dist, duration=2.5, control_period=period, frame_rate=100.0)
+    spec = RolloutSpec(
+        path="circle", controller="mpc", disturbance=dist, duration=2.5, control_period=period, frame_rate=100.0
+    )
     pushed = run_spec(spec)
     env = make_env(replace(spec, disturbance=None))
     env.reset(seed=spec.seed)
@@ -199,7 +212,9 @@ def test_jump_mode_is_an_exact_translation():
     env, push, poses = _open_loop(dist)
     _, poses0 = _counterfactual("default")
     assert push.mode == "jump" and push.pulse_steps == 0 and push.peak_force_n == 0.0
-    np.testing.assert_allclose(poses[3:, :2] - poses0[3:, :2], np.broadcast_to(dist.offset, (len(poses) - 3, 2)), atol=1e-9)
+    np.testing.assert_allclose(
+        poses[3:, :2] - poses0[3:, :2], np.broadcast_to(dist.offset, (len(poses) - 3, 2)), atol=1e-9
+    )
     np.testing.assert_allclose(poses[3:, 2], poses0[3:, 2], atol=1e-9)
     assert np.array_equal(poses[:3], poses0[:3])
 
@@ -219,7 +234,9 @@ def test_apply_jump_moves_only_the_position():
 
 
 def test_kinematic_backend_gives_the_same_meaning():
-    pushed = MecanumTrackEnv(backend="kinematic", disturbance={"displacement_m": 0.2, "time_s": 1.0, "direction": (0, 1)}, duration=1.5)
+    pushed = MecanumTrackEnv(
+        backend="kinematic", disturbance={"displacement_m": 0.2, "time_s": 1.0, "direction": (0, 1)}, duration=1.5
+    )
     plain = MecanumTrackEnv(backend="kinematic", disturbance=None, duration=1.5)
     out = []
     for env in (pushed, plain):
@@ -253,7 +270,9 @@ def test_plan_leaves_the_data_untouched_and_reports_the_interface():
 
 
 def test_push_reports_the_heading_kick_in_info():
-    env = MecanumTrackEnv(disturbance={"displacement_m": 0.2, "time_s": 0.5, "direction": (1, 1)}, duration=1.0, initial_pose=START)
+    env = MecanumTrackEnv(
+        disturbance={"displacement_m": 0.2, "time_s": 0.5, "direction": (1, 1)}, duration=1.0, initial_pose=START
+    )
     env.reset(seed=0)
     env.step(np.zeros(4))
     _, _, _, _, info = env.step(np.zeros(4))
@@ -263,10 +282,22 @@ def test_push_reports_the_heading_kick_in_info():
 @pytest.mark.parametrize(
     "kwargs, message",
     [
-        ({"disturbance": {"displacement_m": 0.2, "time_s": 29.8}}, r"lasts until t = 30.1 s .* push at t <= 29.7 s or run for >= 30.5 s"),
-        ({"disturbance": {"displacement_m": 0.2, "time_s": 29.999, "mode": "jump"}}, r"not before the episode.s end at t = 30 s; push at t < 30 s"),  # on no physics step of it
-        ({"disturbance": "0.2,10.1", "duration": 10.2}, r"lasts until t = 10.4 s .* episode's end at t = 10 s"),  # 20 periods of 0.5 s
-        ({"disturbance": "paper", "duration": 10.2}, r"the push at t = 10 s lasts until t = 10.3 s"),  # refused, not dropped
+        (
+            {"disturbance": {"displacement_m": 0.2, "time_s": 29.8}},
+            r"lasts until t = 30.1 s .* push at t <= 29.7 s or run for >= 30.5 s",
+        ),
+        (
+            {"disturbance": {"displacement_m": 0.2, "time_s": 29.999, "mode": "jump"}},
+            r"not before the episode.s end at t = 30 s; push at t < 30 s",
+        ),  # on no physics step of it
+        (
+            {"disturbance": "0.2,10.1", "duration": 10.2},
+            r"lasts until t = 10.4 s .* episode's end at t = 10 s",
+        ),  # 20 periods of 0.5 s
+        (
+            {"disturbance": "paper", "duration": 10.2},
+            r"the push at t = 10 s lasts until t = 10.3 s",
+        ),  # refused, not dropped
         ({"disturbance": {"displacement_m": 3.0}}, r"displacement_m must be in \(0, 2\] m"),
         ({"disturbance": {"displacement_m": 0.2, "mode": "slide"}}, "mode must be 'pulse' or 'jump'"),
         ({"disturbance": {"displacement_m": 0.2, "pulse_s": "0.3"}}, r"pulse_s must be in \[0.01, 1\] s"),
@@ -291,7 +322,9 @@ def test_push_beyond_the_force_bound_is_refused():
 
 
 def test_push_that_tips_the_chassis_is_refused():
-    with pytest.raises(ConfigError, match=f"tilts the chassis by .* deg \\(limit {np.degrees(MAX_TILT_RAD):.0f} deg\\)"):
+    with pytest.raises(
+        ConfigError, match=f"tilts the chassis by .* deg \\(limit {np.degrees(MAX_TILT_RAD):.0f} deg\\)"
+    ):
         _plan_from_rest(Disturbance(1.0, direction=_direction(90), pulse_s=0.2))  # measured: 13 deg
 
 
@@ -332,7 +365,9 @@ def test_parse_disturbance_names_the_keywords():
 
 def test_saved_state_mid_pulse_continues_bit_identically():
     """A push in progress is part of the env's saved state (an immutable snapshot), like the rest."""
-    kwargs = dict(disturbance={"displacement_m": 0.3, "time_s": 1.0, "direction": (0, 1)}, duration=1.5, control_period=0.1)
+    kwargs = dict(
+        disturbance={"displacement_m": 0.3, "time_s": 1.0, "direction": (0, 1)}, duration=1.5, control_period=0.1
+    )
     env = MecanumTrackEnv(**kwargs)
     env.reset(seed=0)
     for _ in range(11):  # 1.1 s: 0.1 s into the 0.3 s pulse
@@ -355,7 +390,9 @@ def test_a_pushed_env_is_freed_with_its_model():
 
     from mecanum_sim.task.env import MecanumTrackEnv
 
-    env = MecanumTrackEnv(backend="mujoco", duration=1.0, disturbance={"time_s": 0.2, "displacement_m": 0.05}, randomization="none")
+    env = MecanumTrackEnv(
+        backend="mujoco", duration=1.0, disturbance={"time_s": 0.2, "displacement_m": 0.05}, randomization="none"
+    )
     env.reset()
     pushes = [env.step(np.zeros(4))[4].get("push") for _ in range(env.n_steps)]
     assert any(p is not None for p in pushes)

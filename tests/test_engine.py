@@ -15,14 +15,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from mecanum_sim.errors import ConfigError, ModelError
 from mecanum_sim.physics import model_cache
+from mecanum_sim.physics.model import kinematics_from_model, load_model, model_dir
 from mecanum_sim.runs.engine import ENGINES, LocalEngine, SerialEngine, make_engine, rollout_metrics
 from mecanum_sim.runs.engine.jobs import WALL_CLOCK_METRICS, reproducible
 from mecanum_sim.runs.engine.progress import progress_bar, progress_enabled
 from mecanum_sim.runs.engine.ray_engine import check_address
-from mecanum_sim.errors import ConfigError, ModelError
 from mecanum_sim.runs.experiments import RolloutSpec
-from mecanum_sim.physics.model import kinematics_from_model, load_model, model_dir
 from mecanum_sim.runs.store import ResultStore, load
 
 
@@ -62,7 +62,11 @@ def scenario_specs() -> list[RolloutSpec]:
         start = (0.0, 0.0, 0.0) if path == "circle" else (1.1, 0.6, 0.0)
         pose = (start[0] + 0.002 * i, start[1] - 0.001 * i, 0.002 * i)
         controller = "anfis-mpc" if i % 4 < 2 else "mpc"
-        specs.append(RolloutSpec(path=path, backend=backend, controller=controller, duration=3.0, disturbance=None, initial_pose=pose))
+        specs.append(
+            RolloutSpec(
+                path=path, backend=backend, controller=controller, duration=3.0, disturbance=None, initial_pose=pose
+            )
+        )
     return specs
 
 
@@ -200,7 +204,11 @@ def test_interrupt_stops_parent_and_workers(how):
     script = textwrap.dedent(_CANCEL_SCRIPT).format(tests=str(Path(__file__).parent))
     # SIGINT restored to the default: a background test run (nohup, `&`) ignores it, and children inherit that.
     proc = subprocess.Popen(
-        [sys.executable, "-c", script], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
+        [sys.executable, "-c", script],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
     assert proc.stdout.readline().strip() == "start"

@@ -3,14 +3,24 @@
 import numpy as np
 import pytest
 
-from mecanum_sim.runs.ensemble import ENSEMBLE_METRICS, Q_GRID, RETUNED_Q_GRID, WINDOW_START_S, Cell, analyse, arms_for, ensemble_jobs, window_metrics
 from mecanum_sim.errors import ConfigError
+from mecanum_sim.runs.ensemble import (
+    ENSEMBLE_METRICS,
+    Q_GRID,
+    RETUNED_Q_GRID,
+    WINDOW_START_S,
+    Cell,
+    analyse,
+    arms_for,
+    ensemble_jobs,
+    window_metrics,
+)
 
 
 def _synthetic(jobs, anfis_level=1.0, base_level=2.0, best_label="q=45.73"):
     rng = np.random.default_rng(0)
     metrics = []
-    for _, arm, seed, _ in jobs:
+    for _, arm, _seed, _ in jobs:
         level = anfis_level if arm.label == "anfis-mpc" else (1.5 if arm.label == best_label else base_level)
         value = level * (1.0 + 0.05 * rng.standard_normal())
         metrics.append({**{m: value for m in ENSEMBLE_METRICS}, "termination_reason": "duration"})

@@ -19,7 +19,11 @@ BANDS = {"dl_peak": (1.365, 0.12), "dl_rms": (0.940, 0.12)}
 
 @pytest.fixture(scope="module")
 def default_case() -> list[dict]:
-    jobs = [spec for _, arm, _, spec in ensemble_jobs([Cell("mujoco", "circle", True)], list(range(6))) if arm.label == "anfis-mpc"]
+    jobs = [
+        spec
+        for _, arm, _, spec in ensemble_jobs([Cell("mujoco", "circle", True)], list(range(6)))
+        if arm.label == "anfis-mpc"
+    ]
     with make_engine("local", workers=2) as engine:
         return engine.map(window_metrics, jobs, progress=False)
 

@@ -161,7 +161,9 @@ def test_push_realises_requested_displacement(displacement, direction):
 
 
 def test_kinematic_push_is_an_exact_jump():
-    pushed = _feedforward_run(backend="kinematic", disturbance={"displacement_m": 0.2, "time_s": 2.0, "direction": (0, 1)}, duration=3.0)
+    pushed = _feedforward_run(
+        backend="kinematic", disturbance={"displacement_m": 0.2, "time_s": 2.0, "direction": (0, 1)}, duration=3.0
+    )
     plain = _feedforward_run(backend="kinematic", disturbance=None, duration=3.0)
     np.testing.assert_allclose(pushed.pose[-1, :2] - plain.pose[-1, :2], [0.0, 0.2], atol=1e-12)
 
@@ -221,7 +223,9 @@ def test_fast_variant_runs_periods_of_whole_4ms_steps(backend):
     """models/README.md, "The fast variant": 4 ms steps, so 0.25 s is refused naming the timestep; 0.2 s runs."""
     with pytest.raises(ConfigError, match=r"multiple of the physics timestep 0.004 s"):
         gym.make("MecanumTrack-v1", variant="fast", backend=backend, control_period=0.25)
-    env = gym.make("MecanumTrack-v1", variant="fast", backend=backend, control_period=0.2, duration=1.0, disturbance=None)
+    env = gym.make(
+        "MecanumTrack-v1", variant="fast", backend=backend, control_period=0.2, duration=1.0, disturbance=None
+    )
     base = env.unwrapped
     assert base.robot.timestep_s == 0.004 and base.dt == pytest.approx(0.2)
     result = run_episode(env, FeedForwardController(base.wheel_to_body, base.control_period), seed=0)

@@ -6,8 +6,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mecanum_sim.task.env import MAX_EPISODE_STEPS, MecanumTrackEnv
 from mecanum_sim.errors import ConfigError, MecanumSimError, PathError
+from mecanum_sim.task.env import MAX_EPISODE_STEPS, MecanumTrackEnv
 from mecanum_sim.task.paths import get_path
 
 BAD_CSV = sorted((Path(__file__).parent / "data" / "bad_csv").glob("*.csv"))

@@ -33,8 +33,22 @@ def user_module(tmp_path, monkeypatch):
 
 def test_evaluate_writes_a_leaderboard_for_every_kind_of_agent(tmp_path, user_module, capsys):
     out = tmp_path / "board.json"
-    argv = ["evaluate", "mpc", "zero", f"{user_module}:make", f"policy:{user_module}:drive_forward",
-            "--tasks", "strafe_kinematic", "--seeds", "2", "--engine", "serial", "--json", str(out), "--quiet"]
+    argv = [
+        "evaluate",
+        "mpc",
+        "zero",
+        f"{user_module}:make",
+        f"policy:{user_module}:drive_forward",
+        "--tasks",
+        "strafe_kinematic",
+        "--seeds",
+        "2",
+        "--engine",
+        "serial",
+        "--json",
+        str(out),
+        "--quiet",
+    ]
     assert main(argv) == 0
     rows = {r["agent"]: r for r in json.loads(out.read_text())["rows"]}
     assert set(rows) == {"mpc", "zero", f"{user_module}:make", f"policy:{user_module}:drive_forward"}
@@ -46,7 +60,11 @@ def test_evaluate_writes_a_leaderboard_for_every_kind_of_agent(tmp_path, user_mo
 
 @pytest.mark.parametrize(
     "agent, fragment",
-    [("mcp", "Unknown agent 'mcp'"), ("no_such_module:make", "cannot load controller factory"), ("sb3:/nonexistent.zip", "sb3")],
+    [
+        ("mcp", "Unknown agent 'mcp'"),
+        ("no_such_module:make", "cannot load controller factory"),
+        ("sb3:/nonexistent.zip", "sb3"),
+    ],
 )
 def test_bad_agent_is_one_line(agent, fragment, capsys):
     assert main(["evaluate", agent, "--tasks", "strafe_kinematic", "--seeds", "1", "--engine", "serial"]) == 2

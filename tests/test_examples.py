@@ -27,7 +27,13 @@ def train_ppo(monkeypatch):
 
 def test_parser_without_the_extra(train_ppo):
     args = train_ppo.build_parser().parse_args(["--timesteps", "1000", "--save", "out/model.zip"])
-    assert (args.task, args.timesteps, args.save, args.seed, args.load) == ("circle_kinematic", 1000, "out/model.zip", 0, None)
+    assert (args.task, args.timesteps, args.save, args.seed, args.load) == (
+        "circle_kinematic",
+        1000,
+        "out/model.zip",
+        0,
+        None,
+    )
 
 
 def test_missing_extra_names_it(train_ppo):

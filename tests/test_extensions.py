@@ -9,20 +9,22 @@ import numpy as np
 import pytest
 
 from controllers import MPCConfig, MPCController
-from mecanum_sim.physics.backends import PlanarState, PhysicsBackend, StepOutcome, substeps_per_period
-from mecanum_sim.task.env import MecanumTrackEnv
+from mecanum_sim.physics.backends import PhysicsBackend, PlanarState, StepOutcome, substeps_per_period
 from mecanum_sim.physics.kinematics import ChassisKinematics, default_chassis_table
 from mecanum_sim.physics.model import model_dir
-from mecanum_sim.task.paths import Path as RefPath
-from mecanum_sim.registry import BACKENDS, PATHS
 from mecanum_sim.physics.robot import RobotSpec
+from mecanum_sim.registry import BACKENDS, PATHS
 from mecanum_sim.runs.runner import run_episode
+from mecanum_sim.task.env import MecanumTrackEnv
+from mecanum_sim.task.paths import Path as RefPath
 
 
 def _scaled_chassis(folder: Path, scale: float, rollers: int) -> Path:
     """The shipped chassis with wheel positions scaled by ``scale`` and ``rollers`` rollers per wheel."""
     xml = (model_dir() / "mecanum.xml").read_text()
-    xml = re.sub(r'<replicate count="\d+" euler="0 [\d.]+ 0"', f'<replicate count="{rollers}" euler="0 {360 / rollers:g} 0"', xml)
+    xml = re.sub(
+        r'<replicate count="\d+" euler="0 [\d.]+ 0"', f'<replicate count="{rollers}" euler="0 {360 / rollers:g} 0"', xml
+    )
 
     def scale_pos(m: re.Match) -> str:
         x, y = float(m.group(2)) * scale, float(m.group(3)) * scale
@@ -43,7 +45,9 @@ def test_robot_from_another_mjcf_file(tmp_path):
     # The kinematics follow the edited file: l scales, the hull radius is re-derived.
     l = np.linalg.norm(robot.geometry.positions, axis=1)
     assert np.allclose(l, 1.25 * 0.291, atol=1e-4)
-    table = ChassisKinematics.from_table(default_chassis_table(l=1.25 * 0.291, r=float(robot.geometry.rolling_radius.mean())))
+    table = ChassisKinematics.from_table(
+        default_chassis_table(l=1.25 * 0.291, r=float(robot.geometry.rolling_radius.mean()))
+    )
     assert np.allclose(robot.wheel_to_body, table.body_from_wheel, atol=1e-3)
     controller = MPCController(robot.wheel_to_body, MPCConfig(control_period_s=env.control_period))
     result = run_episode(env, controller, seed=0)

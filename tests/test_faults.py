@@ -4,11 +4,11 @@ import mujoco
 import numpy as np
 import pytest
 
-from mecanum_sim.physics.backends.faults import FAULT_KINDS, FaultMonitor
-from mecanum_sim.task.env import MecanumTrackEnv
 from mecanum_sim.errors import ModelError
+from mecanum_sim.physics.backends.faults import FAULT_KINDS, FaultMonitor
 from mecanum_sim.physics.model import FLOOR_FRICTION_RANGE, load_model
 from mecanum_sim.physics.robot import RobotSpec
+from mecanum_sim.task.env import MecanumTrackEnv
 
 
 @pytest.fixture(scope="module")
@@ -30,7 +30,9 @@ INJECTIONS = {
     "non_finite": lambda d, r: d.qvel.__setitem__(r.index.qvel, np.nan),
     "below_floor": lambda d, r: d.qpos.__setitem__(r.index.qpos + 2, d.qpos[r.index.qpos + 2] - 0.03),
     "airborne": lambda d, r: d.qpos.__setitem__(r.index.qpos + 2, d.qpos[r.index.qpos + 2] + 0.2),
-    "tilted": lambda d, r: d.qpos.__setitem__(slice(r.index.qpos + 3, r.index.qpos + 7), [np.cos(0.2), np.sin(0.2), 0.0, 0.0]),
+    "tilted": lambda d, r: d.qpos.__setitem__(
+        slice(r.index.qpos + 3, r.index.qpos + 7), [np.cos(0.2), np.sin(0.2), 0.0, 0.0]
+    ),
     "overspeed": lambda d, r: d.qvel.__setitem__(r.index.qvel, 15.0),
 }
 

@@ -124,7 +124,11 @@ def test_no_import_cycles():
 
 
 def test_controllers_never_import_mecanum_sim():
-    bad = {m: sorted(t for t in targets if t.split(".")[0] == "mecanum_sim") for m, targets in _graph().items() if m.split(".")[0] == "controllers"}
+    bad = {
+        m: sorted(t for t in targets if t.split(".")[0] == "mecanum_sim")
+        for m, targets in _graph().items()
+        if m.split(".")[0] == "controllers"
+    }
     assert not {m: t for m, t in bad.items() if t}
 
 

@@ -10,8 +10,21 @@ import pytest
 
 from mecanum_sim import ModelError
 from mecanum_sim.physics.chassis_report import REFERENCE_TWISTS, drive_twist, random_drive, read_state
-from mecanum_sim.physics.kinematics import ChassisKinematics, default_chassis_table, integrate_pose, paper_table, rotation
-from mecanum_sim.physics.model import VARIANTS, ChassisIndex, kinematics_from_model, load_model, model_dir, plain_wheel_model
+from mecanum_sim.physics.kinematics import (
+    ChassisKinematics,
+    default_chassis_table,
+    integrate_pose,
+    paper_table,
+    rotation,
+)
+from mecanum_sim.physics.model import (
+    VARIANTS,
+    ChassisIndex,
+    kinematics_from_model,
+    load_model,
+    model_dir,
+    plain_wheel_model,
+)
 
 # Feasible under |u| <= 7 rad/s: pure x, pure y, diagonal, pure rotation, translation + rotation.
 TWISTS = REFERENCE_TWISTS
@@ -116,8 +129,11 @@ def test_jacobians_match_finite_differences(default_kinematics):
         A_fd = np.zeros((3, 3))
         A_fd[:, 2] = (default_kinematics.world_rate(u, phi + h) - default_kinematics.world_rate(u, phi - h)) / (2 * h)
         B_fd = np.column_stack(
-            [(default_kinematics.world_rate(u + h * e, phi) - default_kinematics.world_rate(u - h * e, phi)) / (2 * h)
-             for e in np.eye(4)]
+            [
+                (default_kinematics.world_rate(u + h * e, phi) - default_kinematics.world_rate(u - h * e, phi))
+                / (2 * h)
+                for e in np.eye(4)
+            ]
         )
         np.testing.assert_allclose(A, A_fd, atol=1e-7)
         np.testing.assert_allclose(B, B_fd, atol=1e-7)
@@ -167,7 +183,9 @@ def test_strafe_ride_ripple_small(default_model, default_kinematics, fast_model,
     model = default_model if variant == "default" else fast_model
     kinematics = default_kinematics if variant == "default" else kinematics_from_model(model)[0]
     r = drive_twist(model, kinematics, [0.0, 0.3, 0.0])
-    print(f"{variant}, strafe 0.3 m/s: height ripple {r.height_ripple * 1e3:.3f} mm, yaw-rate ripple {r.yaw_rate_ripple:.4f} rad/s")
+    print(
+        f"{variant}, strafe 0.3 m/s: height ripple {r.height_ripple * 1e3:.3f} mm, yaw-rate ripple {r.yaw_rate_ripple:.4f} rad/s"
+    )
     # Measured: 0.38 mm (default, 10 rollers, 2 ms), 0.26 mm (fast, 8 rollers, 4 ms); the design bound is 0.5 mm.
     assert r.height_ripple < 0.5e-3
     assert r.yaw_rate_ripple < 0.02
@@ -246,5 +264,7 @@ def test_model_files_found_from_another_folder(tmp_path):
         "from mecanum_sim.physics.model import load_model, model_dir; from mecanum_sim.physics.model import anfis_file; "
         "m = load_model('low_friction'); print(m.nbody, anfis_file('circle').is_file(), model_dir())"
     )
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=tmp_path, check=True).stdout.split()
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, cwd=tmp_path, check=True
+    ).stdout.split()
     assert out[1] == "True" and int(out[0]) == load_model("low_friction").nbody

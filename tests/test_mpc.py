@@ -8,7 +8,6 @@ do not depend on ``mecanum_sim.task.paths``; the plant is the ideal kinematic mo
 from __future__ import annotations
 
 import math
-from dataclasses import replace
 from types import SimpleNamespace
 
 import numpy as np
@@ -146,8 +145,18 @@ def independent_qp(M, cfg, ref, k, pose, u_prev, q):
     import scipy.sparse as sp
 
     solver = osqp.OSQP()
-    solver.setup(sp.csc_matrix(np.triu(H)), g, sp.csc_matrix(np.array(rows)), np.array(lo), np.array(hi),
-                 verbose=False, eps_abs=1e-10, eps_rel=1e-10, max_iter=200000, polishing=True)
+    solver.setup(
+        sp.csc_matrix(np.triu(H)),
+        g,
+        sp.csc_matrix(np.array(rows)),
+        np.array(lo),
+        np.array(hi),
+        verbose=False,
+        eps_abs=1e-10,
+        eps_rel=1e-10,
+        max_iter=200000,
+        polishing=True,
+    )
     res = solver.solve(raise_error=False)
     assert res.info.status_val == osqp.SolverStatus.OSQP_SOLVED
     dU = res.x[:nu].reshape(Nc, 4)
@@ -312,7 +321,13 @@ def test_bad_input_raises(M):
         ctrl.step(0, [0, 0, 0])
     ref = reference("circle")
     ctrl.reset(ref)
-    for pose in ([0.0, 0.0], [0.0, np.nan, 0.0], [[0, 0, 0]], np.array([np.inf, -np.inf, 0.0]), np.array([0, 0, np.inf], np.float32)):
+    for pose in (
+        [0.0, 0.0],
+        [0.0, np.nan, 0.0],
+        [[0, 0, 0]],
+        np.array([np.inf, -np.inf, 0.0]),
+        np.array([0, 0, np.inf], np.float32),
+    ):
         with pytest.raises(ControllerError, match="pose"):
             ctrl.step(0, pose)
     for k in (-1, ref.shape[0], 1.5, True):
@@ -346,7 +361,10 @@ def test_bad_input_raises(M):
         (dict(time_varying="yes"), "True or False"),
         (dict(max_iter=0), "max_iter"),
         # An absurd QP is refused up front (today's failures: MemoryError at 1e5, OSQPException at 1e6).
-        (dict(prediction_horizon=100_000), r"prediction_horizon must be an integer in \[2, 200\] \(memory of the dense"),
+        (
+            dict(prediction_horizon=100_000),
+            r"prediction_horizon must be an integer in \[2, 200\] \(memory of the dense",
+        ),
         (dict(prediction_horizon=1_000_000), r"prediction_horizon must be an integer in \[2, 200\]"),
         (dict(prediction_horizon=300, control_horizon=60), r"control_horizon must be an integer in \[1, 50\]"),
         # Cost weights outside the range where OSQP's factorisation is sound (q = 1e300 broke it and printed).
@@ -426,8 +444,12 @@ def _solver_that_prints(ctrl, text, **info):
 def test_a_failed_step_reports_what_osqp_printed(M, capfd):
     ctrl = MPCController(M)
     ctrl.reset(reference("circle"))
-    _solver_that_prints(ctrl, "ERROR in osqp_update_data_mat: new KKT matrix is not quasidefinite",
-                        status_val=osqp.SolverStatus.OSQP_MAX_ITER_REACHED, status="maximum iterations reached")
+    _solver_that_prints(
+        ctrl,
+        "ERROR in osqp_update_data_mat: new KKT matrix is not quasidefinite",
+        status_val=osqp.SolverStatus.OSQP_MAX_ITER_REACHED,
+        status="maximum iterations reached",
+    )
     r = ctrl.step(0, [0.0, 0.0, 0.0])
     assert not r.ok and r.status == (
         "OSQP: maximum iterations reached (OSQP printed: ERROR in osqp_update_data_mat: new KKT matrix is not quasidefinite)"
@@ -449,7 +471,12 @@ def test_step_accepts_any_numeric_pose_and_q(M):
     """The hot path's type shortcuts give the same step for lists, ints, float32 and numpy scalars."""
     ref = reference("circle")
     results = []
-    for pose, q in (([0.0, 0.0, 0.0], 25.0), ([0, 0, 0], 25), (np.zeros(3, np.float32), np.float64(25.0)), (np.zeros(3), None)):
+    for pose, q in (
+        ([0.0, 0.0, 0.0], 25.0),
+        ([0, 0, 0], 25),
+        (np.zeros(3, np.float32), np.float64(25.0)),
+        (np.zeros(3), None),
+    ):
         ctrl = MPCController(M)
         ctrl.reset(ref)
         r = ctrl.step(np.int64(0), pose, q)

@@ -47,8 +47,26 @@ def test_train_anfis_writes_to_anfis_out_by_default(tmp_path, monkeypatch, capsy
     monkeypatch.chdir(tmp_path)
     assert main(["train-anfis", "--path", "infinity", "--runs", "1", "--epochs", "2", "--workers", "1", "--quiet"]) == 0
     assert [p.name for p in (tmp_path / "anfis_out").iterdir()] == ["anfis_infinity.json"]
-    assert "use it: mecanum-sim rollout --path infinity --anfis anfis_out/anfis_infinity.json" in capsys.readouterr().out
-    assert main(["rollout", "--path", "infinity", "--backend", "kinematic", "--duration", "2", "--no-record", "--anfis", "anfis_out/anfis_infinity.json"]) == 0
+    assert (
+        "use it: mecanum-sim rollout --path infinity --anfis anfis_out/anfis_infinity.json" in capsys.readouterr().out
+    )
+    assert (
+        main(
+            [
+                "rollout",
+                "--path",
+                "infinity",
+                "--backend",
+                "kinematic",
+                "--duration",
+                "2",
+                "--no-record",
+                "--anfis",
+                "anfis_out/anfis_infinity.json",
+            ]
+        )
+        == 0
+    )
 
 
 def test_train_anfis_refuses_a_missing_out_dir_and_a_file_named_anfis_out(tmp_path, monkeypatch, capsys):
@@ -63,7 +81,9 @@ def test_train_anfis_refuses_a_missing_out_dir_and_a_file_named_anfis_out(tmp_pa
 
 def _source_copy(folder: Path) -> Path:
     """The checkout's files without the virtual environments, caches and build output."""
-    skip = shutil.ignore_patterns(".git", ".venv*", "__pycache__", "*.egg-info", "build", "dist", "out", ".pytest_cache", "*.rrd")
+    skip = shutil.ignore_patterns(
+        ".git", ".venv*", "__pycache__", "*.egg-info", "build", "dist", "out", ".pytest_cache", "*.rrd"
+    )
     return Path(shutil.copytree(ROOT, folder / "src", ignore=skip))
 
 
@@ -78,7 +98,14 @@ def test_non_editable_install_works_from_another_folder(tmp_path):
     subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True)
     py = venv / "bin" / "python"
     # The dependencies come from this environment (no second download); the package itself is built and installed.
-    target_site = Path(subprocess.run([py, "-c", "import sysconfig; print(sysconfig.get_path('purelib'))"], capture_output=True, text=True, check=True).stdout.strip())
+    target_site = Path(
+        subprocess.run(
+            [py, "-c", "import sysconfig; print(sysconfig.get_path('purelib'))"],
+            capture_output=True,
+            text=True,
+            check=True,
+        ).stdout.strip()
+    )
     (target_site / "deps.pth").write_text("\n".join(site.getsitepackages()) + "\n")
     subprocess.run([py, "-m", "pip", "install", "-q", "--no-deps", str(src)], check=True, capture_output=True)
     shutil.rmtree(src)
@@ -88,10 +115,14 @@ def test_non_editable_install_works_from_another_folder(tmp_path):
     env = {**os.environ, "PYTHONPATH": "", "PYTHONNOUSERSITE": "1"}
 
     def run(*args: str) -> subprocess.CompletedProcess:
-        return subprocess.run([str(venv / "bin" / "mecanum-sim"), *args], capture_output=True, text=True, cwd=work, env=env, timeout=300)
+        return subprocess.run(
+            [str(venv / "bin" / "mecanum-sim"), *args], capture_output=True, text=True, cwd=work, env=env, timeout=300
+        )
 
     probe = "import mecanum_sim, pathlib; p = pathlib.Path(mecanum_sim.__file__).parent; print(p, (p / 'py.typed').is_file())"
-    where, typed = subprocess.run([py, "-c", probe], capture_output=True, text=True, cwd=work, env=env, check=True).stdout.split()
+    where, typed = subprocess.run(
+        [py, "-c", probe], capture_output=True, text=True, cwd=work, env=env, check=True
+    ).stdout.split()
     package = Path(where)
     assert package.is_relative_to(target_site) and typed == "True"
     dist = importlib.metadata.Distribution.at(next(target_site.glob("mecanum_sim-*.dist-info")))
@@ -99,11 +130,36 @@ def test_non_editable_install_works_from_another_folder(tmp_path):
     assert any(Path(f).name == "LICENSE" for f in dist.files)
 
     assert run("--version").stdout == f"mecanum-sim {mecanum_sim.__version__}\n"
-    rollout = run("rollout", "--backend", "kinematic", "--controller", "mpc", "--duration", "2", "--no-record", "--metrics-json", "-")
+    rollout = run(
+        "rollout",
+        "--backend",
+        "kinematic",
+        "--controller",
+        "mpc",
+        "--duration",
+        "2",
+        "--no-record",
+        "--metrics-json",
+        "-",
+    )
     assert rollout.returncode == 0, rollout.stderr
     assert json.loads(rollout.stdout)["end_time_s"] == 2.0
     # Spawned workers import the installed package too.
-    seeds = run("rollout", "--backend", "kinematic", "--controller", "mpc", "--duration", "2", "--seeds", "2", "--workers", "2", "--metrics-json", "-")
+    seeds = run(
+        "rollout",
+        "--backend",
+        "kinematic",
+        "--controller",
+        "mpc",
+        "--duration",
+        "2",
+        "--seeds",
+        "2",
+        "--workers",
+        "2",
+        "--metrics-json",
+        "-",
+    )
     assert seeds.returncode == 0, seeds.stderr
     assert json.loads(seeds.stdout)["seeds"] == [0, 1]
 
@@ -112,6 +168,17 @@ def test_non_editable_install_works_from_another_folder(tmp_path):
     assert trained.returncode == 0, trained.stderr
     assert _digests(package / "models") == shipped
     assert "--anfis anfis_out/anfis_infinity.json" in trained.stdout
-    used = run("rollout", "--path", "infinity", "--backend", "kinematic", "--duration", "2", "--no-record", "--anfis", "anfis_out/anfis_infinity.json")
+    used = run(
+        "rollout",
+        "--path",
+        "infinity",
+        "--backend",
+        "kinematic",
+        "--duration",
+        "2",
+        "--no-record",
+        "--anfis",
+        "anfis_out/anfis_infinity.json",
+    )
     assert used.returncode == 0, used.stderr
     assert sorted(p.name for p in work.iterdir()) == ["anfis_out"]

@@ -13,7 +13,9 @@ def test_paper_paths_match_equations_and_settings():
     t = np.linspace(0, 30, 61)
     w = 2 * np.pi / 30
     circle = get_path("circle")
-    np.testing.assert_allclose(circle.sample(t), np.c_[2.5 * np.sin(w * t), 3.5 - 2.5 * np.cos(w * t), np.full_like(t, 0.5)])
+    np.testing.assert_allclose(
+        circle.sample(t), np.c_[2.5 * np.sin(w * t), 3.5 - 2.5 * np.cos(w * t), np.full_like(t, 0.5)]
+    )
     assert circle.start_pose == (0.0, 0.0, 0.0) and circle.default_q == 25 and circle.q_range == (13, 50)
     assert circle.default_disturbance_m == 0.2
     inf = get_path("infinity")

@@ -17,8 +17,8 @@ from rerun.chunk import RrdReader
 
 import mecanum_sim  # noqa: F401  (registers the env)
 from controllers.feedforward import FeedForwardController
-from mecanum_sim.io import files, recording, recording_scene
 from mecanum_sim.errors import RecordingError
+from mecanum_sim.io import files, recording, recording_scene
 from mecanum_sim.io.recording import WHEELS, Recorder
 from mecanum_sim.runs.runner import run_episode
 
@@ -46,13 +46,26 @@ class ReportingFeedForward(FeedForwardController):
     def step(self, k, pose=None):
         u = super().step(k, pose).u
         ok = k != FAILED_STEP
-        return Report(u, 10.0 + k, ok, "solved" if ok else "max_iter_reached", 5 + k, 1e-4 * (k + 1),
-                      self._ref[k + 1 : k + 4].copy())
+        return Report(
+            u,
+            10.0 + k,
+            ok,
+            "solved" if ok else "max_iter_reached",
+            5 + k,
+            1e-4 * (k + 1),
+            self._ref[k + 1 : k + 4].copy(),
+        )
 
 
 def _rollout(backend: str, frame_rate: float | None = 50.0, controller=ReportingFeedForward):
-    env = gym.make("MecanumTrack-v1", backend=backend, duration=DURATION_S, disturbance=PUSH, frame_rate=frame_rate,
-                   initial_pose=[0.0, 1.0, 0.5])  # the circle's reference at t = 0
+    env = gym.make(
+        "MecanumTrack-v1",
+        backend=backend,
+        duration=DURATION_S,
+        disturbance=PUSH,
+        frame_rate=frame_rate,
+        initial_pose=[0.0, 1.0, 0.5],
+    )  # the circle's reference at t = 0
     base = env.unwrapped
     result = run_episode(env, controller(base.wheel_to_body, base.control_period), seed=0)
     return result, base.model
@@ -110,17 +123,33 @@ def test_recording_holds_every_entity(runs, backend):
     temporal = {e for e, c in entities.items() if c["temporal"]}
     static = {e for e, c in entities.items() if c["static"]}
     expected_temporal = {
-        "world/chassis", "world/trajectory", "world/prediction", "world/disturbance", "events",
-        "errors/dl", "errors/dphi", "errors/dl_signed", "mpc/q",
-        "slip/vx", "slip/vy", "slip/omega",
-        "solver/solve_time_ms", "solver/iterations", "solver/ok", "solver/status",
+        "world/chassis",
+        "world/trajectory",
+        "world/prediction",
+        "world/disturbance",
+        "events",
+        "errors/dl",
+        "errors/dphi",
+        "errors/dl_signed",
+        "mpc/q",
+        "slip/vx",
+        "slip/vy",
+        "slip/omega",
+        "solver/solve_time_ms",
+        "solver/iterations",
+        "solver/ok",
+        "solver/status",
         *(f"wheels/{kind}/{w}" for kind in ("command", "measured") for w in WHEELS),
         *(f"world/chassis/wheel_{w}" for w in WHEELS),
         *(f"world/chassis/wheel_{w}/{r}" for w in WHEELS for r in _rollers(model, w)),
     }
     expected_static = {
-        "world", "world/floor", "world/reference", "run/metadata",
-        "world/chassis/visual/box", "world/chassis/collision/box",
+        "world",
+        "world/floor",
+        "world/reference",
+        "run/metadata",
+        "world/chassis/visual/box",
+        "world/chassis/collision/box",
         *(f"world/chassis/wheel_{w}/visual/cylinder" for w in WHEELS),
         *(f"world/chassis/wheel_{w}/{r}/visual/ellipsoid" for w in WHEELS for r in _rollers(model, w)),
         *(f"world/chassis/wheel_{w}/{r}/collision/sphere" for w in WHEELS for r in _rollers(model, w)),
@@ -165,7 +194,10 @@ def test_blueprint_is_stored(runs):
     assert sum(p.startswith("/view/") and p.count("/") == 2 for p in paths) >= 10  # 3D view, plots, logs, document
     # Collision spheres and boxes are there to toggle on, hidden by default behind the visual geoms.
     hidden = {p.split("/overrides/")[1].removesuffix("/visualizers") for p in paths if "/overrides/" in p}
-    assert "world/chassis/collision" in hidden and f"world/chassis/wheel_rr/{_rollers(model, 'rr')[-1]}/collision" in hidden
+    assert (
+        "world/chassis/collision" in hidden
+        and f"world/chassis/wheel_rr/{_rollers(model, 'rr')[-1]}/collision" in hidden
+    )
     assert not any("visual/" in p or p.endswith("/visual") for p in hidden)
 
 
@@ -187,7 +219,7 @@ def _pose_chain(entities, model, body, frame):
         temporal = entities[paths[b]]["temporal"]
         _, translation = _column(temporal, "Transform3D:translation")
         _, rotation = _column(temporal, "Transform3D:quaternion")
-        (x, y, z, w), = rotation[frame]
+        ((x, y, z, w),) = rotation[frame]
         q_local = np.array([w, x, y, z])
         moved = np.zeros(3)
         mujoco.mju_rotVecQuat(moved, np.array(translation[frame][0], dtype=float), quat)
@@ -217,8 +249,10 @@ def test_geometry_is_the_models(runs):
     chassis_box = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "chassis_visual")
     half_sizes = _static_value(entities["world/chassis/visual/box"]["static"], "Boxes3D:half_sizes")
     assert any(np.allclose(h, model.geom_size[chassis_box]) for h in half_sizes)
-    spheres = _static_value(entities[f"world/chassis/wheel_fl/{_rollers(model, 'fl')[0]}/collision/sphere"]["static"],
-                            "Ellipsoids3D:half_sizes")
+    spheres = _static_value(
+        entities[f"world/chassis/wheel_fl/{_rollers(model, 'fl')[0]}/collision/sphere"]["static"],
+        "Ellipsoids3D:half_sizes",
+    )
     assert len(spheres) == 5
     hub = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "hub_fl")
     radii = _static_value(entities["world/chassis/wheel_fl/visual/cylinder"]["static"], "Cylinders3D:radii")
@@ -229,8 +263,14 @@ def test_geometry_is_the_models(runs):
 def test_disturbance_is_an_arrow_and_a_text_log_at_its_time(runs, backend):
     result, _, path = runs[backend]
     entities = _chunks(path)
-    t, vectors = _column([c for c in entities["world/disturbance"]["temporal"]
-                          if "Arrows3D:vectors" in c.to_record_batch().schema.names], "Arrows3D:vectors")
+    t, vectors = _column(
+        [
+            c
+            for c in entities["world/disturbance"]["temporal"]
+            if "Arrows3D:vectors" in c.to_record_batch().schema.names
+        ],
+        "Arrows3D:vectors",
+    )
     assert t[0] == pytest.approx(PUSH["time_s"])
     (vector,) = vectors[0]
     assert vector[0] > 0 and abs(vector[1]) < 1e-3 * vector[0]  # the push is along +X
@@ -354,8 +394,15 @@ def test_every_shape_of_a_custom_model(runs, tmp_path):
     spec.add_mesh(name="tetra", uservert=[0, 0, 0, 1, 0, 0, 0, 1, 0, 0, 0, 1])
     body = spec.worldbody.add_body(name="chassis", pos=[0, 0, 0.2])
     body.add_freejoint()
-    body.add_geom(name="arm", type=mujoco.mjtGeom.mjGEOM_CAPSULE, size=[0.05, 0.2, 0], euler=[90, 0, 0],
-                  pos=[0.1, 0, 0], contype=0, conaffinity=0)
+    body.add_geom(
+        name="arm",
+        type=mujoco.mjtGeom.mjGEOM_CAPSULE,
+        size=[0.05, 0.2, 0],
+        euler=[90, 0, 0],
+        pos=[0.1, 0, 0],
+        contype=0,
+        conaffinity=0,
+    )
     body.add_geom(name="tetra", type=mujoco.mjtGeom.mjGEOM_MESH, meshname="tetra", contype=0, conaffinity=0)
     model = spec.compile()
     result, _, _ = runs["kinematic"]

@@ -41,7 +41,10 @@ def _wait_listening(port: int, timeout_s: float = 30.0) -> None:
 def _received(rrd: Path) -> dict[str, set[str]]:
     """Entity paths per recording id in a file a viewer saved (``rerun --save``; it has no footer)."""
     reader = RrdReader(rrd)
-    return {store.recording_id: {c.entity_path.lstrip("/") for c in reader.stream(store=store).to_chunks()} for store in reader.recordings()}
+    return {
+        store.recording_id: {c.entity_path.lstrip("/") for c in reader.stream(store=store).to_chunks()}
+        for store in reader.recordings()
+    }
 
 
 def _stop(proc: subprocess.Popen) -> None:
@@ -57,7 +60,11 @@ def _stop(proc: subprocess.Popen) -> None:
 def test_connect_streams_the_recording_to_a_running_viewer(tmp_path, monkeypatch, capsys):
     port = _free_port()
     saved = tmp_path / "viewer.rrd"
-    viewer = subprocess.Popen([RERUN, "--port", str(port), "--bind", "127.0.0.1", "--save", saved], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    viewer = subprocess.Popen(
+        [RERUN, "--port", str(port), "--bind", "127.0.0.1", "--save", saved],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
     try:
         _wait_listening(port)
         monkeypatch.chdir(tmp_path)
@@ -77,16 +84,42 @@ def test_connect_streams_the_recording_to_a_running_viewer(tmp_path, monkeypatch
 def test_serve_keeps_serving_after_the_run_until_stopped(tmp_path):
     grpc_port, web_port = _free_port(), _free_port()
     cli = subprocess.Popen(
-        [sys.executable, "-m", "mecanum_sim.cli", *ROLLOUT, "--no-record", "--serve", str(grpc_port), "--web-port", str(web_port), "--metrics-json", "-"],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path,
+        [
+            sys.executable,
+            "-m",
+            "mecanum_sim.cli",
+            *ROLLOUT,
+            "--no-record",
+            "--serve",
+            str(grpc_port),
+            "--web-port",
+            str(web_port),
+            "--metrics-json",
+            "-",
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        cwd=tmp_path,
     )
     saved = tmp_path / "viewer.rrd"
     try:
         _wait_listening(grpc_port)
         _wait_listening(web_port)
         # A viewer that connects after the run still gets the whole recording (the server keeps it).
-        viewer = subprocess.Popen([RERUN, "--connect", f"rerun+http://127.0.0.1:{grpc_port}/proxy", "--save", saved, "--port", str(_free_port())],
-                                  stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        viewer = subprocess.Popen(
+            [
+                RERUN,
+                "--connect",
+                f"rerun+http://127.0.0.1:{grpc_port}/proxy",
+                "--save",
+                saved,
+                "--port",
+                str(_free_port()),
+            ],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
         deadline = time.monotonic() + 30
         while time.monotonic() < deadline and not (saved.exists() and "errors/dl" in str(_received(saved))):
             time.sleep(0.5)
@@ -117,6 +150,11 @@ def test_serve_on_a_port_in_use_fails_before_the_run(tmp_path, monkeypatch, caps
 def test_viewer_urls():
     assert viewer_address("rerun+http://127.0.0.1:9876/proxy") == ("127.0.0.1", 9876)
     assert viewer_address("rerun+https://viewer.example/proxy") == ("viewer.example", 443)
-    for bad in ("rerun+http://127.0.0.1:9876", "http://127.0.0.1:9876/proxy", "rerun+http:///proxy", "rerun+http://h:99999/proxy"):
+    for bad in (
+        "rerun+http://127.0.0.1:9876",
+        "http://127.0.0.1:9876/proxy",
+        "rerun+http:///proxy",
+        "rerun+http://h:99999/proxy",
+    ):
         with pytest.raises(RecordingError, match="viewer URL must look like"):
             viewer_address(bad)

@@ -65,13 +65,16 @@ def test_the_view_accumulates_the_trajectory_up_to_the_cursor(runs):  # noqa: F8
     reader = RrdReader(path)
     (blueprint,) = reader.blueprints()
     ranges = [
-        chunk for chunk in reader.stream(store=blueprint).to_chunks()
+        chunk
+        for chunk in reader.stream(store=blueprint).to_chunks()
         if chunk.entity_path.endswith(f"/overrides/{TRAJECTORY}/visualizers")
     ]
     names = {name for chunk in ranges for name in chunk.to_record_batch().schema.names}
     assert any("VisibleTimeRanges" in name for name in names), names
     text = " ".join(
-        str(chunk.to_record_batch().column(name).to_pylist()) for chunk in ranges for name in chunk.to_record_batch().schema.names
+        str(chunk.to_record_batch().column(name).to_pylist())
+        for chunk in ranges
+        for name in chunk.to_record_batch().schema.names
         if "VisibleTimeRanges" in name
     )
     assert TIMELINE in text and STEP_TIMELINE in text

@@ -16,12 +16,12 @@ import mujoco
 import numpy as np
 import pytest
 
-from mecanum_sim.io import gl_backend
 from mecanum_sim.errors import ConfigError, RecordingError
+from mecanum_sim.io import gl_backend
 from mecanum_sim.io.gl_backend import RenderError, select_gl_backend
-from mecanum_sim.physics.model import ChassisIndex
 from mecanum_sim.io.render import ChassisRenderer
 from mecanum_sim.io.video import write_video
+from mecanum_sim.physics.model import ChassisIndex
 
 SIZE = 121  # odd: the centre pixel lies exactly on the optical axis
 
@@ -52,7 +52,9 @@ def place(model, data, index, x: float, y: float, z: float | None = None) -> Non
 
 def centre(image: np.ndarray, half: int = 2) -> np.ndarray:
     c = image.shape[0] // 2
-    return image[c - half : c + half + 1, c - half : c + half + 1].reshape(-1, *image.shape[2:]).astype(float).mean(axis=0)
+    return (
+        image[c - half : c + half + 1, c - half : c + half + 1].reshape(-1, *image.shape[2:]).astype(float).mean(axis=0)
+    )
 
 
 def test_rgb_frame_shows_the_chassis_at_the_centre_wherever_it_is(gl, scene):
@@ -96,8 +98,13 @@ def test_depth_is_metric_and_matches_a_ray_cast(gl, scene):
     place(model, data, index, 0.5, 0.2)
     distance, azimuth, elevation = 3.0, 60.0, -30.0
     with ChassisRenderer(
-        model, mode="depth_array", width=SIZE, height=SIZE,
-        camera_distance=distance, camera_azimuth=azimuth, camera_elevation=elevation,
+        model,
+        mode="depth_array",
+        width=SIZE,
+        height=SIZE,
+        camera_distance=distance,
+        camera_azimuth=azimuth,
+        camera_elevation=elevation,
     ) as renderer:
         depth = renderer.render(data)
     assert depth.shape == (SIZE, SIZE) and depth.dtype == np.float32
@@ -230,7 +237,9 @@ def test_headless_selection_falls_back_to_osmesa_and_exports_it(monkeypatch):
         monkeypatch.delenv(name, raising=False)
     monkeypatch.setattr(sys, "platform", "linux")
     tried = []
-    monkeypatch.setattr(gl_backend, "probe", lambda name: tried.append(name) or ("no EGL device" if name == "egl" else None))
+    monkeypatch.setattr(
+        gl_backend, "probe", lambda name: tried.append(name) or ("no EGL device" if name == "egl" else None)
+    )
     assert select_gl_backend() == "osmesa"
     assert tried == ["egl", "osmesa"]
     assert os.environ["MUJOCO_GL"] == "osmesa"  # children (async vector envs) inherit the choice
@@ -253,7 +262,9 @@ def test_selection_error_names_every_backend_tried_and_its_fix(monkeypatch):
 
 def test_real_fallback_when_egl_finds_no_driver():
     """With glvnd's EGL vendor list emptied, selection in a fresh process must not pick EGL."""
-    env = {k: v for k, v in os.environ.items() if k not in ("MUJOCO_GL", "PYOPENGL_PLATFORM", "DISPLAY", "WAYLAND_DISPLAY")}
+    env = {
+        k: v for k, v in os.environ.items() if k not in ("MUJOCO_GL", "PYOPENGL_PLATFORM", "DISPLAY", "WAYLAND_DISPLAY")
+    }
     env["__EGL_VENDOR_LIBRARY_FILENAMES"] = os.devnull
     code = (
         "from mecanum_sim.io.gl_backend import RenderError, probe, select_gl_backend\n"
@@ -262,7 +273,9 @@ def test_real_fallback_when_egl_finds_no_driver():
         "    try: print(select_gl_backend())\n"
         "    except RenderError as exc: print('error', exc)\n"
     )
-    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=300).stdout.strip()
+    out = subprocess.run(
+        [sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=300
+    ).stdout.strip()
     if out == "egl-still-works":
         pytest.skip("this EGL does not use glvnd's vendor list; cannot disable it")
     osmesa_works = gl_backend.probe("osmesa") is None
@@ -353,7 +366,9 @@ class _RenderOnlyEnv(gym.Env):
 def test_gymnasium_record_video_works_with_the_video_extra(gl, default_model, tmp_path):
     pytest.importorskip("moviepy", reason="needs the 'video' extra")
     imageio = pytest.importorskip("imageio.v2", reason="needs the 'video' extra")
-    env = gym.wrappers.RecordVideo(_RenderOnlyEnv(default_model), str(tmp_path / "videos"), episode_trigger=lambda e: True)
+    env = gym.wrappers.RecordVideo(
+        _RenderOnlyEnv(default_model), str(tmp_path / "videos"), episode_trigger=lambda e: True
+    )
     env.reset(seed=0)
     truncated = False
     while not truncated:

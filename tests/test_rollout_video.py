@@ -6,13 +6,13 @@ import mujoco
 import numpy as np
 import pytest
 
-from mecanum_sim.task.env import MecanumTrackEnv
 from mecanum_sim.errors import RecordingError
-from mecanum_sim.runs.experiments import RolloutSpec, make_controller
 from mecanum_sim.io.gl_backend import RenderError, select_gl_backend
 from mecanum_sim.io.render import ChassisRenderer
 from mecanum_sim.io.rollout_video import place_bodies, video_frame_indices, write_rollout_video
+from mecanum_sim.runs.experiments import RolloutSpec, make_controller
 from mecanum_sim.runs.runner import run_episode
+from mecanum_sim.task.env import MecanumTrackEnv
 
 
 def test_video_frames_are_the_samples_nearest_the_video_times():
@@ -20,7 +20,9 @@ def test_video_frames_are_the_samples_nearest_the_video_times():
     picks = video_frame_indices(times, 10.0)
     assert len(picks) == 10  # t = 0, 0.1, ..., 0.9 (the last sample is at 0.986 s)
     assert np.all(np.abs(times[picks] - np.arange(10) / 10.0) <= 0.017 + 1e-12)
-    np.testing.assert_array_equal(video_frame_indices(np.array([0.0, 0.5, 1.0]), 4.0), [0, 0, 1, 1, 2])  # sparse: repeated
+    np.testing.assert_array_equal(
+        video_frame_indices(np.array([0.0, 0.5, 1.0]), 4.0), [0, 0, 1, 1, 2]
+    )  # sparse: repeated
     np.testing.assert_array_equal(video_frame_indices(np.array([0.0]), 10.0), [0])
 
 

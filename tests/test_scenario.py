@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from mecanum_sim.task.env import MecanumTrackEnv
 from mecanum_sim.errors import ConfigError
+from mecanum_sim.task.env import MecanumTrackEnv
 from mecanum_sim.task.scenario import Randomization
 
 WIDE = {
@@ -56,7 +56,9 @@ def test_none_reproduces_the_paper_start_for_every_seed():
 
 
 def test_drawn_physics_reaches_the_model():
-    env = MecanumTrackEnv(disturbance=None, duration=1.0, randomization={"floor_friction": (0.5, 0.6), "payload_kg": (5.0, 6.0)})
+    env = MecanumTrackEnv(
+        disturbance=None, duration=1.0, randomization={"floor_friction": (0.5, 0.6), "payload_kg": (5.0, 6.0)}
+    )
     env.reset(seed=3)
     floor = env.model.geom("floor").id
     assert env.model.geom_friction[floor, 0] == pytest.approx(env.scenario.floor_friction)

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 from scipy import stats as sps
 
-from mecanum_sim.runs import stats
 from mecanum_sim.errors import ConfigError
+from mecanum_sim.runs import stats
 
 
 # ------------------------------------------------------------ summaries and intervals
@@ -17,7 +17,9 @@ def test_mean_ci_covers_the_true_mean_at_about_the_nominal_rate():
     rng = np.random.default_rng(0)
     trials, true_mean = 300, 5.0
     covered = sum(
-        (s := stats.summarize(rng.normal(true_mean, 2.0, 20), n_resamples=2000, seed=i)).ci.low <= true_mean <= s.ci.high
+        (s := stats.summarize(rng.normal(true_mean, 2.0, 20), n_resamples=2000, seed=i)).ci.low
+        <= true_mean
+        <= s.ci.high
         for i in range(trials)
     )
     # 95 % nominal; a too-narrow interval (e.g. sd / N instead of sd / sqrt(N)) falls far below,
@@ -71,8 +73,12 @@ def _pair(rng, n, shift_sd):
 
 def test_paired_test_detects_one_sd_at_n20_and_holds_its_size_at_zero():
     rng = np.random.default_rng(2)
-    detected = np.mean([stats.paired_comparison(*_pair(rng, 20, 1.0), n_resamples=500, seed=i).significant for i in range(60)])
-    false_alarms = np.mean([stats.paired_comparison(*_pair(rng, 20, 0.0), n_resamples=500, seed=i).significant for i in range(300)])
+    detected = np.mean(
+        [stats.paired_comparison(*_pair(rng, 20, 1.0), n_resamples=500, seed=i).significant for i in range(60)]
+    )
+    false_alarms = np.mean(
+        [stats.paired_comparison(*_pair(rng, 20, 0.0), n_resamples=500, seed=i).significant for i in range(300)]
+    )
     assert detected >= 0.9  # Wilcoxon's power at d = 1, N = 20 is ~0.99
     assert false_alarms <= 0.10  # nominal 0.05
 
@@ -165,7 +171,7 @@ def test_split_half_removes_the_winners_curse():
     for trial in range(200):
         table = rng.normal(1.0, 0.5, (8, 20))  # 8 equally good configs: every true mean is 1
 
-        def evaluate(configs, seeds):
+        def evaluate(configs, seeds, table=table):
             return table[np.ix_(configs, seeds)]
 
         naive.append(table.mean(axis=1).min())  # best mean, reported on the seeds it was picked on

@@ -43,18 +43,25 @@ def test_an_optional_identity_field_keeps_old_records_and_tells_files_apart():
     """RolloutSpec.anfis_sha256 is hashed only when set: records made before it existed keep their keys."""
     old = RolloutSpec(path="circle", anfis="models/anfis_circle_mujoco.json")
     assert spec_hash(old) == spec_hash({k: v for k, v in asdict(old).items() if k != "anfis_sha256"})
-    a, b = (RolloutSpec(path="circle", anfis="models/anfis_circle_mujoco.json", anfis_sha256=d) for d in ("a" * 64, "b" * 64))
+    a, b = (
+        RolloutSpec(path="circle", anfis="models/anfis_circle_mujoco.json", anfis_sha256=d)
+        for d in ("a" * 64, "b" * 64)
+    )
     assert len({spec_hash(old), spec_hash(a), spec_hash(b)}) == 3
 
 
 def test_the_anfis_digest_stands_for_the_files_path():
     """The same ANFIS file gives the same key from a checkout, an install or another machine."""
     a = RolloutSpec(path="circle", anfis="/checkout/models/anfis_circle_mujoco.json", anfis_sha256="a" * 64)
-    b = RolloutSpec(path="circle", anfis="/site-packages/mecanum_sim/models/anfis_circle_mujoco.json", anfis_sha256="a" * 64)
+    b = RolloutSpec(
+        path="circle", anfis="/site-packages/mecanum_sim/models/anfis_circle_mujoco.json", anfis_sha256="a" * 64
+    )
     c = RolloutSpec(path="circle", anfis="/checkout/models/anfis_circle_mujoco.json", anfis_sha256="c" * 64)
     assert spec_hash(a) == spec_hash(b) != spec_hash(c)
     # without a digest the path is all there is to go by
-    assert spec_hash(RolloutSpec(path="circle", anfis="x.json")) != spec_hash(RolloutSpec(path="circle", anfis="y.json"))
+    assert spec_hash(RolloutSpec(path="circle", anfis="x.json")) != spec_hash(
+        RolloutSpec(path="circle", anfis="y.json")
+    )
 
 
 def test_a_store_of_another_command_is_refused_by_check_task(tmp_path):
@@ -70,13 +77,20 @@ def test_a_store_of_another_command_is_refused_by_check_task(tmp_path):
 def test_a_rollout_refuses_an_anfis_file_that_changed(tmp_path):
     import shutil
 
-    from mecanum_sim.runs.factories import default_anfis_file, file_sha256
     from mecanum_sim.errors import ConfigError
     from mecanum_sim.runs.experiments import run_spec
+    from mecanum_sim.runs.factories import default_anfis_file, file_sha256
 
     file = tmp_path / "a.json"
     shutil.copy(default_anfis_file("circle"), file)
-    spec = RolloutSpec(path="circle", backend="kinematic", duration=1.0, disturbance=None, anfis=str(file), anfis_sha256=file_sha256(file))
+    spec = RolloutSpec(
+        path="circle",
+        backend="kinematic",
+        duration=1.0,
+        disturbance=None,
+        anfis=str(file),
+        anfis_sha256=file_sha256(file),
+    )
     assert run_spec(spec).t[-1] == 1.0
     file.write_text(file.read_text().replace("{", "{ ", 1))
     with pytest.raises(ConfigError, match="has changed since this rollout was specified"):
@@ -86,7 +100,13 @@ def test_a_rollout_refuses_an_anfis_file_that_changed(tmp_path):
 def test_spec_hash_same_in_a_fresh_interpreter():
     spec = "RolloutSpec(path='infinity', controller='mpc', q=15.0, seed=7, mpc={'rho': 1000.0})"
     code = f"from mecanum_sim.runs.experiments import RolloutSpec; from mecanum_sim.runs.store import spec_hash; print(spec_hash({spec}))"
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, env={**os.environ, "PYTHONHASHSEED": "123"}).stdout.strip()
+    out = subprocess.run(
+        [sys.executable, "-c", code],
+        capture_output=True,
+        text=True,
+        check=True,
+        env={**os.environ, "PYTHONHASHSEED": "123"},
+    ).stdout.strip()
     assert out == spec_hash(RolloutSpec(path="infinity", controller="mpc", q=15.0, seed=7, mpc={"rho": 1000.0}))
     assert len(out) == 64 and int(out, 16) >= 0
 
@@ -110,8 +130,19 @@ def test_record_fields_round_trip_and_fsync_per_record(tmp_path, monkeypatch):
     assert [r.metrics for r in records] == out and [r.seed for r in records] == [100, 101, 102]
     assert records[1].spec == {"x": 1, "seed": 101} and records[1].spec_hash == spec_hash({"x": 1, "seed": 101})
     assert records[0].task == task_name(square) == "test_store.square"
-    assert set(records[0].versions) == {"mecanum_sim", "mujoco", "numpy", "osqp", "scipy", "gymnasium", "source", "python", "platform", "machine"}
-    assert records[0].versions == versions() and 0.0 <= records[0].cpu_time_s and 0.0 <= records[0].wall_time_s
+    assert set(records[0].versions) == {
+        "mecanum_sim",
+        "mujoco",
+        "numpy",
+        "osqp",
+        "scipy",
+        "gymnasium",
+        "source",
+        "python",
+        "platform",
+        "machine",
+    }
+    assert records[0].versions == versions() and records[0].cpu_time_s >= 0.0 and records[0].wall_time_s >= 0.0
     assert all(json.loads(line)["schema"] == 1 for line in path.read_text().splitlines())
 
 
@@ -126,9 +157,8 @@ def test_refuses_to_mix_a_new_sweep_into_an_existing_store(tmp_path):
 
 
 def test_one_writer_at_a_time(tmp_path):
-    with ResultStore(tmp_path / "runs.jsonl"):
-        with pytest.raises(StoreError, match="being written by another process"):
-            ResultStore(tmp_path / "runs.jsonl", resume=True)
+    with ResultStore(tmp_path / "runs.jsonl"), pytest.raises(StoreError, match="being written by another process"):
+        ResultStore(tmp_path / "runs.jsonl", resume=True)
 
 
 def test_torn_last_line_is_ignored_with_a_warning_and_repaired_on_resume(tmp_path):

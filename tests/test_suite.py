@@ -39,7 +39,11 @@ def test_threshold_between_mpc_and_trivial_policies(name):
 
 def test_threshold_on_a_mujoco_task():
     env = gym.make(TASKS["strafe"].env_id)
-    assert episode_return(env, "mpc", seed=0)[0] > TASKS["strafe"].reward_threshold > episode_return(env, "zero", seed=0)[0]
+    assert (
+        episode_return(env, "mpc", seed=0)[0]
+        > TASKS["strafe"].reward_threshold
+        > episode_return(env, "zero", seed=0)[0]
+    )
 
 
 def test_reward_is_bounded_and_its_terms_sum_to_it():
@@ -61,7 +65,9 @@ def _mpc_then_leave(env, leave_at: int | None) -> tuple[float, str]:
 
     base = env.unwrapped
     _, info = env.reset(seed=0)
-    mpc = MPCController(base.wheel_to_body, MPCConfig(control_period_s=base.control_period, weight_ratio_q=base.path.default_q))
+    mpc = MPCController(
+        base.wheel_to_body, MPCConfig(control_period_s=base.control_period, weight_ratio_q=base.path.default_q)
+    )
     mpc.reset(base.reference_samples(REFERENCE_MARGIN_STEPS))
     total, k = 0.0, 0
     while True:

@@ -15,4 +15,13 @@ from controllers.anfis.fit import DIRECTIONS, FIT_METHODS, FitHistory
 from controllers.anfis.model import ANFIS
 from controllers.anfis.parameters import MF_TYPES
 
-__all__ = ["ANFIS", "ANFISFormatError", "FitHistory", "MF_TYPES", "FIT_METHODS", "DIRECTIONS", "FORMAT_NAME", "FORMAT_VERSION"]
+__all__ = [
+    "ANFIS",
+    "ANFISFormatError",
+    "FitHistory",
+    "MF_TYPES",
+    "FIT_METHODS",
+    "DIRECTIONS",
+    "FORMAT_NAME",
+    "FORMAT_VERSION",
+]

@@ -95,7 +95,9 @@ def load(cls: type, path: str | Path) -> Any:
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise ANFISFormatError(f"{path}: not a JSON file ({exc})") from None
     except RecursionError:
-        raise ANFISFormatError(f"{path}: not a readable JSON file (nested deeper than the JSON reader allows)") from None
+        raise ANFISFormatError(
+            f"{path}: not a readable JSON file (nested deeper than the JSON reader allows)"
+        ) from None
     except OSError as exc:
         raise ANFISFormatError(f"{path}: cannot read the ANFIS file ({exc.strerror or exc})") from None
     return from_dict(cls, doc, source=str(path))

@@ -54,9 +54,9 @@ from typing import Any
 
 import numpy as np
 
-from controllers.anfis.parameters import check_inputs, check_number, check_targets
 from controllers.anfis.gradient import premise_jacobian
 from controllers.anfis.lstsq import ConsequentSolver
+from controllers.anfis.parameters import check_inputs, check_number, check_targets
 from controllers.types import ControllerConfigError
 
 __all__ = ["FIT_METHODS", "DIRECTIONS", "FitHistory", "FitSettings", "fit_anfis"]
@@ -148,7 +148,9 @@ class FitSettings:
         }
 
 
-def fit_anfis(model: Any, X: Any, y: Any, settings: FitSettings, X_check: Any = None, y_check: Any = None) -> FitHistory:
+def fit_anfis(
+    model: Any, X: Any, y: Any, settings: FitSettings, X_check: Any = None, y_check: Any = None
+) -> FitHistory:
     """Train ``model`` in place and keep the best epoch's parameters (see the module docstring).
 
     Args:
@@ -220,8 +222,12 @@ class _Training:
                 break
             self._apply(update)
             self.step, self.last_increase, self.last_decrease = _adapt_step(
-                self.train_rmse, self.step, settings.step_increase, settings.step_decrease,
-                self.last_increase, self.last_decrease,
+                self.train_rmse,
+                self.step,
+                settings.step_increase,
+                settings.step_decrease,
+                self.last_increase,
+                self.last_decrease,
             )
         best_rmse, best_epoch, params = self.best
         model._restore(params)

@@ -35,7 +35,11 @@ def sse_gradient(model: Any, X: np.ndarray, y: Any) -> tuple[float, np.ndarray, 
     f = model._rule_outputs(X)
     yhat = np.einsum("nr,nr->n", wbar, f)
     error = yhat - y
-    return 0.5 * float(error @ error), error @ premise_jacobian(model, wbar, f, terms, yhat), consequent_gradient(X, error, wbar)
+    return (
+        0.5 * float(error @ error),
+        error @ premise_jacobian(model, wbar, f, terms, yhat),
+        consequent_gradient(X, error, wbar),
+    )
 
 
 def premise_jacobian(

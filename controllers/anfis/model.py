@@ -19,13 +19,20 @@ from typing import Any
 import numpy as np
 
 from controllers.anfis import fileformat
-from controllers.anfis.parameters import (
-    bell_slopes, centres_and_widths, check_inputs, check_mf_type, check_targets, consequent_array, initial_mfs,
-    n_mfs_per_input, rule_incidence,
-)
 from controllers.anfis.fit import FitHistory, FitSettings, fit_anfis
 from controllers.anfis.gradient import sse_gradient
 from controllers.anfis.lstsq import ConsequentSolver
+from controllers.anfis.parameters import (
+    bell_slopes,
+    centres_and_widths,
+    check_inputs,
+    check_mf_type,
+    check_targets,
+    consequent_array,
+    initial_mfs,
+    n_mfs_per_input,
+    rule_incidence,
+)
 from controllers.types import ControllerConfigError
 
 __all__ = ["ANFIS"]
@@ -359,8 +366,14 @@ class ANFIS:
             ControllerConfigError: On a bad setting or bad data (named in the message).
         """
         settings = FitSettings(
-            epochs=epochs, method=method, initial_step_size=initial_step_size, step_increase=step_increase,
-            step_decrease=step_decrease, error_goal=error_goal, lse_ridge=lse_ridge, direction=direction,
+            epochs=epochs,
+            method=method,
+            initial_step_size=initial_step_size,
+            step_increase=step_increase,
+            step_decrease=step_decrease,
+            error_goal=error_goal,
+            lse_ridge=lse_ridge,
+            direction=direction,
         )
         return fit_anfis(self, X, y, settings, X_check, y_check)
 
@@ -398,4 +411,3 @@ class ANFIS:
     def __repr__(self) -> str:
         mfs = "x".join(str(m) for m in self._n_mfs)
         return f"ANFIS(inputs={list(self.input_names)}, n_mfs={mfs}, rules={self.n_rules}, mf_type={self._mf_type!r})"
-

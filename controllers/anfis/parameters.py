@@ -63,7 +63,9 @@ def as_finite_vector(values: Any, what: str) -> np.ndarray:
     try:
         arr = np.asarray(values, dtype=float)
     except (TypeError, ValueError):
-        raise ControllerConfigError(f"{what} must be a non-empty 1-D sequence of numbers, got {short_repr(values)}") from None
+        raise ControllerConfigError(
+            f"{what} must be a non-empty 1-D sequence of numbers, got {short_repr(values)}"
+        ) from None
     if arr.ndim != 1 or arr.size == 0:
         raise ControllerConfigError(f"{what} must be a non-empty 1-D sequence of numbers, got shape {arr.shape}")
     if not np.all(np.isfinite(arr)):
@@ -107,7 +109,12 @@ def check_targets(y: Any, n: int, what: str) -> np.ndarray:
 
 def check_number(value: Any, what: str, valid: Callable[[float], bool], description: str) -> None:
     """Refuse anything but a finite real number for which ``valid`` holds (``description`` says what that is)."""
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.number)) or not math.isfinite(value) or not valid(value):
+    if (
+        isinstance(value, bool)
+        or not isinstance(value, (int, float, np.number))
+        or not math.isfinite(value)
+        or not valid(value)
+    ):
         raise ControllerConfigError(f"{what} must be a finite number {description}, got {value!r}")
 
 
@@ -125,7 +132,9 @@ def centres_and_widths(centers: Any, widths: Any) -> tuple[list[np.ndarray], lis
     w_list = [as_finite_vector(w, f"widths[{i}]") for i, w in enumerate(widths)]
     for i, (c, w) in enumerate(zip(c_list, w_list)):
         if w.shape != c.shape:
-            raise ControllerConfigError(f"widths[{i}] has {w.size} values but centers[{i}] has {c.size} (one width per centre)")
+            raise ControllerConfigError(
+                f"widths[{i}] has {w.size} values but centers[{i}] has {c.size} (one width per centre)"
+            )
         if np.any(w < MIN_WIDTH):
             raise ControllerConfigError(f"widths[{i}] must be >= {MIN_WIDTH:g} (and > 0), got {short_repr(w.tolist())}")
     return c_list, w_list
@@ -142,14 +151,18 @@ def bell_slopes(slopes: Any, c_list: list[np.ndarray]) -> list[np.ndarray]:
     s_list = [as_finite_vector(s, f"slopes[{i}]") for i, s in enumerate(slopes)]
     for i, (c, s) in enumerate(zip(c_list, s_list)):
         if s.shape != c.shape or np.any(s <= 0):
-            raise ControllerConfigError(f"slopes[{i}] must be {c.size} values > 0 (one per centre), got {short_repr(s.tolist())}")
+            raise ControllerConfigError(
+                f"slopes[{i}] must be {c.size} values > 0 (one per centre), got {short_repr(s.tolist())}"
+            )
     return s_list
 
 
 def consequent_array(consequents: Any, n_rules: int, d: int) -> np.ndarray:
     """The (n_rules, d + 1) consequent matrix, zeros if None."""
     if n_rules > MAX_RULES:
-        raise ControllerConfigError(f"the grid has {n_rules} rules (the product of the MF counts); at most {MAX_RULES} are supported")
+        raise ControllerConfigError(
+            f"the grid has {n_rules} rules (the product of the MF counts); at most {MAX_RULES} are supported"
+        )
     if consequents is None:
         return np.zeros((n_rules, d + 1))
     try:
@@ -166,7 +179,9 @@ def consequent_array(consequents: Any, n_rules: int, d: int) -> np.ndarray:
         raise ControllerConfigError("consequents must be finite numbers (no NaN or inf)")
     if np.any(np.abs(cons) > PARAMETER_LIMIT):
         row = int(np.flatnonzero(np.any(np.abs(cons) > PARAMETER_LIMIT, axis=1))[0])
-        raise ControllerConfigError(f"consequents must be within +-{PARAMETER_LIMIT:g}, got {cons[row].tolist()} in rule {row}")
+        raise ControllerConfigError(
+            f"consequents must be within +-{PARAMETER_LIMIT:g}, got {cons[row].tolist()} in rule {row}"
+        )
     return cons
 
 

@@ -144,7 +144,9 @@ class MPCController:
         """
         ref = np.asarray(reference_poses, dtype=float)
         if ref.ndim != 2 or ref.shape[1] != 3 or ref.shape[0] < 2:
-            raise ControllerConfigError(f"reference_poses must be a (K >= 2, 3) array of [x, y, phi], got shape {ref.shape}")
+            raise ControllerConfigError(
+                f"reference_poses must be a (K >= 2, 3) array of [x, y, phi], got shape {ref.shape}"
+            )
         bad = np.flatnonzero(~np.all(np.isfinite(ref), axis=1))
         if bad.size:
             raise ControllerConfigError(f"reference_poses has non-finite values in row {bad[0]}")
@@ -236,7 +238,9 @@ class MPCController:
         status_ok = info.status_val in STATUS_OK
         # The sum is non-finite if any entry is (or if it overflows: then check every entry).
         if not status_ok or (not math.isfinite(x.sum()) and not np.all(np.isfinite(x))):
-            why = _with_printed(f"OSQP: {info.status}" if not status_ok else "OSQP returned a non-finite solution", printed)
+            why = _with_printed(
+                f"OSQP: {info.status}" if not status_ok else "OSQP returned a non-finite solution", printed
+            )
             self._x = np.zeros(self._layout.n)
             self._y = np.zeros(self._layout.m)
             return self._fallback(t_start, qp, why, int(info.iter), solve_time)
@@ -253,8 +257,13 @@ class MPCController:
             decision variables ``[dU (n N_c); eps]``; no state changes.
         """
         qp = self._assemble(k, pose, q)
-        return {"P": self._layout.hessian(qp.px.copy()), "q": qp.qvec.copy(), "A": self._layout.constraints(qp.ax.copy()),
-                "l": qp.lo.copy(), "u": qp.hi.copy()}
+        return {
+            "P": self._layout.hessian(qp.px.copy()),
+            "q": qp.qvec.copy(),
+            "A": self._layout.constraints(qp.ax.copy()),
+            "l": qp.lo.copy(),
+            "u": qp.hi.copy(),
+        }
 
     # ------------------------------------------------------------------ helpers
     def _assemble(self, k, pose, q) -> QPValues:
@@ -278,8 +287,10 @@ class MPCController:
         if q is None:
             q = self._q_default
         elif type(q) is not float or not (_Q_LOW <= q <= _Q_HIGH):
-            if isinstance(q, bool) or not isinstance(q, (int, float, np.floating, np.integer)) or not (
-                math.isfinite(q) and _Q_LOW <= q <= _Q_HIGH
+            if (
+                isinstance(q, bool)
+                or not isinstance(q, (int, float, np.floating, np.integer))
+                or not (math.isfinite(q) and _Q_LOW <= q <= _Q_HIGH)
             ):
                 raise ControllerError(f"weight ratio q must be a finite number in [{_Q_LOW:g}, {_Q_HIGH:g}], got {q!r}")
             q = float(q)
@@ -294,7 +305,9 @@ class MPCController:
             target = tab.target(k, j)
         return self._qp.assemble(tab, j, target, pose, self._u_prev, q)
 
-    def _apply(self, t_start: float, qp: QPValues, x: np.ndarray, status: str, iterations: int, solve_time: float) -> MPCStep:
+    def _apply(
+        self, t_start: float, qp: QPValues, x: np.ndarray, status: str, iterations: int, solve_time: float
+    ) -> MPCStep:
         """Apply the first increment of the QP's solution (Eqs. 22-23) and report the plan."""
         cfg, tab, nw = self.config, self._tables, self._nw
         j = qp.j
@@ -318,9 +331,19 @@ class MPCController:
         planned += qp.uhat_prev
         planned += tab.ur_in[j].reshape(self._nc, nw)
         return MPCStep(
-            u=u.copy(), du=du, q=qp.q, ok=True, status=status, iterations=iterations, solve_time_s=solve_time,
-            step_time_s=time.perf_counter() - t_start, predicted_poses=pred, planned_inputs=planned,
-            increments=inc.copy(), slack=float(x[-1]), reference_index=j,
+            u=u.copy(),
+            du=du,
+            q=qp.q,
+            ok=True,
+            status=status,
+            iterations=iterations,
+            solve_time_s=solve_time,
+            step_time_s=time.perf_counter() - t_start,
+            predicted_poses=pred,
+            planned_inputs=planned,
+            increments=inc.copy(),
+            slack=float(x[-1]),
+            reference_index=j,
         )
 
     def _fallback(self, t_start: float, qp: QPValues, why: str, iterations: int, solve_time: float) -> MPCStep:
@@ -328,11 +351,19 @@ class MPCController:
         tab = self._tables
         e_hold = qp.e_lin + tab.hold[qp.j]
         return MPCStep(
-            u=self._u_prev.copy(), du=np.zeros(self._nw), q=qp.q, ok=False, status=why, iterations=iterations,
-            solve_time_s=solve_time, step_time_s=time.perf_counter() - t_start,
+            u=self._u_prev.copy(),
+            du=np.zeros(self._nw),
+            q=qp.q,
+            ok=False,
+            status=why,
+            iterations=iterations,
+            solve_time_s=solve_time,
+            step_time_s=time.perf_counter() - t_start,
             predicted_poses=tab.lin[qp.j] + e_hold.reshape(self._np, 3),
             planned_inputs=np.repeat(self._u_prev[None, :], self._nc, axis=0),
-            increments=np.zeros((self._nc, self._nw)), slack=float("nan"), reference_index=qp.j,
+            increments=np.zeros((self._nc, self._nw)),
+            slack=float("nan"),
+            reference_index=qp.j,
         )
 
     def _set_admm_rho(self, rho: float) -> None:

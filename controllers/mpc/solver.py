@@ -76,8 +76,12 @@ def setup_solver(layout: QPLayout, settings: dict, output: OSQPOutput) -> osqp.O
     solver = osqp.OSQP()
     with output:
         solver.setup(
-            layout.hessian(p_init), np.zeros(layout.n), layout.constraints(layout.a_base.copy()),
-            np.full(layout.m, -1.0), np.full(layout.m, 1.0), **settings,
+            layout.hessian(p_init),
+            np.zeros(layout.n),
+            layout.constraints(layout.a_base.copy()),
+            np.full(layout.m, -1.0),
+            np.full(layout.m, 1.0),
+            **settings,
         )
     output.take()
     return solver

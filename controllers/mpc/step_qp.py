@@ -76,8 +76,13 @@ class StepQP:
         self._e_xy = self._buf_e.reshape(Np, 3)[:, :2]
         self._E_xy = self._buf_E.reshape(Np, 3)[:, :2]
         self._tmp_xy = self._buf_tmp.reshape(Np, 3)[:, :2]
-        views = ((self._hi_slack, self._buf_hi), (self._lo_slack, self._buf_lo), (self._shift_blocks, self._buf_shift),
-                 (self._buf_lo, self._buf_bounds), (self._buf_hi, self._buf_bounds))
+        views = (
+            (self._hi_slack, self._buf_hi),
+            (self._lo_slack, self._buf_lo),
+            (self._shift_blocks, self._buf_shift),
+            (self._buf_lo, self._buf_bounds),
+            (self._buf_hi, self._buf_bounds),
+        )
         for view, base in views:
             if not np.shares_memory(view, base):
                 raise ControllerError("internal: a step buffer view is a copy")

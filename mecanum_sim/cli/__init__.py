@@ -41,6 +41,7 @@ PROG = "mecanum-sim"
 def build_parser() -> Parser:
     """The ``mecanum-sim`` argument parser with its commands."""
     from mecanum_sim import __version__
+
     # Here, not at import: importing the commands loads the registries, and a Ctrl-C
     # in that time must end in main's one-line message, not a traceback.
     from mecanum_sim.cli import compare, evaluate, rollout, train
@@ -52,7 +53,9 @@ def build_parser() -> Parser:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
-    sub = parser.add_subparsers(dest="command", required=True, parser_class=Parser, metavar="{rollout,compare,evaluate,train-anfis}")
+    sub = parser.add_subparsers(
+        dest="command", required=True, parser_class=Parser, metavar="{rollout,compare,evaluate,train-anfis}"
+    )
     for command in (rollout, compare, evaluate, train):
         command.add_parser(sub)
     return parser
@@ -129,7 +132,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         interrupt = _interrupt_behind(exc)
         if interrupt is None:
             raise
-        what, code = ("terminated", EXIT_TERMINATED) if isinstance(interrupt, _Terminated) else ("interrupted", EXIT_INTERRUPTED)
+        what, code = (
+            ("terminated", EXIT_TERMINATED) if isinstance(interrupt, _Terminated) else ("interrupted", EXIT_INTERRUPTED)
+        )
         store = getattr(args, "store", None)
         kept = f"; the finished runs are kept in the result store {store!r} (continue with --resume)" if store else ""
         print(f"{_name(args)}: {what}; no partial output was written{kept}", file=sys.stderr)

@@ -11,8 +11,8 @@ import math
 import sys
 
 import mecanum_sim.physics.backends  # noqa: F401  (registers the backends)
-from mecanum_sim.registry import BACKENDS
 from mecanum_sim.errors import ConfigError
+from mecanum_sim.registry import BACKENDS
 
 __all__ = [
     "EXIT_CODES",
@@ -155,26 +155,65 @@ def refuse_same_files(outputs: dict[str, object]) -> None:
     for i, (option_a, file_a) in enumerate(named):
         for option_b, file_b in named[i + 1 :]:
             if same_file(file_a, file_b):
-                raise ConfigError(f"{option_a} {str(file_a)!r} and {option_b} {str(file_b)!r} are the same file; give each output its own file")
+                raise ConfigError(
+                    f"{option_a} {str(file_a)!r} and {option_b} {str(file_b)!r} are the same file; give each output its own file"
+                )
 
 
 def add_scenario_options(p: argparse.ArgumentParser, *, single: bool) -> None:
     """The options that define the simulated scenario; ``single``: those of one rollout too (path, backend, push)."""
     if single:
-        p.add_argument("--path", default="circle", help="reference: 'circle' (paper Path I, Eq. 33), 'infinity' (Path II, Eq. 34) or a CSV file with columns t,x,y,phi [s, m, m, rad] (default: circle)")
-        p.add_argument("--backend", default="mujoco", choices=BACKENDS.names(), help="; ".join(f"'{n}': {BACKENDS.entry(n).description}" for n in BACKENDS) + " (default: mujoco)")
+        p.add_argument(
+            "--path",
+            default="circle",
+            help="reference: 'circle' (paper Path I, Eq. 33), 'infinity' (Path II, Eq. 34) or a CSV file with columns t,x,y,phi [s, m, m, rad] (default: circle)",
+        )
+        p.add_argument(
+            "--backend",
+            default="mujoco",
+            choices=BACKENDS.names(),
+            help="; ".join(f"'{n}': {BACKENDS.entry(n).description}" for n in BACKENDS) + " (default: mujoco)",
+        )
         p.add_argument(
             "--disturbance",
             default="paper",
             help="push of the chassis: 'paper' (0.2 m on circle, 0.1 m on infinity, in +X at t = 10 s; none on a CSV path), 'none', "
             "metres in +X at 10 s (e.g. 0.3), or 'METRES,TIME[,DX,DY]' (direction DX,DY in the world frame) (default: paper)",
         )
-    p.add_argument("--variant", default="default", help="model variant: 'default' (10 rollers per wheel, 2 ms step, floor friction 1.0), 'low_friction' (the same on a 0.3 floor) or 'fast' (8 rollers, 4 ms step: 2.4x cheaper for sweeps and training; its tracking numbers differ from the default's, see models/README.md) (default: default)")
-    p.add_argument("--floor-friction", type=positive("floor friction"), default=None, help="override the floor's sliding friction coefficient [-] (default: the variant's)")
-    p.add_argument("--duration", type=positive("duration"), default=30.0, help="simulated time [s] (default: 30, the paper's)")
-    p.add_argument("--control-period", type=positive("control period"), default=0.5, help="MPC sampling period T [s], a multiple of the physics step (2 ms; 4 ms with --variant fast, which refuses e.g. 0.25) (default: 0.5, the paper's)")
-    p.add_argument("--horizon", type=int, default=None, metavar="N_P", help="MPC prediction horizon N_p [control periods] (default: 15)")
-    p.add_argument("--control-horizon", type=int, default=None, metavar="N_C", help="MPC control horizon N_c [control periods], < N_p (default: 2)")
+    p.add_argument(
+        "--variant",
+        default="default",
+        help="model variant: 'default' (10 rollers per wheel, 2 ms step, floor friction 1.0), 'low_friction' (the same on a 0.3 floor) or 'fast' (8 rollers, 4 ms step: 2.4x cheaper for sweeps and training; its tracking numbers differ from the default's, see models/README.md) (default: default)",
+    )
+    p.add_argument(
+        "--floor-friction",
+        type=positive("floor friction"),
+        default=None,
+        help="override the floor's sliding friction coefficient [-] (default: the variant's)",
+    )
+    p.add_argument(
+        "--duration", type=positive("duration"), default=30.0, help="simulated time [s] (default: 30, the paper's)"
+    )
+    p.add_argument(
+        "--control-period",
+        type=positive("control period"),
+        default=0.5,
+        help="MPC sampling period T [s], a multiple of the physics step (2 ms; 4 ms with --variant fast, which refuses e.g. 0.25) (default: 0.5, the paper's)",
+    )
+    p.add_argument(
+        "--horizon",
+        type=int,
+        default=None,
+        metavar="N_P",
+        help="MPC prediction horizon N_p [control periods] (default: 15)",
+    )
+    p.add_argument(
+        "--control-horizon",
+        type=int,
+        default=None,
+        metavar="N_C",
+        help="MPC control horizon N_c [control periods], < N_p (default: 2)",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress output (also off when stdout is not a terminal)")
 
 
@@ -197,7 +236,18 @@ def add_engine_options(p: argparse.ArgumentParser, runs: str) -> None:
     """``--engine``, ``--ray-address`` and ``--workers``: where the command's ``runs`` (e.g. "rollouts") run."""
     from mecanum_sim.runs.engine import ENGINES
 
-    p.add_argument("--engine", choices=tuple(ENGINES), default="local", help=f"where the {runs} run: 'local' process pool (default), 'ray' (pip install 'mecanum-sim[ray]'), 'serial'")
-    p.add_argument("--ray-address", default=None, metavar="auto|HOST:PORT", help="join this Ray cluster (--engine ray; default: start Ray locally)")
-    p.add_argument("--workers", type=count("worker count", 256), default=None, help=f"parallel {runs} (default: one per core)")
-
+    p.add_argument(
+        "--engine",
+        choices=tuple(ENGINES),
+        default="local",
+        help=f"where the {runs} run: 'local' process pool (default), 'ray' (pip install 'mecanum-sim[ray]'), 'serial'",
+    )
+    p.add_argument(
+        "--ray-address",
+        default=None,
+        metavar="auto|HOST:PORT",
+        help="join this Ray cluster (--engine ray; default: start Ray locally)",
+    )
+    p.add_argument(
+        "--workers", type=count("worker count", 256), default=None, help=f"parallel {runs} (default: one per core)"
+    )

@@ -9,7 +9,14 @@ import time
 from dataclasses import replace
 from pathlib import Path as FilePath
 
-from mecanum_sim.cli.args import add_engine_options, add_scenario_options, file_name, mpc_overrides, progress_enabled, refuse_same_files
+from mecanum_sim.cli.args import (
+    add_engine_options,
+    add_scenario_options,
+    file_name,
+    mpc_overrides,
+    progress_enabled,
+    refuse_same_files,
+)
 from mecanum_sim.cli.limits import check_scenario_size
 from mecanum_sim.cli.report import write_json, write_text
 from mecanum_sim.errors import ConfigError
@@ -41,17 +48,54 @@ def add_parser(sub) -> None:
         ),
     )
     add_scenario_options(c, single=False)
-    c.add_argument("--backend", default="mujoco,kinematic", help="comma-separated backends: mujoco, kinematic (default: mujoco,kinematic)")
+    c.add_argument(
+        "--backend",
+        default="mujoco,kinematic",
+        help="comma-separated backends: mujoco, kinematic (default: mujoco,kinematic)",
+    )
     c.add_argument("--paths", default="circle,infinity", help="comma-separated paper paths (default: circle,infinity)")
-    c.add_argument("--seeds", type=_seed_count, default=DEFAULT_SEEDS, metavar="N", help=f"seeds per arm and cell, paired across arms, 4 to 1000 (default: {DEFAULT_SEEDS}: the mean dl peak's CI half-width is within +-10 %% of the mean in the MuJoCo cells)")
-    c.add_argument("--anfis-tag", default=None, metavar="TAG", help="ANFIS-MPC uses anfis_<path>_<TAG>.json, e.g. 'mujoco' for the files of `train-anfis --backend mujoco` (default: anfis_<path>.json)")
-    c.add_argument("--anfis-dir", type=file_name, default=None, metavar="DIR", help="folder of the ANFIS files, e.g. anfis_out for the files `mecanum-sim train-anfis` writes (default: the shipped models/ folder)")
+    c.add_argument(
+        "--seeds",
+        type=_seed_count,
+        default=DEFAULT_SEEDS,
+        metavar="N",
+        help=f"seeds per arm and cell, paired across arms, 4 to 1000 (default: {DEFAULT_SEEDS}: the mean dl peak's CI half-width is within +-10 %% of the mean in the MuJoCo cells)",
+    )
+    c.add_argument(
+        "--anfis-tag",
+        default=None,
+        metavar="TAG",
+        help="ANFIS-MPC uses anfis_<path>_<TAG>.json, e.g. 'mujoco' for the files of `train-anfis --backend mujoco` (default: anfis_<path>.json)",
+    )
+    c.add_argument(
+        "--anfis-dir",
+        type=file_name,
+        default=None,
+        metavar="DIR",
+        help="folder of the ANFIS files, e.g. anfis_out for the files `mecanum-sim train-anfis` writes (default: the shipped models/ folder)",
+    )
     add_engine_options(c, "rollouts")
-    c.add_argument("--store", type=file_name, default=None, metavar="FILE.jsonl", help="append every finished rollout to this JSON Lines result store (spec hash, seed, versions, metrics)")
-    c.add_argument("--resume", action="store_true", help="continue the sweep in --store: stored rollouts are not run again")
-    c.add_argument("--figures", type=file_name, default=None, metavar="DIR", help="also write the paper-style figures (trajectory, dl(t), dphi(t); its Figs. 9-20) of seed 0 as PNG files into DIR (needs matplotlib: pip install 'mecanum-sim[plot]')")
+    c.add_argument(
+        "--store",
+        type=file_name,
+        default=None,
+        metavar="FILE.jsonl",
+        help="append every finished rollout to this JSON Lines result store (spec hash, seed, versions, metrics)",
+    )
+    c.add_argument(
+        "--resume", action="store_true", help="continue the sweep in --store: stored rollouts are not run again"
+    )
+    c.add_argument(
+        "--figures",
+        type=file_name,
+        default=None,
+        metavar="DIR",
+        help="also write the paper-style figures (trajectory, dl(t), dphi(t); its Figs. 9-20) of seed 0 as PNG files into DIR (needs matplotlib: pip install 'mecanum-sim[plot]')",
+    )
     c.add_argument("--json", type=file_name, default=None, metavar="FILE", help="write all metrics as JSON to FILE")
-    c.add_argument("--markdown", type=file_name, default=None, metavar="FILE", help="write the table as Markdown to FILE")
+    c.add_argument(
+        "--markdown", type=file_name, default=None, metavar="FILE", help="write the table as Markdown to FILE"
+    )
     c.set_defaults(run=run)
 
 
@@ -89,7 +133,9 @@ def _jobs(args: argparse.Namespace):
     backends, paths = _names(args.backend), _names(args.paths)
     validate(backends, paths, 0, 1, args.duration)
     cells = [Cell(b, p, pushed) for b in backends for p in paths for pushed in (False, True)]
-    jobs = ensemble_jobs(cells, list(range(args.seeds)), args.duration, _anfis_files(paths, args.anfis_tag, args.anfis_dir))
+    jobs = ensemble_jobs(
+        cells, list(range(args.seeds)), args.duration, _anfis_files(paths, args.anfis_tag, args.anfis_dir)
+    )
     extra = dict(variant=args.variant, floor_friction=args.floor_friction, control_period=args.control_period)
     overrides = mpc_overrides(args)
     jobs = [(c, a, s, replace(spec, **extra, mpc={**overrides, **spec.mpc})) for c, a, s, spec in jobs]
@@ -108,7 +154,9 @@ def _anfis_files(paths: list[str], tag: str | None, folder: str | None) -> dict[
     if tag is None and folder is None:
         return {}
     if folder is not None and not FilePath(folder).is_dir():
-        raise ConfigError(f"--anfis-dir {folder!r} is not a folder; give the folder `mecanum-sim train-anfis --out-dir DIR` wrote (default anfis_out)")
+        raise ConfigError(
+            f"--anfis-dir {folder!r} is not a folder; give the folder `mecanum-sim train-anfis --out-dir DIR` wrote (default anfis_out)"
+        )
     files = {p: str(anfis_file(p if tag is None else f"{p}_{tag}", folder)) for p in paths}
     for file in files.values():
         if not FilePath(file).is_file():
@@ -142,17 +190,25 @@ def run(args: argparse.Namespace) -> int:
         if opened is not None:
             opened.check_task(task_name(window_metrics))
         held = len(opened) if opened is not None else 0
-        metrics = engine.map(window_metrics, [spec for *_, spec in jobs], progress=progress_enabled(args), desc="rollouts", store=opened)
+        metrics = engine.map(
+            window_metrics, [spec for *_, spec in jobs], progress=progress_enabled(args), desc="rollouts", store=opened
+        )
         workers = engine.workers
         ran = len(opened) - held if opened is not None else len(jobs)
     report = analyse(jobs, metrics, list(range(args.seeds)))
     wall = time.perf_counter() - start
     table = markdown_table(report)
-    print(f"dl in cm, dphi in 0.01 rad (the paper's Eq. 29 units) over t >= {report.window_start_s:g} s; mean [95 % BCa CI] over N paired seeds")
-    print("P_or = (baseline - anfis) / baseline of the means (Eq. 32) with a paired bootstrap CI; win = share of seeds ANFIS-MPC is better; * = paired test p < 0.05")
+    print(
+        f"dl in cm, dphi in 0.01 rad (the paper's Eq. 29 units) over t >= {report.window_start_s:g} s; mean [95 % BCa CI] over N paired seeds"
+    )
+    print(
+        "P_or = (baseline - anfis) / baseline of the means (Eq. 32) with a paired bootstrap CI; win = share of seeds ANFIS-MPC is better; * = paired test p < 0.05"
+    )
     print(table)
     reused = f", {len(jobs) - ran} taken from the store" if ran < len(jobs) else ""
-    print(f"{len(jobs)} rollouts ({ran} run{reused}) in {wall:.1f} s wall on {workers} worker(s) ({args.engine} engine)")
+    print(
+        f"{len(jobs)} rollouts ({ran} run{reused}) in {wall:.1f} s wall on {workers} worker(s) ({args.engine} engine)"
+    )
     if args.markdown:
         write_text(args.markdown, table + "\n", "Markdown table")
     if args.json:
@@ -163,10 +219,20 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _write_figures(args: argparse.Namespace) -> None:
-    from mecanum_sim.runs.compare import compare
     from mecanum_sim.io.figures import write_comparison_figures
+    from mecanum_sim.runs.compare import compare
 
-    single = compare(_names(args.backend), _names(args.paths), sweep=0, workers=2, duration=args.duration, variant=args.variant, floor_friction=args.floor_friction, control_period=args.control_period, mpc=mpc_overrides(args))
+    single = compare(
+        _names(args.backend),
+        _names(args.paths),
+        sweep=0,
+        workers=2,
+        duration=args.duration,
+        variant=args.variant,
+        floor_friction=args.floor_friction,
+        control_period=args.control_period,
+        mpc=mpc_overrides(args),
+    )
     files = write_comparison_figures(single, FilePath(args.figures))
     print(f"figures (seed 0): {len(files)} PNG files in {args.figures}")
 
@@ -191,13 +257,20 @@ def markdown_table(report) -> str:
     for cell in report.cells:
         c = cell.cell
         push = "yes" if c.pushed else "no"
-        names = {"anfis-mpc": "anfis-mpc", "mpc": "mpc (paper q)", cell.best_q: f"best fixed {cell.best_q}", cell.best_retuned: f"best retuned {cell.best_retuned}"}
+        names = {
+            "anfis-mpc": "anfis-mpc",
+            "mpc": "mpc (paper q)",
+            cell.best_q: f"best fixed {cell.best_q}",
+            cell.best_retuned: f"best retuned {cell.best_retuned}",
+        }
         for label, summaries in cell.summaries.items():
             cols = " | ".join(_summary(summaries[m]) for m in _METRIC_COLUMNS)
             lines.append(f"| {c.backend} | {c.path} | {push} | {names[label]} | {summaries['dl_peak'].n} | {cols} |")
         for baseline, verdicts in cell.versus.items():
             cols = " | ".join(_versus(verdicts[m]) for m in _METRIC_COLUMNS)
-            lines.append(f"| {c.backend} | {c.path} | {push} | anfis-mpc vs {baseline} | {verdicts['dl_peak'].n} | {cols} |")
+            lines.append(
+                f"| {c.backend} | {c.path} | {push} | anfis-mpc vs {baseline} | {verdicts['dl_peak'].n} | {cols} |"
+            )
     return "\n".join(lines)
 
 
@@ -220,12 +293,25 @@ def json_document(report, wall_time_s: float, workers: int, engine: str) -> dict
     cells = []
     for cell in report.cells:
         c = cell.cell
-        cells.append({
-            "backend": c.backend, "path": c.path, "push": c.pushed, "n": cell.n,
-            "best_fixed_q": cell.best_q, "best_retuned": cell.best_retuned,
-            "summaries": _plain(cell.summaries), "anfis_versus": _plain(cell.versus), "failures": cell.failures,
-        })
+        cells.append(
+            {
+                "backend": c.backend,
+                "path": c.path,
+                "push": c.pushed,
+                "n": cell.n,
+                "best_fixed_q": cell.best_q,
+                "best_retuned": cell.best_retuned,
+                "summaries": _plain(cell.summaries),
+                "anfis_versus": _plain(cell.versus),
+                "failures": cell.failures,
+            }
+        )
     return {
-        "seeds": list(report.seeds), "window_start_s": report.window_start_s, "wall_time_s": wall_time_s,
-        "workers": workers, "engine": engine, "versions": versions(), "cells": cells,
+        "seeds": list(report.seeds),
+        "window_start_s": report.window_start_s,
+        "wall_time_s": wall_time_s,
+        "workers": workers,
+        "engine": engine,
+        "versions": versions(),
+        "cells": cells,
     }

@@ -28,10 +28,18 @@ def add_parser(sub) -> None:
         ),
     )
     e.add_argument("agents", nargs="+", metavar="AGENT", help="controllers or policies to score")
-    e.add_argument("--tasks", default="benchmarking", help="'benchmarking' (the MuJoCo tasks, default), 'all', 'kinematic' or comma-separated task names / ids")
-    e.add_argument("--seeds", type=int, default=5, metavar="N", help="episodes per agent and task, seeds 0..N-1 (default: 5)")
+    e.add_argument(
+        "--tasks",
+        default="benchmarking",
+        help="'benchmarking' (the MuJoCo tasks, default), 'all', 'kinematic' or comma-separated task names / ids",
+    )
+    e.add_argument(
+        "--seeds", type=int, default=5, metavar="N", help="episodes per agent and task, seeds 0..N-1 (default: 5)"
+    )
     add_engine_options(e, "episodes")
-    e.add_argument("--record", type=file_name, default=None, metavar="DIR", help="also write one Rerun .rrd per episode into DIR")
+    e.add_argument(
+        "--record", type=file_name, default=None, metavar="DIR", help="also write one Rerun .rrd per episode into DIR"
+    )
     e.add_argument("--json", type=file_name, default=None, metavar="FILE", help="write the leaderboard as JSON")
     e.add_argument("--markdown", type=file_name, default=None, metavar="FILE", help="write the leaderboard as Markdown")
     e.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -74,8 +82,16 @@ def _document(rows, wall: float, engine: str) -> dict:
         "engine": engine,
         "wall_time_s": wall,
         "rows": [
-            {"task": r.task, "agent": r.agent, "n": r.n, "ended_early": r.failures,
-             **{m: {"mean": plain(s.mean), "sd": plain(s.sd), "ci": [plain(s.ci.low), plain(s.ci.high)]} for m, s in r.summaries.items()}}
+            {
+                "task": r.task,
+                "agent": r.agent,
+                "n": r.n,
+                "ended_early": r.failures,
+                **{
+                    m: {"mean": plain(s.mean), "sd": plain(s.sd), "ci": [plain(s.ci.low), plain(s.ci.high)]}
+                    for m, s in r.summaries.items()
+                },
+            }
             for r in rows
         ],
     }
@@ -102,12 +118,16 @@ def run(args: argparse.Namespace) -> int:
     jobs = [EvalJob(t, a, s, args.record) for a in args.agents for t in tasks for s in range(args.seeds)]
     start = time.perf_counter()
     with make_engine(args.engine, workers=args.workers, address=args.ray_address) as engine:
-        results = engine.map(evaluate_episode, jobs, progress=progress_enabled(args) and not args.quiet, desc="episodes")
+        results = engine.map(
+            evaluate_episode, jobs, progress=progress_enabled(args) and not args.quiet, desc="episodes"
+        )
     rows = leaderboard(jobs, results)
     wall = time.perf_counter() - start
     table = leaderboard_markdown(rows)
     print(table)
-    print(f"{len(jobs)} episodes in {wall:.1f} s wall ({args.engine} engine); metrics after the first quarter of each episode")
+    print(
+        f"{len(jobs)} episodes in {wall:.1f} s wall ({args.engine} engine); metrics after the first quarter of each episode"
+    )
     if args.markdown:
         write_text(args.markdown, table + "\n", "leaderboard")
     if args.json:

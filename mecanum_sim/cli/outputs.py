@@ -23,7 +23,16 @@ from mecanum_sim.errors import ConfigError, RecordingError
 from mecanum_sim.io.files import check_output_file
 from mecanum_sim.io.recording_live import DEFAULT_CONNECT_URL, DEFAULT_SERVE_PORT, DEFAULT_WEB_PORT
 
-__all__ = ["add_output_options", "check_outputs", "frame_rate", "keep_serving", "live_viewer", "recorder", "records", "write_video_of"]
+__all__ = [
+    "add_output_options",
+    "check_outputs",
+    "frame_rate",
+    "keep_serving",
+    "live_viewer",
+    "recorder",
+    "records",
+    "write_video_of",
+]
 
 #: Most video frames per second: a video samples the body frames at this rate at most.
 MAX_VIDEO_FPS = 120.0
@@ -31,20 +40,63 @@ MAX_VIDEO_FPS = 120.0
 
 def add_output_options(r: argparse.ArgumentParser) -> None:
     """The recording, streaming and video options of ``rollout``."""
-    r.add_argument("--out", type=file_name, default=None, metavar="FILE.rrd", help="recording file (default: out/rollout_<path>_<controller>_<backend>[_<variant>][_mu<friction>][_nopush or _push<m>m-at<t>s] plus a tag per other option that differs from its default, e.g. _q30_dur12s .rrd; folder created)")
-    r.add_argument("--no-record", action="store_true", help="do not write a recording file (--connect / --serve still stream one)")
+    r.add_argument(
+        "--out",
+        type=file_name,
+        default=None,
+        metavar="FILE.rrd",
+        help="recording file (default: out/rollout_<path>_<controller>_<backend>[_<variant>][_mu<friction>][_nopush or _push<m>m-at<t>s] plus a tag per other option that differs from its default, e.g. _q30_dur12s .rrd; folder created)",
+    )
+    r.add_argument(
+        "--no-record", action="store_true", help="do not write a recording file (--connect / --serve still stream one)"
+    )
     live = r.add_mutually_exclusive_group()
-    live.add_argument("--connect", nargs="?", const=DEFAULT_CONNECT_URL, default=None, metavar="URL",
-                      help=f"also stream the recording to a running Rerun viewer (start one with `rerun`) at URL (default URL: {DEFAULT_CONNECT_URL})")
-    live.add_argument("--serve", nargs="?", type=port, const=DEFAULT_SERVE_PORT, default=None, metavar="PORT",
-                      help=f"also serve the recording: a gRPC server on 127.0.0.1:PORT (default {DEFAULT_SERVE_PORT}; `rerun --connect` to it) "
-                      "and a web viewer on --web-port; after the run it keeps serving until Ctrl-C (exit code 0)")
-    r.add_argument("--web-port", type=port, default=DEFAULT_WEB_PORT, metavar="PORT", help=f"port of the web viewer of --serve (default: {DEFAULT_WEB_PORT})")
-    r.add_argument("--frame-rate", type=positive("frame rate"), default=30.0, help="rate the chassis and roller poses are recorded at [Hz], rounded to a multiple of the physics step (2 ms; 4 ms with --variant fast) (default: 30)")
-    r.add_argument("--video", type=file_name, default=None, metavar="FILE.mp4",
-                   help="also write an H.264 video of the run as env.render() draws it (camera following the chassis, reference path drawn); "
-                   "needs pip install 'mecanum-sim[video]' and headless OpenGL (EGL or OSMesa)")
-    r.add_argument("--video-fps", type=positive("video fps"), default=10.0, metavar="HZ", help=f"frames per second of --video, at most {MAX_VIDEO_FPS:g} (default: 10)")
+    live.add_argument(
+        "--connect",
+        nargs="?",
+        const=DEFAULT_CONNECT_URL,
+        default=None,
+        metavar="URL",
+        help=f"also stream the recording to a running Rerun viewer (start one with `rerun`) at URL (default URL: {DEFAULT_CONNECT_URL})",
+    )
+    live.add_argument(
+        "--serve",
+        nargs="?",
+        type=port,
+        const=DEFAULT_SERVE_PORT,
+        default=None,
+        metavar="PORT",
+        help=f"also serve the recording: a gRPC server on 127.0.0.1:PORT (default {DEFAULT_SERVE_PORT}; `rerun --connect` to it) "
+        "and a web viewer on --web-port; after the run it keeps serving until Ctrl-C (exit code 0)",
+    )
+    r.add_argument(
+        "--web-port",
+        type=port,
+        default=DEFAULT_WEB_PORT,
+        metavar="PORT",
+        help=f"port of the web viewer of --serve (default: {DEFAULT_WEB_PORT})",
+    )
+    r.add_argument(
+        "--frame-rate",
+        type=positive("frame rate"),
+        default=30.0,
+        help="rate the chassis and roller poses are recorded at [Hz], rounded to a multiple of the physics step (2 ms; 4 ms with --variant fast) (default: 30)",
+    )
+    r.add_argument(
+        "--video",
+        type=file_name,
+        default=None,
+        metavar="FILE.mp4",
+        help="also write an H.264 video of the run as env.render() draws it (camera following the chassis, reference path drawn); "
+        "needs pip install 'mecanum-sim[video]' and headless OpenGL (EGL or OSMesa)",
+    )
+    r.add_argument(
+        "--video-fps",
+        type=positive("video fps"),
+        default=10.0,
+        metavar="HZ",
+        help=f"frames per second of --video, at most {MAX_VIDEO_FPS:g} (default: 10)",
+    )
 
 
 def records(args: argparse.Namespace) -> bool:
@@ -71,7 +123,9 @@ def check_outputs(args: argparse.Namespace) -> None:
     given = [option for option, value in single.items() if value is not None]
     if args.seeds > 1 and given:
         joined = ", ".join(given)
-        raise ConfigError(f"{joined} {'is' if len(given) == 1 else 'are'} for one rollout; with --seeds {args.seeds} the output is the summary (drop {joined} or use --seeds 1)")
+        raise ConfigError(
+            f"{joined} {'is' if len(given) == 1 else 'are'} for one rollout; with --seeds {args.seeds} the output is the summary (drop {joined} or use --seeds 1)"
+        )
     if args.video is None:
         return
     if not (math.isfinite(args.video_fps) and args.video_fps <= MAX_VIDEO_FPS):
@@ -154,7 +208,9 @@ def live_viewer(args: argparse.Namespace, say) -> Iterator[object]:
     live = LiveViewer.connect(args.connect) if args.connect is not None else LiveViewer.serve(args.serve, args.web_port)
     try:
         if args.serve is not None:
-            say(f"serving the recording at {live.url} (`rerun --connect {live.url}`, or open {live.web_url} in a browser)")
+            say(
+                f"serving the recording at {live.url} (`rerun --connect {live.url}`, or open {live.web_url} in a browser)"
+            )
         yield live
     finally:
         live.close()
@@ -177,7 +233,13 @@ def recorder(args: argparse.Namespace, env, live):
         ConfigError: Two outputs name one file, or the file cannot be written.
     """
     target = _recording_target(args, env)
-    refuse_same_files({"--out" if args.out else "the default recording": target, "--metrics-json": args.metrics_json, "--video": args.video})
+    refuse_same_files(
+        {
+            "--out" if args.out else "the default recording": target,
+            "--metrics-json": args.metrics_json,
+            "--video": args.video,
+        }
+    )
     if target is None and live is None:
         return None, None
     if target is not None:
@@ -197,7 +259,9 @@ class _DeferredRecorder:
 
     def __init__(self, target, live) -> None:
         self.target, self.live = target, live
-        self._imported = threading.Thread(target=importlib.import_module, args=("mecanum_sim.io.recording",), daemon=True)
+        self._imported = threading.Thread(
+            target=importlib.import_module, args=("mecanum_sim.io.recording",), daemon=True
+        )
         self._imported.start()
 
     def record(self, result, model):
@@ -214,5 +278,7 @@ def write_video_of(args: argparse.Namespace, env, result, say) -> None:
     from mecanum_sim.io.rollout_video import write_rollout_video
 
     t0 = time.perf_counter()
-    count = write_rollout_video(args.video, env.model, result.frames, env.path.sample, args.video_fps, reference_path=env.reference_samples())
+    count = write_rollout_video(
+        args.video, env.model, result.frames, env.path.sample, args.video_fps, reference_path=env.reference_samples()
+    )
     say(f"video: {args.video} ({count} frames at {args.video_fps:g} fps, rendered in {time.perf_counter() - t0:.1f} s)")

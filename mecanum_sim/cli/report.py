@@ -28,7 +28,9 @@ def metrics_table(metrics: dict) -> str:
     """The metrics as aligned lines: label, key, value, unit."""
     from mecanum_sim.task.metrics import METRIC_LABELS
 
-    rows = [(METRIC_LABELS.get(k, (k, ""))[0], k, fmt(v), METRIC_LABELS.get(k, ("", ""))[1]) for k, v in metrics.items()]
+    rows = [
+        (METRIC_LABELS.get(k, (k, ""))[0], k, fmt(v), METRIC_LABELS.get(k, ("", ""))[1]) for k, v in metrics.items()
+    ]
     w0 = max(len(r[0]) for r in rows)
     w1 = max(len(r[1]) for r in rows)
     w2 = max(len(r[2]) for r in rows)

@@ -15,13 +15,26 @@ import time
 from contextlib import nullcontext
 
 from mecanum_sim.cli import outputs
-from mecanum_sim.cli.args import EXIT_CODES, EXIT_PHYSICS_FAULT, add_engine_options, add_scenario_options, count, file_name, mpc_overrides, pose, positive, progress_enabled, q_range, seed
+from mecanum_sim.cli.args import (
+    EXIT_CODES,
+    EXIT_PHYSICS_FAULT,
+    add_engine_options,
+    add_scenario_options,
+    count,
+    file_name,
+    mpc_overrides,
+    pose,
+    positive,
+    progress_enabled,
+    q_range,
+    seed,
+)
 from mecanum_sim.cli.limits import check_scenario_size
 from mecanum_sim.cli.outputs import add_output_options, check_outputs, frame_rate, keep_serving, live_viewer
 from mecanum_sim.cli.report import finite_or_none, metrics_table, say_error, stdout_to_stderr, write_json
 from mecanum_sim.cli.seeds import run_seeds
-from mecanum_sim.runs.experiments import CONTROLLERS
 from mecanum_sim.io.files import check_output_file
+from mecanum_sim.runs.experiments import CONTROLLERS
 
 __all__ = ["MAX_SEEDS", "add_parser", "run"]
 
@@ -32,26 +45,78 @@ MAX_SEEDS = 1000
 def add_parser(sub) -> None:
     """Add the ``rollout`` command to the subparsers ``sub``."""
     r = sub.add_parser(
-        "rollout", help="run one rollout (or one scenario over seeds), write a Rerun recording, print the metrics",
+        "rollout",
+        help="run one rollout (or one scenario over seeds), write a Rerun recording, print the metrics",
         description=textwrap.fill(
             "Run one rollout, write a Rerun .rrd recording and print the paper's metrics; with --seeds N, run the scenario "
-            "for N seeds and print each metric's mean +- sd and 95 % CI. With no options: Path I, ANFIS-MPC, mujoco backend, the paper's push.", 79),
-        epilog=EXIT_CODES, formatter_class=argparse.RawDescriptionHelpFormatter,
+            "for N seeds and print each metric's mean +- sd and 95 % CI. With no options: Path I, ANFIS-MPC, mujoco backend, the paper's push.",
+            79,
+        ),
+        epilog=EXIT_CODES,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     add_scenario_options(r, single=True)
-    r.add_argument("--controller", default="anfis-mpc", choices=CONTROLLERS.names(), help="; ".join(f"'{n}': {CONTROLLERS.entry(n).description}" for n in CONTROLLERS) + " (default: anfis-mpc)")
-    r.add_argument("--q", type=positive("q"), default=None, help="fixed weight ratio q = q_x/q_phi = q_y/q_phi for --controller mpc [-] (default: the path's, 25 on circle, 15 on infinity)")
-    r.add_argument("--anfis", type=file_name, default=None, metavar="FILE", help="trained ANFIS JSON for anfis-mpc (default: models/anfis_<path>.json; the circle's for a CSV path)")
-    r.add_argument("--q-range", type=q_range, default=None, metavar="LOW,HIGH", help="range the ANFIS output q is clipped to (default: the path's, 13,50 on circle, 9,15 on infinity, 13,50 for a CSV path)")
-    r.add_argument("--initial-pose", type=pose, default=None, metavar="X,Y,PHI", help="start pose [m, m, rad] (default: the path's, [0,0,0] on circle, [1.1,0.6,0] on infinity, the first CSV row otherwise)")
-    r.add_argument("--randomization", default="default", choices=["default", "none"],
-                   help="what the seed draws: 'default' = a small start-pose noise (+-2 mm, +-2 mrad), 'none' = the paper's exact start, the same for every seed (default: default)")
-    r.add_argument("--seed", type=seed, default=0, help="seed passed to env.reset (it draws the scenario), an integer >= 0 (default: 0)")
-    r.add_argument("--seeds", type=count("seed count", MAX_SEEDS), default=1, metavar="N",
-                   help=f"run seeds SEED..SEED+N-1 and print each metric's mean +- sd and 95 %% bootstrap CI instead of one run's metrics; no recording (at most {MAX_SEEDS}; default: 1)")
+    r.add_argument(
+        "--controller",
+        default="anfis-mpc",
+        choices=CONTROLLERS.names(),
+        help="; ".join(f"'{n}': {CONTROLLERS.entry(n).description}" for n in CONTROLLERS) + " (default: anfis-mpc)",
+    )
+    r.add_argument(
+        "--q",
+        type=positive("q"),
+        default=None,
+        help="fixed weight ratio q = q_x/q_phi = q_y/q_phi for --controller mpc [-] (default: the path's, 25 on circle, 15 on infinity)",
+    )
+    r.add_argument(
+        "--anfis",
+        type=file_name,
+        default=None,
+        metavar="FILE",
+        help="trained ANFIS JSON for anfis-mpc (default: models/anfis_<path>.json; the circle's for a CSV path)",
+    )
+    r.add_argument(
+        "--q-range",
+        type=q_range,
+        default=None,
+        metavar="LOW,HIGH",
+        help="range the ANFIS output q is clipped to (default: the path's, 13,50 on circle, 9,15 on infinity, 13,50 for a CSV path)",
+    )
+    r.add_argument(
+        "--initial-pose",
+        type=pose,
+        default=None,
+        metavar="X,Y,PHI",
+        help="start pose [m, m, rad] (default: the path's, [0,0,0] on circle, [1.1,0.6,0] on infinity, the first CSV row otherwise)",
+    )
+    r.add_argument(
+        "--randomization",
+        default="default",
+        choices=["default", "none"],
+        help="what the seed draws: 'default' = a small start-pose noise (+-2 mm, +-2 mrad), 'none' = the paper's exact start, the same for every seed (default: default)",
+    )
+    r.add_argument(
+        "--seed",
+        type=seed,
+        default=0,
+        help="seed passed to env.reset (it draws the scenario), an integer >= 0 (default: 0)",
+    )
+    r.add_argument(
+        "--seeds",
+        type=count("seed count", MAX_SEEDS),
+        default=1,
+        metavar="N",
+        help=f"run seeds SEED..SEED+N-1 and print each metric's mean +- sd and 95 %% bootstrap CI instead of one run's metrics; no recording (at most {MAX_SEEDS}; default: 1)",
+    )
     add_engine_options(r, "runs of --seeds N")
     add_output_options(r)
-    r.add_argument("--metrics-json", type=file_name, default=None, metavar="FILE", help="also write the metrics (plus termination_reason, end_time_s; with --seeds, every run and the summary) as JSON to FILE; '-' = stdout, the table then goes to stderr")
+    r.add_argument(
+        "--metrics-json",
+        type=file_name,
+        default=None,
+        metavar="FILE",
+        help="also write the metrics (plus termination_reason, end_time_s; with --seeds, every run and the summary) as JSON to FILE; '-' = stdout, the table then goes to stderr",
+    )
     r.set_defaults(run=run)
 
 
@@ -84,13 +149,17 @@ def _notes(args: argparse.Namespace, spec, env, say) -> None:
     """Tell the user where the run differs from what was asked (frame rate rounding, CSV time span)."""
     if env.frame_period is not None and abs(env.frame_period * spec.frame_rate - 1.0) > 0.02:
         asked = "--frame-rate" if spec.frame_rate == args.frame_rate else "--video-fps"
-        say(f"note: frames are recorded every {env.frame_period * 1e3:.0f} ms ({1.0 / env.frame_period:.1f} Hz), the nearest multiple of the physics step to {asked} {spec.frame_rate:g}")
+        say(
+            f"note: frames are recorded every {env.frame_period * 1e3:.0f} ms ({1.0 / env.frame_period:.1f} Hz), the nearest multiple of the physics step to {asked} {spec.frame_rate:g}"
+        )
     if env.path.time_span is not None:
         first, last = env.path.time_span
         if first > 0:
             say(f"note: the path's CSV starts at t = {first:g} s; before that the reference holds its first pose")
         if last < args.duration:
-            say(f"note: the path's CSV ends at t = {last:g} s; after that the reference holds its last pose (the run is {args.duration:g} s)")
+            say(
+                f"note: the path's CSV ends at t = {last:g} s; after that the reference holds its last pose (the run is {args.duration:g} s)"
+            )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -114,11 +183,18 @@ def run(args: argparse.Namespace) -> int:
         with stdout_to_stderr() if json_to_stdout else nullcontext():
             metrics, result = _run(args, spec, live, say)
         if args.metrics_json:
-            write_json(args.metrics_json, {**metrics, "termination_reason": result.termination_reason, "end_time_s": float(result.t[-1])}, "metrics JSON")
+            write_json(
+                args.metrics_json,
+                {**metrics, "termination_reason": result.termination_reason, "end_time_s": float(result.t[-1])},
+                "metrics JSON",
+            )
         if args.serve is not None:
             keep_serving(live, say)
     if result.termination_reason.startswith("physics_fault"):
-        say_error(args.command, f"{result.termination_reason} at t = {result.t[-1]:g} s (seed {spec.seed}); the outputs cover the run up to it")
+        say_error(
+            args.command,
+            f"{result.termination_reason} at t = {result.t[-1]:g} s (seed {spec.seed}); the outputs cover the run up to it",
+        )
         return EXIT_PHYSICS_FAULT
     return 0
 
@@ -135,15 +211,27 @@ def _run(args: argparse.Namespace, spec, live, say) -> tuple[dict, object]:
     if progress_enabled(args) and args.metrics_json != "-":
         print(f"rollout: {env.path.name}, {spec.label()}, {env.backend} backend, {spec.duration:g} s ...", flush=True)
     t0 = time.perf_counter()
-    meta = {"spec": {k: v for k, v in vars(spec).items()}, "controller_label": spec.label(), "command": "mecanum-sim " + " ".join(sys.argv[1:])}
+    meta = {
+        "spec": {k: v for k, v in vars(spec).items()},
+        "controller_label": spec.label(),
+        "command": "mecanum-sim " + " ".join(sys.argv[1:]),
+    }
     result = run_episode(env, controller, recorder=recorder, seed=spec.seed, metadata=meta)
     wall = time.perf_counter() - t0
     metrics = finite_or_none(result.metrics.to_dict())
-    say(f"path {env.path.name} | controller {spec.label()} | backend {env.backend} | {result.t[-1]:g} s simulated in {wall:.2f} s wall | end: {result.termination_reason}")
+    say(
+        f"path {env.path.name} | controller {spec.label()} | backend {env.backend} | {result.t[-1]:g} s simulated in {wall:.2f} s wall | end: {result.termination_reason}"
+    )
     if result.termination_reason != "duration":
-        say(f"WARNING: the episode ended early at t = {result.t[-1]:g} s ({result.termination_reason}); the metrics cover only that part")
+        say(
+            f"WARNING: the episode ended early at t = {result.t[-1]:g} s ({result.termination_reason}); the metrics cover only that part"
+        )
     if result.push is not None:
-        how = f"peak force {result.push.peak_force_n:.0f} N" if result.push.peak_force_n > 0 else "applied as an instantaneous jump (kinematic backend)"
+        how = (
+            f"peak force {result.push.peak_force_n:.0f} N"
+            if result.push.peak_force_n > 0
+            else "applied as an instantaneous jump (kinematic backend)"
+        )
         say(f"push: {env.disturbance.describe()}, {how}")
     say(metrics_table(metrics))
     if target is not None:

@@ -49,17 +49,30 @@ def spread_table(summary: dict) -> str:
         if s is None:
             rows.append((label, key, "-", "-", "-", "0", unit))
         else:
-            rows.append((label, key, f"{_g(s.mean)} +- {_g(s.sd)}", f"[{_g(s.ci.low)}, {_g(s.ci.high)}]", _g(s.iqm), str(s.n), unit))
+            rows.append(
+                (
+                    label,
+                    key,
+                    f"{_g(s.mean)} +- {_g(s.sd)}",
+                    f"[{_g(s.ci.low)}, {_g(s.ci.high)}]",
+                    _g(s.iqm),
+                    str(s.n),
+                    unit,
+                )
+            )
     widths = [max(len(row[i]) for row in rows) for i in range(6)]
     return "\n".join(
-        f"  {a:<{widths[0]}}  {b:<{widths[1]}}  {c:>{widths[2]}}  {d:<{widths[3]}}  {e:>{widths[4]}}  {f:>{widths[5]}} {g}" for a, b, c, d, e, f, g in rows
+        f"  {a:<{widths[0]}}  {b:<{widths[1]}}  {c:>{widths[2]}}  {d:<{widths[3]}}  {e:>{widths[4]}}  {f:>{widths[5]}} {g}"
+        for a, b, c, d, e, f, g in rows
     )
 
 
 def _summary_doc(s) -> dict | None:
     if s is None:
         return None
-    return finite_or_none({"n": s.n, "mean": s.mean, "sd": s.sd, "ci_low": s.ci.low, "ci_high": s.ci.high, "iqm": s.iqm})
+    return finite_or_none(
+        {"n": s.n, "mean": s.mean, "sd": s.sd, "ci_low": s.ci.low, "ci_high": s.ci.high, "iqm": s.iqm}
+    )
 
 
 def run_seeds(args: argparse.Namespace, spec, say) -> tuple[dict, int]:
@@ -73,7 +86,9 @@ def run_seeds(args: argparse.Namespace, spec, say) -> tuple[dict, int]:
 
     specs = [replace(spec, seed=spec.seed + i, frame_rate=None) for i in range(args.seeds)]
     # No more workers than seeds; the serial engine takes no count unless one is given (then it must be 1).
-    workers = None if args.engine == "serial" and args.workers is None else min(args.workers or default_workers(), len(specs))
+    workers = (
+        None if args.engine == "serial" and args.workers is None else min(args.workers or default_workers(), len(specs))
+    )
     with make_engine(args.engine, workers=workers, address=args.ray_address) as engine:
         rows = engine.map(rollout_metrics, specs, progress=progress_enabled(args), desc="seeds")
         workers = engine.workers
@@ -81,12 +96,22 @@ def run_seeds(args: argparse.Namespace, spec, say) -> tuple[dict, int]:
     keys = [k for k in rows[0] if k not in ("termination_reason", "end_time_s")]
     summary = {k: spread([run[k] for run in runs], seed=spec.seed) for k in keys}
     ends = Counter(run["termination_reason"] for run in runs)
-    say(f"path {spec.path} | controller {spec.label()} | backend {spec.backend} | {len(runs)} seeds on {workers} worker(s) ({args.engine} engine) | end: "
-        + ", ".join(f"{n}x {why}" for why, n in ends.most_common()))
+    say(
+        f"path {spec.path} | controller {spec.label()} | backend {spec.backend} | {len(runs)} seeds on {workers} worker(s) ({args.engine} engine) | end: "
+        + ", ".join(f"{n}x {why}" for why, n in ends.most_common())
+    )
     say(spread_table(summary))
-    doc = {"seeds": [s.seed for s in specs], "confidence": CONFIDENCE, "runs": runs, "summary": {k: _summary_doc(s) for k, s in summary.items()}}
+    doc = {
+        "seeds": [s.seed for s in specs],
+        "confidence": CONFIDENCE,
+        "runs": runs,
+        "summary": {k: _summary_doc(s) for k, s in summary.items()},
+    }
     faulted = [run["seed"] for run in runs if run["termination_reason"].startswith("physics_fault")]
     if faulted:
-        say_error(args.command, f"physics fault in {len(faulted)} of {len(runs)} seeds ({', '.join(map(str, faulted))}); see termination_reason per seed in --metrics-json")
+        say_error(
+            args.command,
+            f"physics fault in {len(faulted)} of {len(runs)} seeds ({', '.join(map(str, faulted))}); see termination_reason per seed in --metrics-json",
+        )
         return doc, EXIT_PHYSICS_FAULT
     return doc, 0

@@ -28,27 +28,66 @@ DEFAULT_OUT_DIR = "anfis_out"
 
 def add_parser(sub) -> None:
     """Add the ``train-anfis`` command to the subparsers ``sub``."""
-    t = sub.add_parser("train-anfis", help="collect labelled data, train the ANFIS, write anfis_out/anfis_<path>.json", description="Collect (dl, dphi) -> q training data with the automatic labelling rule (on the kinematic backend by default), train the 64-rule ANFIS and write it (see mecanum_sim/labelling.py and mecanum_sim/training.py).")
+    t = sub.add_parser(
+        "train-anfis",
+        help="collect labelled data, train the ANFIS, write anfis_out/anfis_<path>.json",
+        description="Collect (dl, dphi) -> q training data with the automatic labelling rule (on the kinematic backend by default), train the 64-rule ANFIS and write it (see mecanum_sim/labelling.py and mecanum_sim/training.py).",
+    )
     t.add_argument("--path", default="all", help="'circle', 'infinity' or 'all' (default: all)")
-    t.add_argument("--seed", type=seed, default=0, help="seed of the run variations, an integer >= 0; same seed, same file (default: 0)")
+    t.add_argument(
+        "--seed",
+        type=seed,
+        default=0,
+        help="seed of the run variations, an integer >= 0; same seed, same file (default: 0)",
+    )
     t.add_argument("--runs", type=int, default=None, help="labelled episodes per path (default: 20)")
-    t.add_argument("--backend", default="kinematic", choices=["kinematic", "mujoco"], help="plant of the runs and of the labelling lookahead; 'mujoco' labels under slip at ~45x the CPU time (~14 min on 2 free cores) and writes anfis_<path>_mujoco.json (default: kinematic)")
-    t.add_argument("--candidates", type=int, default=None, help="candidate q per labelled step, log-spaced over the path's q range (default: 12)")
-    t.add_argument("--lookahead", type=int, default=None, help="control periods each candidate is run for [periods] (default: 6)")
+    t.add_argument(
+        "--backend",
+        default="kinematic",
+        choices=["kinematic", "mujoco"],
+        help="plant of the runs and of the labelling lookahead; 'mujoco' labels under slip at ~45x the CPU time (~14 min on 2 free cores) and writes anfis_<path>_mujoco.json (default: kinematic)",
+    )
+    t.add_argument(
+        "--candidates",
+        type=int,
+        default=None,
+        help="candidate q per labelled step, log-spaced over the path's q range (default: 12)",
+    )
+    t.add_argument(
+        "--lookahead", type=int, default=None, help="control periods each candidate is run for [periods] (default: 6)"
+    )
     t.add_argument("--epochs", type=int, default=None, help="training epochs (default: 150, the paper's Table 2)")
-    t.add_argument("--out-dir", type=file_name, default=None, metavar="DIR", help=f"existing folder anfis_<path>.json is written to (default: {DEFAULT_OUT_DIR}/ in the current folder, created; "
-                   "never the installed package: regenerate the shipped files from a source checkout with --out-dir models)")
-    t.add_argument("--data-csv", action="store_true", help="also write the labelled data as anfis_<path>_data.csv next to it")
+    t.add_argument(
+        "--out-dir",
+        type=file_name,
+        default=None,
+        metavar="DIR",
+        help=f"existing folder anfis_<path>.json is written to (default: {DEFAULT_OUT_DIR}/ in the current folder, created; "
+        "never the installed package: regenerate the shipped files from a source checkout with --out-dir models)",
+    )
+    t.add_argument(
+        "--data-csv", action="store_true", help="also write the labelled data as anfis_<path>_data.csv next to it"
+    )
     add_engine_options(t, "labelled runs")
-    t.add_argument("--store", type=file_name, default=None, metavar="FILE.jsonl", help="append every finished labelled run to this JSON Lines result store")
-    t.add_argument("--resume", action="store_true", help="continue the labelling in --store: stored runs are not run again (same settings, same data)")
+    t.add_argument(
+        "--store",
+        type=file_name,
+        default=None,
+        metavar="FILE.jsonl",
+        help="append every finished labelled run to this JSON Lines result store",
+    )
+    t.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue the labelling in --store: stored runs are not run again (same settings, same data)",
+    )
     t.add_argument("--quiet", action="store_true", help="no progress bar")
     t.set_defaults(run=run)
 
 
 def _configs(args: argparse.Namespace):
-    from mecanum_sim.training.labelling import LabelConfig
     from mecanum_sim.training.fit import TrainConfig
+    from mecanum_sim.training.labelling import LabelConfig
 
     label_kwargs = {"seed": args.seed, "backend": args.backend}
     for name, key in (("runs", "runs"), ("candidates", "candidates"), ("lookahead", "lookahead_steps")):
@@ -80,8 +119,8 @@ def run(args: argparse.Namespace) -> int:
     """Run the ``train-anfis`` command; returns the exit code."""
     from mecanum_sim.runs.engine import make_engine
     from mecanum_sim.runs.store import ResultStore, task_name
-    from mecanum_sim.training.labelling import label_run
     from mecanum_sim.training.fit import train_and_save
+    from mecanum_sim.training.labelling import label_run
 
     paths = ["circle", "infinity"] if args.path == "all" else [args.path]
     for p in paths:
@@ -103,7 +142,9 @@ def run(args: argparse.Namespace) -> int:
             stem = f"anfis_{p}" if args.backend == "kinematic" else f"anfis_{p}_{args.backend}"
             target = out_dir / f"{stem}.json"
             data_csv = out_dir / f"{stem}_data.csv" if args.data_csv else None
-            file, summary = train_and_save(p, target, label_cfg, train_cfg, engine=engine, progress=progress, data_csv=data_csv, store=opened)
+            file, summary = train_and_save(
+                p, target, label_cfg, train_cfg, engine=engine, progress=progress, data_csv=data_csv, store=opened
+            )
             print(
                 f"{p}: {summary['data_size']} samples, train RMSE {summary['train_rmse']:.4g}, check RMSE {fmt(summary['check_rmse'])} "
                 f"(q label std {summary['label_std']:.3g}), {time.perf_counter() - t0:.1f} s on {engine.workers} worker(s) -> {file}",

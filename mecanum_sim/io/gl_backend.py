@@ -62,7 +62,9 @@ def probe(backend: str) -> str | None:
     env = {**os.environ, "MUJOCO_GL": backend}
     env.pop("PYOPENGL_PLATFORM", None)  # set in this process by a backend already loaded; each backend sets its own
     try:
-        run = subprocess.run([sys.executable, "-c", _PROBE, backend], env=env, capture_output=True, text=True, timeout=120)
+        run = subprocess.run(
+            [sys.executable, "-c", _PROBE, backend], env=env, capture_output=True, text=True, timeout=120
+        )
     except subprocess.TimeoutExpired:
         return "timed out opening a context"
     if run.returncode == 0:
@@ -86,7 +88,9 @@ def select_gl_backend() -> str:
     explicit = os.environ.get("MUJOCO_GL", "").strip().lower()
     if explicit:
         if explicit not in GL_BACKEND_FIXES:
-            raise RenderError(f"MUJOCO_GL={explicit!r} is not a rendering backend. Available: {', '.join(GL_BACKEND_FIXES)}.")
+            raise RenderError(
+                f"MUJOCO_GL={explicit!r} is not a rendering backend. Available: {', '.join(GL_BACKEND_FIXES)}."
+            )
         return explicit
     candidates = ("glfw", "egl", "osmesa") if has_display() else ("egl", "osmesa")
     pinned = os.environ.get("PYOPENGL_PLATFORM", "").strip().lower()

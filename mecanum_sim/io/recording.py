@@ -53,7 +53,6 @@ import rerun as rr
 
 from mecanum_sim.errors import RecordingError
 from mecanum_sim.io.files import atomic_output, check_output_file
-from mecanum_sim.physics.model import WHEEL_NAMES
 from mecanum_sim.io.recording_live import LiveViewer
 from mecanum_sim.io.recording_scene import (
     TIMELINE,
@@ -67,6 +66,7 @@ from mecanum_sim.io.recording_scene import (
     time_index,
     xyzw,
 )
+from mecanum_sim.physics.model import WHEEL_NAMES
 
 __all__ = ["Recorder", "TIMELINE", "WHEELS"]
 
@@ -98,8 +98,14 @@ class Recorder:
             folder is missing or unwritable.
     """
 
-    def __init__(self, path: str | os.PathLike | None = None, *, live: LiveViewer | None = None,
-                 application_id: str = "mecanum_sim", blueprint: bool = True):
+    def __init__(
+        self,
+        path: str | os.PathLike | None = None,
+        *,
+        live: LiveViewer | None = None,
+        application_id: str = "mecanum_sim",
+        blueprint: bool = True,
+    ):
         if path is None and live is None:
             raise RecordingError("A Recorder needs a file, a viewer or both.")
         self.path = None if path is None else Path(path)
@@ -184,8 +190,11 @@ _HELD, _MEAN_BEFORE, _POINT = "StepAfter", "StepBefore", "Linear"
 
 
 def _series_style(rec: rr.RecordingStream, entity: str, name: str, interpolation: str, color=None) -> None:
-    rec.log(entity, rr.SeriesLines(names=[name], colors=None if color is None else [color],
-                                   interpolation_mode=interpolation), static=True)
+    rec.log(
+        entity,
+        rr.SeriesLines(names=[name], colors=None if color is None else [color], interpolation_mode=interpolation),
+        static=True,
+    )
 
 
 def _log_bodies(rec: rr.RecordingStream, result, model: mujoco.MjModel) -> None:
@@ -195,7 +204,9 @@ def _log_bodies(rec: rr.RecordingStream, result, model: mujoco.MjModel) -> None:
         index = _at(result, frames.t)
         for b in range(1, model.nbody):  # one body at a time: no temporaries of all bodies' frames
             rel_t, rel_q = relative_poses(model, frames.xpos, frames.xquat, b)
-            rec.send_columns(paths[b], indexes=index, columns=rr.Transform3D.columns(translation=rel_t, quaternion=xyzw(rel_q)))
+            rec.send_columns(
+                paths[b], indexes=index, columns=rr.Transform3D.columns(translation=rel_t, quaternion=xyzw(rel_q))
+            )
         return
     # No body frames were sampled: place the chassis from the measured pose at the control
     # samples and keep every other body at its model pose relative to its parent.
@@ -209,7 +220,9 @@ def _log_bodies(rec: rr.RecordingStream, result, model: mujoco.MjModel) -> None:
         if b == chassis:
             rel_t[:, :2] = result.pose[:, :2]
             rel_q = np.stack([np.cos(phi / 2), 0 * phi, 0 * phi, np.sin(phi / 2)], axis=1)
-        rec.send_columns(paths[b], indexes=index, columns=rr.Transform3D.columns(translation=rel_t, quaternion=xyzw(rel_q)))
+        rec.send_columns(
+            paths[b], indexes=index, columns=rr.Transform3D.columns(translation=rel_t, quaternion=xyzw(rel_q))
+        )
 
 
 def _trajectory_points(result, model: mujoco.MjModel) -> tuple[np.ndarray, np.ndarray]:
@@ -224,23 +237,32 @@ def _trajectory_points(result, model: mujoco.MjModel) -> tuple[np.ndarray, np.nd
 
 def _log_paths(rec: rr.RecordingStream, result, model: mujoco.MjModel) -> None:
     ref = np.column_stack([result.reference[:, :2], np.full(len(result.reference), _LINE_Z)])
-    rec.log("world/reference", rr.LineStrips3D([ref], colors=[(40, 160, 255)], radii=[0.01],
-                                               labels=["reference"], show_labels=False), static=True)
+    rec.log(
+        "world/reference",
+        rr.LineStrips3D([ref], colors=[(40, 160, 255)], radii=[0.01], labels=["reference"], show_labels=False),
+        static=True,
+    )
     ts, pts = _trajectory_points(result, model)
     # One segment per frame, from the previous point to this one, at the frame's time: the view
     # accumulates them up to the cursor (blueprint), so the file grows linearly with the run.
     if len(ts) > 1:
         segments = np.stack([pts[:-1], pts[1:]], axis=1)
-        rec.send_columns(TRAJECTORY, indexes=_at(result, ts[1:]),
-                         columns=rr.LineStrips3D.columns(strips=list(segments)).partition([1] * len(segments)))
+        rec.send_columns(
+            TRAJECTORY,
+            indexes=_at(result, ts[1:]),
+            columns=rr.LineStrips3D.columns(strips=list(segments)).partition([1] * len(segments)),
+        )
     rec.log(TRAJECTORY, rr.LineStrips3D.from_fields(colors=[(255, 140, 0)], radii=[0.012]), static=True)
     log_floor(rec, model, np.vstack([ref, pts]))
     if result.predicted_poses is not None and len(result.predicted_poses):
         k = len(result.predicted_poses)
         pred = np.concatenate([result.pose[:k, None, :2], result.predicted_poses[:, :, :2]], axis=1)
         pred = np.concatenate([pred, np.full((*pred.shape[:2], 1), 2 * _LINE_Z)], axis=2)
-        rec.send_columns("world/prediction", indexes=_at(result, result.t[:k]),
-                         columns=rr.LineStrips3D.columns(strips=list(pred)).partition([1] * k))
+        rec.send_columns(
+            "world/prediction",
+            indexes=_at(result, result.t[:k]),
+            columns=rr.LineStrips3D.columns(strips=list(pred)).partition([1] * k),
+        )
         rec.log("world/prediction", rr.LineStrips3D.from_fields(colors=[(200, 60, 200)], radii=[0.008]), static=True)
 
 
@@ -261,8 +283,13 @@ def _log_series(rec: rr.RecordingStream, result) -> None:
         _scalars(rec, f"wheels/command/{wheel}", per_step, result.commands[:, i])
         _series_style(rec, f"wheels/command/{wheel}", f"{wheel} command [rad/s]", _HELD, color)
         _scalars(rec, f"wheels/measured/{wheel}", every, result.wheel_speeds[:, i])
-        _series_style(rec, f"wheels/measured/{wheel}", f"{wheel} measured, period mean [rad/s]", _MEAN_BEFORE,
-                      tuple(c // 2 for c in color))
+        _series_style(
+            rec,
+            f"wheels/measured/{wheel}",
+            f"{wheel} measured, period mean [rad/s]",
+            _MEAN_BEFORE,
+            tuple(c // 2 for c in color),
+        )
     for i, ((name, unit), color) in enumerate(zip(_SLIP, _WHEEL_COLORS)):
         _scalars(rec, f"slip/{name}", every, result.slip[:, i])
         _series_style(rec, f"slip/{name}", f"slip {name}, period mean [{unit}]", _MEAN_BEFORE, color)
@@ -274,8 +301,13 @@ def _log_series(rec: rr.RecordingStream, result) -> None:
     _series_style(rec, "solver/ok", "solver ok (1) / failed (0)", _HELD)
     bad = np.nonzero(~result.solver_ok)[0]
     if len(bad):
-        rec.send_columns("solver/status", indexes=_at(result, t_step[bad]), columns=rr.TextLog.columns(
-            text=[f"step {j}: solver status {result.solver_status[j]}" for j in bad], level=["WARN"] * len(bad)))
+        rec.send_columns(
+            "solver/status",
+            indexes=_at(result, t_step[bad]),
+            columns=rr.TextLog.columns(
+                text=[f"step {j}: solver status {result.solver_status[j]}" for j in bad], level=["WARN"] * len(bad)
+            ),
+        )
 
 
 def _log_events(rec: rr.RecordingStream, result, model: mujoco.MjModel) -> None:
@@ -288,18 +320,30 @@ def _log_events(rec: rr.RecordingStream, result, model: mujoco.MjModel) -> None:
         vector = np.array([*direction * length, 0.0])
         origin = np.array([*at, _ARROW_Z]) - vector / 2
         force = f", peak force {push.peak_force_n:.0f} N" if push.peak_force_n > 0 else ""
-        text = (f"push: {push.requested_displacement_m:g} m requested{force}, "
-                f"predicted {push.predicted_displacement_m:.3f} m")
+        text = (
+            f"push: {push.requested_displacement_m:g} m requested{force}, "
+            f"predicted {push.predicted_displacement_m:.3f} m"
+        )
         end = min(push.time_s + _ARROW_SHOWN_S, float(result.t[-1]))
-        rec.send_columns("world/disturbance", indexes=_at(result, [push.time_s]), columns=rr.Arrows3D.columns(
-            origins=[origin], vectors=[vector], colors=[(230, 30, 30)], radii=[0.02], labels=[text]))
+        rec.send_columns(
+            "world/disturbance",
+            indexes=_at(result, [push.time_s]),
+            columns=rr.Arrows3D.columns(
+                origins=[origin], vectors=[vector], colors=[(230, 30, 30)], radii=[0.02], labels=[text]
+            ),
+        )
         if end > push.time_s:
-            rec.send_columns("world/disturbance", indexes=_at(result, [end]),
-                             columns=rr.Clear.columns(is_recursive=[False]))
-        rec.send_columns("events", indexes=_at(result, [push.time_s]),
-                         columns=rr.TextLog.columns(text=[text], level=["WARN"]))
-    rec.send_columns("events", indexes=_at(result, [result.t[-1]]), columns=rr.TextLog.columns(
-        text=[f"end of run: {result.termination_reason}"], level=["INFO"]))
+            rec.send_columns(
+                "world/disturbance", indexes=_at(result, [end]), columns=rr.Clear.columns(is_recursive=[False])
+            )
+        rec.send_columns(
+            "events", indexes=_at(result, [push.time_s]), columns=rr.TextLog.columns(text=[text], level=["WARN"])
+        )
+    rec.send_columns(
+        "events",
+        indexes=_at(result, [result.t[-1]]),
+        columns=rr.TextLog.columns(text=[f"end of run: {result.termination_reason}"], level=["INFO"]),
+    )
 
 
 def _push_direction(push) -> np.ndarray:
@@ -326,8 +370,9 @@ def _markdown(result) -> str:
 def _log_metadata(rec: rr.RecordingStream, result) -> None:
     rec.log("run/metadata", rr.TextDocument(_markdown(result), media_type=rr.MediaType.MARKDOWN), static=True)
     meta = result.metadata
-    rec.send_recording_name(f"{meta.get('path', 'path')} / {meta.get('controller', 'controller')} / "
-                            f"{meta.get('backend', 'backend')}")
+    rec.send_recording_name(
+        f"{meta.get('path', 'path')} / {meta.get('controller', 'controller')} / {meta.get('backend', 'backend')}"
+    )
     metrics = {k: v for k, v in result.metrics.to_dict().items() if isinstance(v, (int, float))}
     rec.send_property("metrics", rr.AnyValues(**metrics))
     scenario = {k: v for k, v in (meta.get("scenario") or {}).items() if v is not None}

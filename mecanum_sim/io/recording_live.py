@@ -48,7 +48,9 @@ def viewer_address(url: str) -> tuple[str, int]:
     except ValueError:
         port = -1
     if parts.scheme not in _DEFAULT_PORTS or parts.path != "/proxy" or not parts.hostname or port == -1:
-        raise RecordingError(f"viewer URL must look like {DEFAULT_CONNECT_URL} (scheme rerun+http, rerun+https or rerun; path /proxy), got {url!r}")
+        raise RecordingError(
+            f"viewer URL must look like {DEFAULT_CONNECT_URL} (scheme rerun+http, rerun+https or rerun; path /proxy), got {url!r}"
+        )
     return parts.hostname, port if port is not None else _DEFAULT_PORTS[parts.scheme]
 
 
@@ -94,7 +96,12 @@ class LiveViewer:
         return cls(stream, url, None, recording_id)
 
     @classmethod
-    def serve(cls, port: int = DEFAULT_SERVE_PORT, web_port: int | None = DEFAULT_WEB_PORT, application_id: str = "mecanum_sim") -> LiveViewer:
+    def serve(
+        cls,
+        port: int = DEFAULT_SERVE_PORT,
+        web_port: int | None = DEFAULT_WEB_PORT,
+        application_id: str = "mecanum_sim",
+    ) -> LiveViewer:
         """Host a gRPC server on 127.0.0.1:``port`` (it keeps the data for viewers that connect later) and a web viewer.
 
         Args:
@@ -118,7 +125,9 @@ class LiveViewer:
                 web_url = f"http://127.0.0.1:{web_port}/?url={sink.uri}"
         except (RuntimeError, OSError) as exc:
             stream.disconnect()
-            raise RecordingError(f"cannot serve the recording: {str(exc).splitlines()[0]}; choose other ports (--serve PORT, --web-port PORT)") from None
+            raise RecordingError(
+                f"cannot serve the recording: {str(exc).splitlines()[0]}; choose other ports (--serve PORT, --web-port PORT)"
+            ) from None
         return cls(stream, sink.uri, web_url, recording_id)
 
     def stream(self) -> rr.RecordingStream:

@@ -119,22 +119,25 @@ def _geom_archetypes(model: mujoco.MjModel, geoms: list[int], shape: str) -> lis
         half = np.repeat(size[:, :1], 3, axis=1) if shape == "sphere" else size
         return [rr.Ellipsoids3D(half_sizes=half, centers=pos, quaternions=quat, fill_mode="solid", **common)]
     if shape == "cylinder":
-        return [rr.Cylinders3D(lengths=2 * size[:, 1], radii=size[:, 0], centers=pos, quaternions=quat,
-                               fill_mode="solid", **common)]
+        return [
+            rr.Cylinders3D(
+                lengths=2 * size[:, 1], radii=size[:, 0], centers=pos, quaternions=quat, fill_mode="solid", **common
+            )
+        ]
     if shape == "capsule":
         # Rerun's capsule runs from its origin along +z; MuJoCo's is centred on the geom frame.
         axis = _quat_apply(model.geom_quat[geoms], np.array([0.0, 0.0, 1.0]))
         start = pos - axis * size[:, 1:2]
-        return [rr.Capsules3D(lengths=2 * size[:, 1], radii=size[:, 0], translations=start, quaternions=quat,
-                              **common)]
+        return [rr.Capsules3D(lengths=2 * size[:, 1], radii=size[:, 0], translations=start, quaternions=quat, **common)]
     meshes = []
     for g, color in zip(geoms, colors):
         mesh = model.geom_dataid[g]
         v0, nv = model.mesh_vertadr[mesh], model.mesh_vertnum[mesh]
         f0, nf = model.mesh_faceadr[mesh], model.mesh_facenum[mesh]
         verts = _quat_apply(model.geom_quat[g], model.mesh_vert[v0 : v0 + nv]) + model.geom_pos[g]
-        meshes.append(rr.Mesh3D(vertex_positions=verts, triangle_indices=model.mesh_face[f0 : f0 + nf],
-                                albedo_factor=color))
+        meshes.append(
+            rr.Mesh3D(vertex_positions=verts, triangle_indices=model.mesh_face[f0 : f0 + nf], albedo_factor=color)
+        )
     return meshes
 
 
@@ -151,8 +154,9 @@ def log_geometry(rec: rr.RecordingStream, model: mujoco.MjModel) -> None:
 
 def log_floor(rec: rr.RecordingStream, model: mujoco.MjModel, points: np.ndarray) -> None:
     """The world plane: the model's plane geom, cut to its size or to the paths plus a margin."""
-    planes = [g for g in range(model.ngeom)
-              if model.geom_bodyid[g] == 0 and model.geom_type[g] == mujoco.mjtGeom.mjGEOM_PLANE]
+    planes = [
+        g for g in range(model.ngeom) if model.geom_bodyid[g] == 0 and model.geom_type[g] == mujoco.mjtGeom.mjGEOM_PLANE
+    ]
     g = planes[0] if planes else None
     lo = points[:, :2].min(axis=0) - _FLOOR_MARGIN
     hi = points[:, :2].max(axis=0) + _FLOOR_MARGIN
@@ -166,9 +170,16 @@ def log_floor(rec: rr.RecordingStream, model: mujoco.MjModel, points: np.ndarray
             lo = model.geom_pos[g][:2] - half
             hi = model.geom_pos[g][:2] + half
     corners = np.array([[lo[0], lo[1], z], [hi[0], lo[1], z], [hi[0], hi[1], z], [lo[0], hi[1], z]])
-    rec.log("world/floor", rr.Mesh3D(vertex_positions=corners, triangle_indices=[[0, 1, 2], [0, 2, 3]],
-                                     vertex_normals=np.tile([0.0, 0.0, 1.0], (4, 1)), albedo_factor=color),
-            static=True)
+    rec.log(
+        "world/floor",
+        rr.Mesh3D(
+            vertex_positions=corners,
+            triangle_indices=[[0, 1, 2], [0, 2, 3]],
+            vertex_normals=np.tile([0.0, 0.0, 1.0], (4, 1)),
+            albedo_factor=color,
+        ),
+        static=True,
+    )
 
 
 def relative_poses(
@@ -193,12 +204,15 @@ def relative_poses(
 def _quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     aw, ax, ay, az = np.moveaxis(a, -1, 0)
     bw, bx, by, bz = np.moveaxis(b, -1, 0)
-    return np.stack([
-        aw * bw - ax * bx - ay * by - az * bz,
-        aw * bx + ax * bw + ay * bz - az * by,
-        aw * by - ax * bz + ay * bw + az * bx,
-        aw * bz + ax * by - ay * bx + az * bw,
-    ], axis=-1)
+    return np.stack(
+        [
+            aw * bw - ax * bx - ay * by - az * bz,
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw,
+        ],
+        axis=-1,
+    )
 
 
 def _quat_apply(q: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -231,7 +245,9 @@ def blueprint(model: mujoco.MjModel) -> rrb.Blueprint:
     # The trajectory is logged as one short segment per frame (linear in the run's length); the
     # view shows every segment from the start up to the time cursor, so the path grows as it plays.
     overrides[TRAJECTORY] = [
-        rrb.VisibleTimeRange(timeline, start=rrb.TimeRangeBoundary.infinite(), end=rrb.TimeRangeBoundary.cursor_relative())
+        rrb.VisibleTimeRange(
+            timeline, start=rrb.TimeRangeBoundary.infinite(), end=rrb.TimeRangeBoundary.cursor_relative()
+        )
         for timeline in (TIMELINE, STEP_TIMELINE)
     ]
     scene = rrb.Spatial3DView(name="Chassis", origin="world", overrides=overrides)

@@ -73,7 +73,9 @@ def _path_segments(poses: np.ndarray | None, max_segments: int) -> np.ndarray:
         return np.zeros((0, 2, 3))
     arr = np.asarray(poses, dtype=float)
     if arr.ndim != 2 or arr.shape[0] < 2 or arr.shape[1] not in (2, 3) or not np.all(np.isfinite(arr)):
-        raise ConfigError(f"reference_path must be finite poses [x m, y m(, phi rad)] of shape (N >= 2, 2 or 3), got shape {arr.shape}.")
+        raise ConfigError(
+            f"reference_path must be finite poses [x m, y m(, phi rad)] of shape (N >= 2, 2 or 3), got shape {arr.shape}."
+        )
     stride = int(np.ceil((len(arr) - 1) / max_segments))
     points = arr[::stride, :2]
     if (len(arr) - 1) % stride:
@@ -85,8 +87,12 @@ def _path_segments(poses: np.ndarray | None, max_segments: int) -> np.ndarray:
 def _add_geom(scene: mujoco.MjvScene, kind: mujoco.mjtGeom, rgba: tuple, size=None, pos=None, mat=None) -> Any:
     geom = scene.geoms[scene.ngeom]
     mujoco.mjv_initGeom(
-        geom, kind, np.zeros(3) if size is None else size, np.zeros(3) if pos is None else pos,
-        np.eye(3).ravel() if mat is None else mat, np.asarray(rgba, dtype=np.float32),
+        geom,
+        kind,
+        np.zeros(3) if size is None else size,
+        np.zeros(3) if pos is None else pos,
+        np.eye(3).ravel() if mat is None else mat,
+        np.asarray(rgba, dtype=np.float32),
     )
     geom.category = mujoco.mjtCatBit.mjCAT_DECOR
     scene.ngeom += 1
@@ -123,15 +129,20 @@ def _add_overlay(
 def _footprint(model: mujoco.MjModel, body: int) -> np.ndarray:
     """Half length and half width of the chassis' largest visual box [m] (drawn at the reference pose)."""
     boxes = [
-        g for g in range(model.body_geomadr[body], model.body_geomadr[body] + model.body_geomnum[body])
-        if model.geom_type[g] == mujoco.mjtGeom.mjGEOM_BOX and model.geom_contype[g] == 0 and model.geom_conaffinity[g] == 0
+        g
+        for g in range(model.body_geomadr[body], model.body_geomadr[body] + model.body_geomnum[body])
+        if model.geom_type[g] == mujoco.mjtGeom.mjGEOM_BOX
+        and model.geom_contype[g] == 0
+        and model.geom_conaffinity[g] == 0
     ]
     if not boxes:
         return np.array([0.3, 0.15])
     return model.geom_size[max(boxes, key=lambda g: np.prod(model.geom_size[g, :2])), :2].copy()
 
 
-def _check_options(mode: str, distance: float, azimuth: float | None, elevation: float | None, max_segments: int) -> None:
+def _check_options(
+    mode: str, distance: float, azimuth: float | None, elevation: float | None, max_segments: int
+) -> None:
     if mode not in RENDER_MODES:
         raise ConfigError(f"Unknown render mode {mode!r}. Available: {', '.join(RENDER_MODES)}.")
     if not (np.isfinite(distance) and distance > 0.0):
@@ -310,7 +321,9 @@ class ChassisRenderer:
         if reference_pose is not None:
             pose = np.asarray(reference_pose, dtype=float)
             if pose.shape != (3,) or not np.all(np.isfinite(pose)):
-                raise ConfigError(f"reference_pose must be 3 finite numbers [x m, y m, phi rad], got {reference_pose!r}.")
+                raise ConfigError(
+                    f"reference_pose must be 3 finite numbers [x m, y m, phi rad], got {reference_pose!r}."
+                )
         if self._mode == "human":
             return self._render_viewer(data, pose)
         self._follow(self._camera, data)

@@ -27,8 +27,8 @@ import mujoco
 import numpy as np
 
 from mecanum_sim.errors import RecordingError
-from mecanum_sim.physics.frames import Frames
 from mecanum_sim.io.video import write_video
+from mecanum_sim.physics.frames import Frames
 
 __all__ = ["place_bodies", "video_frame_indices", "write_rollout_video"]
 
@@ -47,17 +47,22 @@ def video_frame_indices(times: np.ndarray, fps: float) -> np.ndarray:
     grid = times[0] + np.arange(int(np.floor((times[-1] - times[0]) * fps + 1e-9)) + 1) / fps
     right = np.clip(np.searchsorted(times, grid), 1, len(times) - 1)
     left = right - 1
-    return np.where(grid - times[left] <= times[right] - grid, left, right) if len(times) > 1 else np.zeros(len(grid), int)
+    return (
+        np.where(grid - times[left] <= times[right] - grid, left, right) if len(times) > 1 else np.zeros(len(grid), int)
+    )
 
 
 def _rotations(quat: np.ndarray) -> np.ndarray:
     """Rotation matrices (..., 3, 3) of unit quaternions (..., 4) (w, x, y, z)."""
     w, x, y, z = np.moveaxis(quat, -1, 0)
-    return np.stack([
-        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], axis=-1),
-        np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], axis=-1),
-        np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], axis=-1),
-    ], axis=-2)
+    return np.stack(
+        [
+            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], axis=-1),
+            np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], axis=-1),
+            np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], axis=-1),
+        ],
+        axis=-2,
+    )
 
 
 def place_bodies(model: mujoco.MjModel, data: mujoco.MjData, xpos: np.ndarray, xquat: np.ndarray) -> None:
@@ -76,13 +81,18 @@ def place_bodies(model: mujoco.MjModel, data: mujoco.MjData, xpos: np.ndarray, x
     data.xpos[:] = xpos
     data.xquat[:] = xquat
     data.xmat[:] = body_mat.reshape(model.nbody, 9)
-    for kind, owner, pos, quat in (("geom", model.geom_bodyid, model.geom_pos, model.geom_quat), ("site", model.site_bodyid, model.site_pos, model.site_quat)):
+    for kind, owner, pos, quat in (
+        ("geom", model.geom_bodyid, model.geom_pos, model.geom_quat),
+        ("site", model.site_bodyid, model.site_pos, model.site_quat),
+    ):
         getattr(data, f"{kind}_xpos")[:] = xpos[owner] + np.einsum("nij,nj->ni", body_mat[owner], pos)
         getattr(data, f"{kind}_xmat")[:] = (body_mat[owner] @ _rotations(quat)).reshape(len(owner), 9)
     mujoco.mj_camlight(model, data)  # lights and cameras from the body poses (mj_kinematics alone leaves them at 0)
 
 
-def _frames(model: mujoco.MjModel, frames: Frames, picks: np.ndarray, references: np.ndarray, renderer) -> Iterator[np.ndarray]:
+def _frames(
+    model: mujoco.MjModel, frames: Frames, picks: np.ndarray, references: np.ndarray, renderer
+) -> Iterator[np.ndarray]:
     data = mujoco.MjData(model)
     for i, reference in zip(picks, references):
         place_bodies(model, data, frames.xpos[i], frames.xquat[i])

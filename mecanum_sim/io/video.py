@@ -28,7 +28,9 @@ __all__ = ["VIDEO_SUFFIXES", "check_video_file", "require_video_extra", "write_v
 #: File suffixes :func:`write_video` writes.
 VIDEO_SUFFIXES: tuple[str, ...] = (".mp4",)
 
-_MISSING = "Writing a video needs the 'video' extra: pip install 'mecanum-sim[video]' (imageio, imageio-ffmpeg, moviepy)."
+_MISSING = (
+    "Writing a video needs the 'video' extra: pip install 'mecanum-sim[video]' (imageio, imageio-ffmpeg, moviepy)."
+)
 
 
 def _check_frame(frame: np.ndarray, index: int, shape: tuple[int, ...] | None) -> np.ndarray:
@@ -39,7 +41,9 @@ def _check_frame(frame: np.ndarray, index: int, shape: tuple[int, ...] | None) -
             f"got {arr.dtype} of shape {arr.shape}."
         )
     if shape is not None and arr.shape != shape:
-        raise RecordingError(f"Video frame {index} has shape {arr.shape}, the first frame {shape}: all frames must match.")
+        raise RecordingError(
+            f"Video frame {index} has shape {arr.shape}, the first frame {shape}: all frames must match."
+        )
     return arr
 
 
@@ -102,7 +106,13 @@ def write_video(frames: Iterable[np.ndarray], fps: float, path: str | os.PathLik
         with atomic_output(target, "video", RecordingError) as temp:
             # macro_block_size=1: no rescaling by imageio (its default 16 would resize 480x270 etc.).
             writer = imageio.get_writer(
-                temp, format="FFMPEG", mode="I", fps=float(fps), codec="libx264", pixelformat="yuv420p", macro_block_size=1
+                temp,
+                format="FFMPEG",
+                mode="I",
+                fps=float(fps),
+                codec="libx264",
+                pixelformat="yuv420p",
+                macro_block_size=1,
             )
             try:
                 shape = None

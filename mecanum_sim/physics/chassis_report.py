@@ -206,6 +206,7 @@ def interleaved_speed(
     ``time.process_time``. Ratios are paired per round, so load from other
     processes on a shared machine hits both sides of each ratio alike.
     """
+
     class _Stepper:
         def __init__(self, model: mujoco.MjModel):
             self.model, self.data, self.index = model, mujoco.MjData(model), ChassisIndex(model)
@@ -214,7 +215,9 @@ def interleaved_speed(
 
         def chunk(self) -> float:
             c0 = time.process_time()
-            self.data.ctrl[self.index.actuators] = self.rng.uniform(-amplitude, amplitude, size=len(self.index.actuators))
+            self.data.ctrl[self.index.actuators] = self.rng.uniform(
+                -amplitude, amplitude, size=len(self.index.actuators)
+            )
             mujoco.mj_step(self.model, self.data, nstep=self.n)
             return time.process_time() - c0
 

@@ -174,7 +174,11 @@ class Disturbance:
 
     def describe(self) -> str:
         dx, dy = self.direction
-        how = "jump" if self.mode == "jump" else f"{self.pulse_s:g} s pulse" + (", pure translation" if self.pure_translation else "")
+        how = (
+            "jump"
+            if self.mode == "jump"
+            else f"{self.pulse_s:g} s pulse" + (", pure translation" if self.pure_translation else "")
+        )
         return f"{self.displacement_m:g} m along ({dx:.3g}, {dy:.3g}) at t = {self.time_s:g} s ({how})"
 
 
@@ -182,7 +186,9 @@ def _real(x) -> bool:
     return isinstance(x, (int, float, np.integer, np.floating)) and not isinstance(x, bool) and bool(np.isfinite(x))
 
 
-def check_push_fits(disturbance: Disturbance | None, episode_s: float, timestep_s: float, control_period_s: float | None = None) -> None:
+def check_push_fits(
+    disturbance: Disturbance | None, episode_s: float, timestep_s: float, control_period_s: float | None = None
+) -> None:
     """Refuse a push that does not complete inside an episode that ends at ``episode_s`` [s].
 
     A jump must start before the end; a pulse must end by it (its last physics
@@ -211,12 +217,18 @@ def check_push_fits(disturbance: Disturbance | None, episode_s: float, timestep_
         what = f"the push (a jump) at t = {d.time_s:g} s is not before the episode's end at t = {episode_s:g} s"
         earlier = f"push at t < {episode_s:g} s"
     else:
-        what = (f"the push at t = {d.time_s:g} s lasts until t = {end:g} s (its {d.pulse_s:g} s pulse; the displacement "
-                f"is measured at its end), after the episode's end at t = {episode_s:g} s")
+        what = (
+            f"the push at t = {d.time_s:g} s lasts until t = {end:g} s (its {d.pulse_s:g} s pulse; the displacement "
+            f"is measured at its end), after the episode's end at t = {episode_s:g} s"
+        )
         earlier = f"push at t <= {latest:g} s" if latest >= 0 else "give a shorter pulse_s"
     longer = ""
     if control_period_s:
-        shortest = (math.floor(d.time_s / control_period_s + 1e-9) + 1) * control_period_s if d.mode == "jump" else math.ceil(end / control_period_s - 1e-9) * control_period_s
+        shortest = (
+            (math.floor(d.time_s / control_period_s + 1e-9) + 1) * control_period_s
+            if d.mode == "jump"
+            else math.ceil(end / control_period_s - 1e-9) * control_period_s
+        )
         longer = f" or run for >= {shortest:g} s"
     raise ConfigError(f"{what}; {earlier}{longer}, or disturbance=None.")
 
@@ -327,8 +339,7 @@ def _parse_string(spec: str) -> Disturbance | None:
         ) from None
     if len(parts) not in (1, 2, 4):
         raise ConfigError(
-            f"Disturbance {spec!r} has {len(parts)} numbers; give 1 (metres), 2 (metres,time) "
-            "or 4 (metres,time,dx,dy)."
+            f"Disturbance {spec!r} has {len(parts)} numbers; give 1 (metres), 2 (metres,time) or 4 (metres,time,dx,dy)."
         )
     if len(parts) == 1 and parts[0] == 0.0 and not words:
         return None

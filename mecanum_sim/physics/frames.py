@@ -54,7 +54,9 @@ class FrameSampler:
         if frame_rate is None:
             return None
         if not np.isfinite(frame_rate) or frame_rate <= 0 or frame_rate > 1.0 / timestep_s + 1e-9:
-            raise ConfigError(f"frame_rate must be a rate in (0, {1.0 / timestep_s:g}] Hz (at most one frame per physics step) or None, got {frame_rate!r}.")
+            raise ConfigError(
+                f"frame_rate must be a rate in (0, {1.0 / timestep_s:g}] Hz (at most one frame per physics step) or None, got {frame_rate!r}."
+            )
         return cls(max(1, int(round(1.0 / (frame_rate * timestep_s)))))
 
     def clear(self) -> None:

@@ -77,13 +77,17 @@ class ChassisKinematics:
     J2: np.ndarray
 
     @classmethod
-    def from_table(cls, wheels: list[WheelGeometry] | tuple[WheelGeometry, ...]) -> "ChassisKinematics":
+    def from_table(cls, wheels: list[WheelGeometry] | tuple[WheelGeometry, ...]) -> ChassisKinematics:
         """Eqs. 6-7 from one :class:`WheelGeometry` per wheel."""
         if len(wheels) != 4:
             raise MecanumSimError(f"A chassis table needs 4 wheels, got {len(wheels)}.")
         J1 = np.array(
             [
-                [np.sin(w.alpha + w.beta + w.gamma), -np.cos(w.alpha + w.beta + w.gamma), -w.l * np.cos(w.beta + w.gamma)]
+                [
+                    np.sin(w.alpha + w.beta + w.gamma),
+                    -np.cos(w.alpha + w.beta + w.gamma),
+                    -w.l * np.cos(w.beta + w.gamma),
+                ]
                 for w in wheels
             ]
         )

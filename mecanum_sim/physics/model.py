@@ -9,7 +9,6 @@ effective rolling radius of the roller hull), never typed in a second time.
 from __future__ import annotations
 
 import os
-
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -205,7 +204,10 @@ class ChassisIndex:
         actuators, joints = [], []
         for a in range(model.nu):
             j = int(model.actuator_trnid[a, 0])
-            if model.actuator_trntype[a] != mujoco.mjtTrn.mjTRN_JOINT or model.jnt_type[j] != mujoco.mjtJoint.mjJNT_HINGE:
+            if (
+                model.actuator_trntype[a] != mujoco.mjtTrn.mjTRN_JOINT
+                or model.jnt_type[j] != mujoco.mjtJoint.mjJNT_HINGE
+            ):
                 continue
             if model.body_parentid[model.jnt_bodyid[j]] == self.body:
                 actuators.append(a)

@@ -48,7 +48,9 @@ def _folder_stamp(folder: Path) -> tuple:
 
 
 @functools.lru_cache(maxsize=32)
-def _compiled(variant: str | None, xml_path: str | None, floor_friction: float | None, timestep: float | None, stamp: tuple = ()) -> Chassis:
+def _compiled(
+    variant: str | None, xml_path: str | None, floor_friction: float | None, timestep: float | None, stamp: tuple = ()
+) -> Chassis:
     model = load_model(variant, xml_path=xml_path, floor_friction=floor_friction, timestep=timestep)
     kinematics, geometry = kinematics_from_model(model)
     return Chassis(model, kinematics, geometry)

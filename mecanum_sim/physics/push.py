@@ -32,10 +32,21 @@ from dataclasses import dataclass, field, replace
 import mujoco
 import numpy as np
 
-from mecanum_sim.physics.disturbance import Disturbance, PushReport, jump_report
 from mecanum_sim.errors import ConfigError
+from mecanum_sim.physics.disturbance import Disturbance, PushReport, jump_report
 
-__all__ = ["plan_push", "start_push", "apply_push", "apply_jump", "calibrate_push", "LivePush", "Guide", "MAX_FORCE_G", "MAX_TILT_RAD", "HOLD_FRACTION"]
+__all__ = [
+    "plan_push",
+    "start_push",
+    "apply_push",
+    "apply_jump",
+    "calibrate_push",
+    "LivePush",
+    "Guide",
+    "MAX_FORCE_G",
+    "MAX_TILT_RAD",
+    "HOLD_FRACTION",
+]
 
 #: Bound on the pulse's force as a multiple of the robot's weight [-].
 MAX_FORCE_G = 30.0
@@ -133,7 +144,9 @@ class Guide:
     f_max: float
     pure: bool
 
-    def wrench(self, i: int, state: np.ndarray, base: np.ndarray, integral: np.ndarray, data) -> tuple[np.ndarray, np.ndarray]:
+    def wrench(
+        self, i: int, state: np.ndarray, base: np.ndarray, integral: np.ndarray, data
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Wrench for pulse step ``i`` from the planar states pushed/unpushed; returns (wrench (6,), next integral (3,))."""
         wn = _BANDWIDTH_DT / self.dt
         kp, kd, ki = 3.0 * wn * wn, 3.0 * wn, wn**3
@@ -150,7 +163,9 @@ class Guide:
         else:
             nxt[:2] += e * self.dt
         arm = _rotation(data, self.qa) @ self.arm_body
-        torque = np.array([-arm[2] * force[1], arm[2] * force[0], arm[0] * force[1] - arm[1] * force[0]])  # arm x (f, 0)
+        torque = np.array(
+            [-arm[2] * force[1], arm[2] * force[0], arm[0] * force[1] - arm[1] * force[0]]
+        )  # arm x (f, 0)
         if self.pure:
             torque[2] -= self.yaw_inertia * (kp * rel[2] + kd * rel[5] + ki * integral[2])
             nxt[2] += rel[2] * self.dt
@@ -173,7 +188,7 @@ class LivePush:
     shadow: np.ndarray = field(repr=False)
     integral: np.ndarray = field(repr=False)
 
-    def advance(self, model: mujoco.MjModel, data: mujoco.MjData) -> tuple[np.ndarray, "LivePush | None"]:
+    def advance(self, model: mujoco.MjModel, data: mujoco.MjData) -> tuple[np.ndarray, LivePush | None]:
         """The wrench for the physics step ``data`` is about to take, and the push after it (None when done).
 
         The shadow (the unpushed run) takes ``data.ctrl`` for this step, so it is
@@ -182,7 +197,9 @@ class LivePush:
         g = self.guide
         shadow = _scratch(model, data)
         mujoco.mj_setState(model, shadow, self.shadow, _STATE_SPEC)
-        wrench, integral = g.wrench(self.step, _planar(data, g.qa, g.va), _planar(shadow, g.qa, g.va), self.integral, data)
+        wrench, integral = g.wrench(
+            self.step, _planar(data, g.qa, g.va), _planar(shadow, g.qa, g.va), self.integral, data
+        )
         shadow.ctrl[:] = data.ctrl
         mujoco.mj_step(model, shadow)
         state = np.empty_like(self.shadow)
@@ -194,7 +211,7 @@ class LivePush:
 #: Scratch data per simulated MjData. Keyed by the MjData, not the MjModel: an MjData
 #: holds a reference to its model, so a value keyed by its own model would keep that
 #: key alive and every pushed model (~20 MB with its data) would never be freed.
-_SCRATCH: "weakref.WeakKeyDictionary[mujoco.MjData, mujoco.MjData]" = weakref.WeakKeyDictionary()
+_SCRATCH: weakref.WeakKeyDictionary[mujoco.MjData, mujoco.MjData] = weakref.WeakKeyDictionary()
 
 
 def _scratch(model: mujoco.MjModel, data: mujoco.MjData) -> mujoco.MjData:
@@ -214,7 +231,9 @@ def start_push(model: mujoco.MjModel, data: mujoco.MjData, report: PushReport) -
     return LivePush(report.guide, 0, state, np.zeros(3))
 
 
-def apply_push(model: mujoco.MjModel, data: mujoco.MjData, body: int, qposadr: int, disturbance: Disturbance) -> PushReport:
+def apply_push(
+    model: mujoco.MjModel, data: mujoco.MjData, body: int, qposadr: int, disturbance: Disturbance
+) -> PushReport:
     """Plan and apply ``disturbance`` now, stepping ``data`` through the whole pulse (the backend's loop)."""
     report = plan_push(model, data, body, qposadr, disturbance)
     if report.mode == "jump":
@@ -235,7 +254,9 @@ class _Scratch:
     def __init__(self, model, data, body: int, qposadr: int):
         joint = int(model.body_jntadr[body])
         if joint < 0 or model.jnt_type[joint] != mujoco.mjtJoint.mjJNT_FREE or model.jnt_qposadr[joint] != qposadr:
-            raise ConfigError(f"body {body} has no free joint at qpos address {qposadr}; the push needs the chassis' free joint.")
+            raise ConfigError(
+                f"body {body} has no free joint at qpos address {qposadr}; the push needs the chassis' free joint."
+            )
         self.model, self.body, self.qa = model, body, qposadr
         self.va = int(model.jnt_dofadr[joint])
         self.state = np.empty(mujoco.mj_stateSize(model, _STATE_SPEC))
@@ -260,7 +281,9 @@ class _Scratch:
         new = [mujoco.mjtWarning(i).name for i in np.nonzero(self.data.warning.number > self.warnings0)[0]]
         return ", ".join(new) or None
 
-    def run(self, guide: Guide | None, nstep: int, base: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, float]:
+    def run(
+        self, guide: Guide | None, nstep: int, base: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray, float]:
         """Step ``nstep`` times from the saved state, guided against ``base`` for the guide's pulse steps.
 
         Returns:
@@ -326,8 +349,17 @@ def plan_push(
     if disturbance.displacement_m > largest:
         raise _refuse(disturbance, f"its path alone needs more than the force bound {f_max:.0f} N", largest)
     guide = Guide(
-        scratch.qa, scratch.va, scratch.mass, scratch.yaw_inertia, scratch.arm_body, disturbance.offset,
-        n, dt, move_s, f_max, bool(disturbance.pure_translation),
+        scratch.qa,
+        scratch.va,
+        scratch.mass,
+        scratch.yaw_inertia,
+        scratch.arm_body,
+        disturbance.offset,
+        n,
+        dt,
+        move_s,
+        f_max,
+        bool(disturbance.pure_translation),
     )
     n_total = n + int(round(disturbance.settle_s / dt))
     base, _, _ = scratch.run(None, n_total)
@@ -386,7 +418,9 @@ def _refuse(dist: Disturbance, why: str, largest: float) -> ConfigError:
     )
 
 
-def _report(dist: Disturbance, guide: Guide, rel: np.ndarray, wrenches: np.ndarray, tilt: float, cpu_s: float) -> PushReport:
+def _report(
+    dist: Disturbance, guide: Guide, rel: np.ndarray, wrenches: np.ndarray, tilt: float, cpu_s: float
+) -> PushReport:
     """The report of a planned pulse; ``rel`` are the planar states pushed minus unpushed, shape (steps + 1, 6)."""
     n = guide.n
     realised = rel[n, :2].copy()

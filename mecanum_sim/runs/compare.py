@@ -17,11 +17,29 @@ from dataclasses import dataclass
 from typing import NamedTuple
 
 from mecanum_sim.errors import ConfigError
-from mecanum_sim.runs.experiments import PAPER_RESULTS, OnResult, RolloutSpec, fixed_q_sweep, make_env, paper_cases, rescore, run_specs
+from mecanum_sim.runs.experiments import (
+    PAPER_RESULTS,
+    OnResult,
+    RolloutSpec,
+    fixed_q_sweep,
+    make_env,
+    paper_cases,
+    rescore,
+    run_specs,
+)
 from mecanum_sim.task.metrics import Metrics, optimisation_ratio
 from mecanum_sim.task.paths import PAPER_PATHS, get_path
 
-__all__ = ["BACKENDS", "TABLE_METRICS", "Comparison", "Scenario", "ScenarioComparison", "SweepPoint", "compare", "validate"]
+__all__ = [
+    "BACKENDS",
+    "TABLE_METRICS",
+    "Comparison",
+    "Scenario",
+    "ScenarioComparison",
+    "SweepPoint",
+    "compare",
+    "validate",
+]
 
 #: Backends a comparison can run on.
 BACKENDS = ("mujoco", "kinematic")
@@ -164,7 +182,9 @@ def validate(backends, paths, sweep: int, workers: int, duration: float) -> None
     if badp or not paths:
         raise ConfigError(f"paths must be a non-empty list of the paper's {', '.join(PAPER_PATHS)}; got {paths}")
     if duration <= PAPER_PUSH_TIME_S:
-        raise ConfigError(f"compare needs a duration > {PAPER_PUSH_TIME_S:g} s, the time of the paper's push; got {duration:g}")
+        raise ConfigError(
+            f"compare needs a duration > {PAPER_PUSH_TIME_S:g} s, the time of the paper's push; got {duration:g}"
+        )
     if sweep < 0 or sweep == 1:
         raise ConfigError(f"sweep must be 0 (none) or >= 2 fixed-q values, got {sweep}")
     if workers < 1:
@@ -181,7 +201,9 @@ def _check_pushes(specs: list[RolloutSpec]) -> None:
         make_env(spec)
 
 
-def _plan(backends, paths, sweep: int, anfis_tag: str | None, overrides: dict) -> tuple[list[tuple[Scenario, str]], list[RolloutSpec]]:
+def _plan(
+    backends, paths, sweep: int, anfis_tag: str | None, overrides: dict
+) -> tuple[list[tuple[Scenario, str]], list[RolloutSpec]]:
     """The rollouts to run, each with its scenario and role (``mpc``, ``anfis-mpc`` or ``sweep``)."""
     runs, specs = [], []
     for backend in backends:
@@ -206,7 +228,9 @@ def _score(scenario: Scenario, group: list) -> ScenarioComparison:
         fixed_q=get_path(scenario.path).default_q,
         fixed=rescore(fixed_run, window),
         anfis=rescore(anfis_run, window),
-        sweep=tuple(SweepPoint(float(spec.q), rescore(result, window)) for role, spec, result in group if role == "sweep"),
+        sweep=tuple(
+            SweepPoint(float(spec.q), rescore(result, window)) for role, spec, result in group if role == "sweep"
+        ),
         fixed_run=fixed_run,
         anfis_run=anfis_run,
         paper=PAPER_RESULTS[(scenario.path, scenario.disturbed)],

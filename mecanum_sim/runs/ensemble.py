@@ -30,10 +30,10 @@ from typing import Any
 import numpy as np
 
 from mecanum_sim.errors import ConfigError
-from mecanum_sim.runs.store import job
 from mecanum_sim.runs.experiments import RolloutSpec
-from mecanum_sim.task.paths import get_path
 from mecanum_sim.runs.stats import PairedComparison, Summary, paired_comparison, split_half_select, summarize
+from mecanum_sim.runs.store import job
+from mecanum_sim.task.paths import get_path
 
 __all__ = [
     "ENSEMBLE_METRICS",
@@ -86,11 +86,15 @@ def arms_for(path: str) -> list[Arm]:
     """The arms of a cell on ``path``: ANFIS-MPC, the paper's fixed q, and the two q sweeps."""
     arms = [Arm("anfis-mpc", "anfis-mpc"), Arm("mpc", "mpc", get_path(path).default_q)]
     arms += [Arm(f"q={q:g}", "mpc", q) for q in Q_GRID]
-    arms += [Arm(f"q={q:g},rho={RETUNED_RHO:g}", "mpc", q, (("slack_weight_rho", RETUNED_RHO),)) for q in RETUNED_Q_GRID]
+    arms += [
+        Arm(f"q={q:g},rho={RETUNED_RHO:g}", "mpc", q, (("slack_weight_rho", RETUNED_RHO),)) for q in RETUNED_Q_GRID
+    ]
     return arms
 
 
-def _spec(cell: Cell, arm: Arm, seed: int, duration: float, anfis: dict[str, str], digests: dict[str, str]) -> RolloutSpec:
+def _spec(
+    cell: Cell, arm: Arm, seed: int, duration: float, anfis: dict[str, str], digests: dict[str, str]
+) -> RolloutSpec:
     is_anfis = arm.controller == "anfis-mpc"
     return RolloutSpec(
         path=cell.path,
@@ -197,19 +201,31 @@ def _cell_report(results: dict, cell: Cell, seeds: list[int]) -> CellReport:
     retuned = [l for l in labels if ",rho=" in l]
     best_q, best_rt = _select(results, cell, grid, seeds), _select(results, cell, retuned, seeds)
     # The selected arms are summarised on the seeds they were not chosen on (no selection bias).
-    shown = {"anfis-mpc": seeds, "mpc": seeds, best_q.best: list(best_q.report_seeds), best_rt.best: list(best_rt.report_seeds)}
+    shown = {
+        "anfis-mpc": seeds,
+        "mpc": seeds,
+        best_q.best: list(best_q.report_seeds),
+        best_rt.best: list(best_rt.report_seeds),
+    }
     summaries = {l: {m: summarize(_values(results, cell, l, s, m)) for m in ENSEMBLE_METRICS} for l, s in shown.items()}
     versus = {
-        "mpc": {m: paired_comparison(_values(results, cell, "mpc", seeds, m), _values(results, cell, "anfis-mpc", seeds, m)) for m in ENSEMBLE_METRICS}
+        "mpc": {
+            m: paired_comparison(_values(results, cell, "mpc", seeds, m), _values(results, cell, "anfis-mpc", seeds, m))
+            for m in ENSEMBLE_METRICS
+        }
     }
     for name, sel in (("best fixed q", best_q), ("best retuned", best_rt)):
         report = list(sel.report_seeds)  # the selected arm is compared on the seeds it was not chosen on
         versus[name] = {
-            m: paired_comparison(_values(results, cell, sel.best, report, m), _values(results, cell, "anfis-mpc", report, m))
+            m: paired_comparison(
+                _values(results, cell, sel.best, report, m), _values(results, cell, "anfis-mpc", report, m)
+            )
             for m in ENSEMBLE_METRICS
         }
     failures = {l: sum(results[(cell, l, s)]["termination_reason"] != "duration" for s in seeds) for l in labels}
-    return CellReport(cell, len(seeds), summaries, versus, best_q.best, best_rt.best, {k: v for k, v in failures.items() if v})
+    return CellReport(
+        cell, len(seeds), summaries, versus, best_q.best, best_rt.best, {k: v for k, v in failures.items() if v}
+    )
 
 
 def analyse(jobs: list[tuple[Cell, Arm, int, RolloutSpec]], metrics: list[dict], seeds: list[int]) -> EnsembleReport:

@@ -32,7 +32,15 @@ from controllers.types import BasicStep
 from mecanum_sim.errors import ConfigError
 from mecanum_sim.runs.stats import Summary, summarize
 
-__all__ = ["EvalJob", "LeaderboardRow", "PolicyController", "evaluate_episode", "leaderboard", "make_agent", "resolve_tasks"]
+__all__ = [
+    "EvalJob",
+    "LeaderboardRow",
+    "PolicyController",
+    "evaluate_episode",
+    "leaderboard",
+    "make_agent",
+    "resolve_tasks",
+]
 
 #: Metrics of a leaderboard row (dl in cm, dphi in 0.01 rad; return and success per episode).
 LEADERBOARD_METRICS = ("return", "success", "dl_peak", "dl_rms", "dphi_peak", "controller_time_ms_mean")
@@ -86,7 +94,9 @@ def _sb3_policy(file: str, env):
     try:
         from stable_baselines3.common.base_class import BaseAlgorithm
     except ImportError:
-        raise ConfigError("sb3: agents need stable-baselines3: pip install 'mecanum-sim[rl]' (and torch, see the README)") from None
+        raise ConfigError(
+            "sb3: agents need stable-baselines3: pip install 'mecanum-sim[rl]' (and torch, see the README)"
+        ) from None
     if not FilePath(file).is_file():
         raise ConfigError(f"SB3 model file {file!r} does not exist")
     import zipfile
@@ -105,8 +115,8 @@ def _sb3_policy(file: str, env):
 
 def make_agent(agent: str, env) -> Any:
     """The controller for ``agent`` (see the module docstring) on ``env`` (a ``MecanumTrackEnv``)."""
-    from mecanum_sim.runs.experiments import RolloutSpec, make_controller
     from mecanum_sim.registry import CONTROLLERS
+    from mecanum_sim.runs.experiments import RolloutSpec, make_controller
 
     if agent in CONTROLLERS:
         # The spec names the path only for the defaults it implies (q, q range, ANFIS file: the circle's off the paper's paths).
@@ -141,9 +151,9 @@ def evaluate_episode(job: EvalJob) -> dict:
     """Engine job: one episode of ``job``; JSON values (metrics after the first quarter, return, success)."""
     import gymnasium as gym
 
-    from mecanum_sim.task.metrics import SettleRule
     from mecanum_sim.io.recording import Recorder
     from mecanum_sim.runs.runner import run_episode
+    from mecanum_sim.task.metrics import SettleRule
     from mecanum_sim.task.suite import task
 
     t = task(job.task)
@@ -154,7 +164,9 @@ def evaluate_episode(job: EvalJob) -> dict:
     if job.record_dir:
         safe = job.agent.replace(":", "_").replace("/", "_")
         recorder = Recorder(FilePath(job.record_dir) / f"{t.name}_{safe}_seed{job.seed}.rrd")
-    result = run_episode(env, controller, seed=job.seed, settle=SettleRule(settle_time_s=base.duration / 4), recorder=recorder)
+    result = run_episode(
+        env, controller, seed=job.seed, settle=SettleRule(settle_time_s=base.duration / 4), recorder=recorder
+    )
     metrics = result.metrics.to_dict()
     return {
         **{k: metrics[k] for k in ("dl_peak", "dl_rms", "dphi_peak", "dphi_rms", "controller_time_ms_mean")},
@@ -167,7 +179,10 @@ def evaluate_episode(job: EvalJob) -> dict:
 def _last_info_success(result, base) -> bool:
     """The env's ``is_success`` rule on the finished result (success judged on the last quarter)."""
     tail = result.t >= 0.75 * base.n_steps * base.control_period - 1e-9
-    return bool(np.max(result.dl[tail]) <= 100 * base.success_distance_m and np.max(np.abs(result.dphi[tail])) <= 100 * base.success_heading_rad)
+    return bool(
+        np.max(result.dl[tail]) <= 100 * base.success_distance_m
+        and np.max(np.abs(result.dphi[tail])) <= 100 * base.success_heading_rad
+    )
 
 
 @dataclass(frozen=True)

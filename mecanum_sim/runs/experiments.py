@@ -16,10 +16,22 @@ from typing import Any
 
 import numpy as np
 
-from mecanum_sim.physics.disturbance import check_push_fits
 from mecanum_sim.errors import ConfigError
+from mecanum_sim.physics.disturbance import check_push_fits
 
-__all__ = ["check_push_completes", "rescore", "run_specs", "fixed_q_sweep", "CONTROLLERS", "PAPER_RESULTS", "RolloutSpec", "make_env", "make_controller", "run_spec", "paper_cases"]
+__all__ = [
+    "check_push_completes",
+    "rescore",
+    "run_specs",
+    "fixed_q_sweep",
+    "CONTROLLERS",
+    "PAPER_RESULTS",
+    "RolloutSpec",
+    "make_env",
+    "make_controller",
+    "run_spec",
+    "paper_cases",
+]
 
 import mecanum_sim.runs.factories  # noqa: E402,F401  (registers the project's controllers)
 from mecanum_sim.registry import CONTROLLERS  # noqa: E402
@@ -45,7 +57,12 @@ PAPER_RESULTS: dict[tuple[str, bool], dict[str, dict[str, float | None]]] = {
     },
 }
 
-PAPER_TABLES = {("circle", False): "4-5", ("circle", True): "6-7", ("infinity", False): "8-9", ("infinity", True): "10-11"}
+PAPER_TABLES = {
+    ("circle", False): "4-5",
+    ("circle", True): "6-7",
+    ("infinity", False): "8-9",
+    ("infinity", True): "10-11",
+}
 
 
 @dataclass(frozen=True)
@@ -100,10 +117,14 @@ class RolloutSpec:
         if self.controller != "anfis-mpc":
             for flag, value in (("--anfis", self.anfis), ("--q-range", self.q_range)):
                 if value is not None:
-                    raise ConfigError(f"{flag} applies to --controller anfis-mpc only (got --controller {self.controller})")
+                    raise ConfigError(
+                        f"{flag} applies to --controller anfis-mpc only (got --controller {self.controller})"
+                    )
         if self.q is not None:
             if self.controller != "mpc":
-                raise ConfigError(f"a fixed q applies to the 'mpc' controller only (got controller {self.controller!r}); anfis-mpc picks q itself")
+                raise ConfigError(
+                    f"a fixed q applies to the 'mpc' controller only (got controller {self.controller!r}); anfis-mpc picks q itself"
+                )
             if not (isinstance(self.q, (int, float)) and math.isfinite(self.q) and self.q > 0):
                 raise ConfigError(f"q must be a positive weight ratio, got {self.q!r}")
 
@@ -176,7 +197,10 @@ def run_spec(spec: RolloutSpec, recorder=None):
 
     env = make_env(spec)
     controller = make_controller(spec, env)
-    meta = {"spec": {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(spec).items()}, "controller_label": spec.label()}
+    meta = {
+        "spec": {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(spec).items()},
+        "controller_label": spec.label(),
+    }
     return run_episode(env, controller, recorder=recorder, seed=spec.seed, metadata=meta)
 
 
@@ -217,10 +241,24 @@ def rescore(result, settle_time_s: float):
     from mecanum_sim.task.metrics import SettleRule, compute_metrics
 
     r = result
-    return compute_metrics(r.t, r.dl, r.dl_signed, r.dphi, r.commands, r.slip, r.solver_ok, r.controller_time_s, SettleRule(settle_time_s=settle_time_s), q=r.q, iterations=r.iterations)
+    return compute_metrics(
+        r.t,
+        r.dl,
+        r.dl_signed,
+        r.dphi,
+        r.commands,
+        r.slip,
+        r.solver_ok,
+        r.controller_time_s,
+        SettleRule(settle_time_s=settle_time_s),
+        q=r.q,
+        iterations=r.iterations,
+    )
 
 
-def paper_cases(backend: str, paths=("circle", "infinity"), anfis_tag: str | None = None, **overrides) -> list[tuple[tuple[str, bool, str], RolloutSpec]]:
+def paper_cases(
+    backend: str, paths=("circle", "infinity"), anfis_tag: str | None = None, **overrides
+) -> list[tuple[tuple[str, bool, str], RolloutSpec]]:
     """The rollouts of the paper's Tables 4-11 on ``backend``: (path, disturbed, controller) -> spec.
 
     ``anfis_tag``: use ``models/anfis_<path>_<tag>.json`` (e.g. ``mujoco`` for the
@@ -234,11 +272,20 @@ def paper_cases(backend: str, paths=("circle", "infinity"), anfis_tag: str | Non
         if anfis_tag:
             anfis = str(anfis_file(f"{path}_{anfis_tag}"))
             if not FilePath(anfis).is_file():
-                raise ConfigError(f"ANFIS file {anfis!r} does not exist; write it with `mecanum-sim train-anfis --backend {anfis_tag}` or choose another --anfis-tag")
+                raise ConfigError(
+                    f"ANFIS file {anfis!r} does not exist; write it with `mecanum-sim train-anfis --backend {anfis_tag}` or choose another --anfis-tag"
+                )
         for disturbed in (False, True):
             for controller in ("mpc", "anfis-mpc"):
                 extra = {"anfis": anfis} if controller == "anfis-mpc" and anfis else {}
-                spec = RolloutSpec(path=path, controller=controller, backend=backend, disturbance="paper" if disturbed else None, **extra, **overrides)
+                spec = RolloutSpec(
+                    path=path,
+                    controller=controller,
+                    backend=backend,
+                    disturbance="paper" if disturbed else None,
+                    **extra,
+                    **overrides,
+                )
                 cases.append(((path, disturbed, controller), spec))
     return cases
 
@@ -249,6 +296,13 @@ def fixed_q_sweep(path: str, backend: str, count: int = 8, disturbed: bool = Fal
 
     lo, hi = get_path(path).q_range
     return [
-        RolloutSpec(path=path, controller="mpc", q=float(q), backend=backend, disturbance="paper" if disturbed else None, **overrides)
+        RolloutSpec(
+            path=path,
+            controller="mpc",
+            q=float(q),
+            backend=backend,
+            disturbance="paper" if disturbed else None,
+            **overrides,
+        )
         for q in np.geomspace(lo, hi, count)
     ]

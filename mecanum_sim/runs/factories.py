@@ -41,8 +41,8 @@ def file_sha256(file: str | os.PathLike) -> str:
 
 def default_anfis_file(path_name: str) -> FilePath:
     """``models/anfis_<path>.json`` for the paper's paths, the circle's for any user path."""
-    from mecanum_sim.task.paths import PAPER_PATHS
     from mecanum_sim.physics.model import anfis_file
+    from mecanum_sim.task.paths import PAPER_PATHS
 
     return anfis_file(path_name if path_name in PAPER_PATHS else "circle")
 
@@ -62,7 +62,9 @@ def _anfis_mpc(spec, env):
     config = mpc_config(spec, env)
     file = FilePath(spec.anfis) if spec.anfis is not None else default_anfis_file(str(spec.path))
     if not file.is_file():
-        raise ConfigError(f"ANFIS file {str(file)!r} does not exist; train one with `mecanum-sim train-anfis` or pass --anfis FILE")
+        raise ConfigError(
+            f"ANFIS file {str(file)!r} does not exist; train one with `mecanum-sim train-anfis` or pass --anfis FILE"
+        )
     expected = getattr(spec, "anfis_sha256", None)
     if expected is not None and file_sha256(file) != expected:
         raise ConfigError(

@@ -9,21 +9,29 @@ controller's per-step report in a :class:`RolloutResult`.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
-from dataclasses import asdict
+from dataclasses import asdict, dataclass, field
 from typing import Protocol, runtime_checkable
 
 import numpy as np
 
 from controllers.types import Controller, StepReport
-
-from mecanum_sim.physics.disturbance import PushReport
 from mecanum_sim.errors import ConfigError
-from mecanum_sim.task.env import Frames, MecanumTrackEnv
+from mecanum_sim.physics.disturbance import PushReport
 from mecanum_sim.runs.versions import versions
+from mecanum_sim.task.env import Frames, MecanumTrackEnv
 from mecanum_sim.task.metrics import Metrics, SettleRule, compute_metrics
 
-__all__ = ["Controller", "ObservationPolicy", "RolloutResult", "StepReport", "assemble_result", "check_controller", "check_report", "run_episode", "REFERENCE_MARGIN_STEPS"]
+__all__ = [
+    "Controller",
+    "ObservationPolicy",
+    "RolloutResult",
+    "StepReport",
+    "assemble_result",
+    "check_controller",
+    "check_report",
+    "run_episode",
+    "REFERENCE_MARGIN_STEPS",
+]
 
 #: Reference rows handed to the controller beyond the episode end (covers any horizon up to this).
 REFERENCE_MARGIN_STEPS = 60
@@ -113,7 +121,11 @@ def check_controller(controller, env) -> None:
 def check_report(report, controller) -> None:
     """Refuse a step report without the fields of ``controllers.types.StepReport``, naming the missing ones."""
     if not isinstance(report, StepReport):
-        missing = [f for f in ("u", "q", "ok", "status", "iterations", "solve_time_s", "predicted_poses") if not hasattr(report, f)]
+        missing = [
+            f
+            for f in ("u", "q", "ok", "status", "iterations", "solve_time_s", "predicted_poses")
+            if not hasattr(report, f)
+        ]
         raise ConfigError(
             f"{type(controller).__name__}.step returned a {type(report).__name__} without {', '.join(missing)}; "
             "a step report needs the fields of controllers.types.StepReport."
@@ -177,7 +189,9 @@ def run_episode(
     return result
 
 
-def assemble_result(base, controller, seed, infos, commands, rewards, reports, ctimes, push, reason, settle) -> RolloutResult:
+def assemble_result(
+    base, controller, seed, infos, commands, rewards, reports, ctimes, push, reason, settle
+) -> RolloutResult:
     """The :class:`RolloutResult` of one finished episode."""
 
     def series(key: str) -> np.ndarray:
@@ -232,6 +246,8 @@ def assemble_result(base, controller, seed, infos, commands, rewards, reports, c
         push=push,
         frames=base.frames,
         termination_reason=reason,
-        metrics=compute_metrics(t, dl, dl_signed, dphi, commands_arr, slip, solver_ok, ctime_arr, settle, q=q, iterations=iterations),
+        metrics=compute_metrics(
+            t, dl, dl_signed, dphi, commands_arr, slip, solver_ok, ctime_arr, settle, q=q, iterations=iterations
+        ),
         metadata=meta,
     )

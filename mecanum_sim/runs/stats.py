@@ -56,7 +56,9 @@ __all__ = [
 #: assumption cannot be checked, so the exact, assumption-free sign test is reported.
 SIGN_TEST_BELOW = 6
 
-_RNG_KEYWORD = "rng" if "rng" in inspect.signature(sps.bootstrap).parameters else "random_state"  # scipy >= 1.15 names it rng
+_RNG_KEYWORD = (
+    "rng" if "rng" in inspect.signature(sps.bootstrap).parameters else "random_state"
+)  # scipy >= 1.15 names it rng
 
 
 class Interval(NamedTuple):
@@ -166,7 +168,9 @@ def _samples(values, name: str = "samples", min_n: int = 1) -> np.ndarray:
     if len(x) < min_n:
         raise ConfigError(f"{name} needs at least {min_n} values, got {len(x)}")
     if not np.all(np.isfinite(x)):
-        raise ConfigError(f"{name} must be finite numbers; got {int(np.sum(~np.isfinite(x)))} NaN or infinite of {len(x)}")
+        raise ConfigError(
+            f"{name} must be finite numbers; got {int(np.sum(~np.isfinite(x)))} NaN or infinite of {len(x)}"
+        )
     return x
 
 
@@ -180,7 +184,9 @@ def interquartile_mean(samples: Sequence[float]) -> float:
     return float(sps.trim_mean(_samples(samples), 0.25))
 
 
-def _bootstrap(data: tuple, statistic: Callable, point: float, *, paired: bool, confidence: float, n_resamples: int, seed: int) -> Interval:
+def _bootstrap(
+    data: tuple, statistic: Callable, point: float, *, paired: bool, confidence: float, n_resamples: int, seed: int
+) -> Interval:
     """BCa interval of ``statistic``; a degenerate resampling distribution gives the point itself."""
     _check_confidence(confidence)
     if len(data[0]) < 2:
@@ -193,8 +199,15 @@ def _bootstrap(data: tuple, statistic: Callable, point: float, *, paired: bool, 
         warnings.simplefilter("ignore", sps.DegenerateDataWarning)
         warnings.simplefilter("ignore", RuntimeWarning)
         res = sps.bootstrap(
-            data, statistic, paired=paired, vectorized=True, axis=-1, confidence_level=confidence,
-            n_resamples=n_resamples, method="BCa", **{_RNG_KEYWORD: np.random.default_rng(seed)},
+            data,
+            statistic,
+            paired=paired,
+            vectorized=True,
+            axis=-1,
+            confidence_level=confidence,
+            n_resamples=n_resamples,
+            method="BCa",
+            **{_RNG_KEYWORD: np.random.default_rng(seed)},
         )
     low, high = float(res.confidence_interval.low), float(res.confidence_interval.high)
     if not (math.isfinite(low) and math.isfinite(high)):
@@ -202,7 +215,14 @@ def _bootstrap(data: tuple, statistic: Callable, point: float, *, paired: bool, 
     return Interval(low, high)
 
 
-def bootstrap_ci(samples: Sequence[float], statistic: Callable = np.mean, *, confidence: float = 0.95, n_resamples: int = 9999, seed: int = 0) -> Interval:
+def bootstrap_ci(
+    samples: Sequence[float],
+    statistic: Callable = np.mean,
+    *,
+    confidence: float = 0.95,
+    n_resamples: int = 9999,
+    seed: int = 0,
+) -> Interval:
     """BCa bootstrap CI of ``statistic`` (a vectorised ``f(x, axis)``, e.g. ``np.mean``) of one sample.
 
     Args:
@@ -213,7 +233,15 @@ def bootstrap_ci(samples: Sequence[float], statistic: Callable = np.mean, *, con
         seed: Seed of the resampling (the same seed gives the same interval).
     """
     x = _samples(samples)
-    return _bootstrap((x,), statistic, float(statistic(x, axis=-1)), paired=False, confidence=confidence, n_resamples=n_resamples, seed=seed)
+    return _bootstrap(
+        (x,),
+        statistic,
+        float(statistic(x, axis=-1)),
+        paired=False,
+        confidence=confidence,
+        n_resamples=n_resamples,
+        seed=seed,
+    )
 
 
 def _iqm_along(x: np.ndarray, axis: int = -1) -> np.ndarray:
@@ -223,7 +251,9 @@ def _iqm_along(x: np.ndarray, axis: int = -1) -> np.ndarray:
 def summarize(samples: Sequence[float], *, confidence: float = 0.95, n_resamples: int = 9999, seed: int = 0) -> Summary:
     """Mean, sd, BCa CI of the mean and interquartile mean of one metric over seeds."""
     x = _samples(samples)
-    ci = _bootstrap((x,), np.mean, float(x.mean()), paired=False, confidence=confidence, n_resamples=n_resamples, seed=seed)
+    ci = _bootstrap(
+        (x,), np.mean, float(x.mean()), paired=False, confidence=confidence, n_resamples=n_resamples, seed=seed
+    )
     sd = float(x.std(ddof=1)) if len(x) > 1 else math.nan
     return Summary(len(x), float(x.mean()), sd, ci, float(_iqm_along(x)), confidence)
 
@@ -277,18 +307,38 @@ def paired_comparison(
         raise ConfigError("the baseline's mean error is 0, so P_or = (e_b - e_c) / e_b is undefined")
     diff = b - c
     p_or = float(optimisation_ratio_of_means(b, c))
-    ci = _bootstrap((b, c), optimisation_ratio_of_means, p_or, paired=True, confidence=confidence, n_resamples=n_resamples, seed=seed)
+    ci = _bootstrap(
+        (b, c),
+        optimisation_ratio_of_means,
+        p_or,
+        paired=True,
+        confidence=confidence,
+        n_resamples=n_resamples,
+        seed=seed,
+    )
     wins, losses = int(np.sum(diff > 0)), int(np.sum(diff < 0))
     ties = len(diff) - wins - losses
     test, p = _paired_test(diff)
     return PairedComparison(
-        n=len(b), baseline_mean=float(b.mean()), candidate_mean=float(c.mean()), p_or=p_or, p_or_ci=ci,
-        wins=wins, ties=ties, losses=losses, win_rate=(wins + 0.5 * ties) / len(b),
-        test=test, p_value=p, significant=bool(p < alpha), alpha=alpha,
+        n=len(b),
+        baseline_mean=float(b.mean()),
+        candidate_mean=float(c.mean()),
+        p_or=p_or,
+        p_or_ci=ci,
+        wins=wins,
+        ties=ties,
+        losses=losses,
+        win_rate=(wins + 0.5 * ties) / len(b),
+        test=test,
+        p_value=p,
+        significant=bool(p < alpha),
+        alpha=alpha,
     )
 
 
-def samples_needed(pilot: Sequence[float], *, rel_half_width: float = 0.10, confidence: float = 0.95, max_n: int = 100_000) -> SampleSize:
+def samples_needed(
+    pilot: Sequence[float], *, rel_half_width: float = 0.10, confidence: float = 0.95, max_n: int = 100_000
+) -> SampleSize:
     """Seeds needed for the CI of the mean to be within ``+-rel_half_width`` of the mean.
 
     Uses the t interval, ``t(1 - (1 - confidence) / 2, N - 1) * sd / sqrt(N) <= rel_half_width * |mean|``,
@@ -313,7 +363,9 @@ def samples_needed(pilot: Sequence[float], *, rel_half_width: float = 0.10, conf
         raise ConfigError(f"rel_half_width must be a fraction in (0, 1), e.g. 0.10; got {rel_half_width!r}")
     mean, sd = float(x.mean()), float(x.std(ddof=1))
     if mean == 0.0:
-        raise ConfigError("the pilot mean is 0: a half-width relative to the mean is undefined; give an absolute target instead")
+        raise ConfigError(
+            "the pilot mean is 0: a half-width relative to the mean is undefined; give an absolute target instead"
+        )
     target = rel_half_width * abs(mean)
     q = 1.0 - (1.0 - confidence) / 2.0
 
@@ -323,7 +375,9 @@ def samples_needed(pilot: Sequence[float], *, rel_half_width: float = 0.10, conf
     ns = np.arange(2, max_n + 1)
     ok = np.nonzero(half_width(ns) <= target)[0]
     if not len(ok):
-        raise ConfigError(f"more than max_n = {max_n} seeds would be needed (pilot mean {mean:.4g}, sd {sd:.4g}); relax rel_half_width")
+        raise ConfigError(
+            f"more than max_n = {max_n} seeds would be needed (pilot mean {mean:.4g}, sd {sd:.4g}); relax rel_half_width"
+        )
     return SampleSize(int(ns[ok[0]]), len(x), mean, sd, rel_half_width, float(half_width(np.array(len(x))) / abs(mean)))
 
 
@@ -371,11 +425,15 @@ def split_half_select(
     means = {cfg: float(s.mean()) for cfg, s in zip(configs, scores)}
     best = configs[int(np.argmin(scores.mean(axis=1)))]
     report_scores = _scores(evaluate([best], list(report)), (1, len(report)))[0]
-    return Selection(best, selection, report, means, report_scores, summarize(report_scores, confidence=confidence, seed=seed))
+    return Selection(
+        best, selection, report, means, report_scores, summarize(report_scores, confidence=confidence, seed=seed)
+    )
 
 
 def _scores(values, shape: tuple[int, int]) -> np.ndarray:
     a = np.asarray(values, dtype=float)
     if a.shape != shape:
-        raise ConfigError(f"evaluate(configs, seeds) must return scores of shape {shape} (configs x seeds), got {a.shape}")
+        raise ConfigError(
+            f"evaluate(configs, seeds) must return scores of shape {shape} (configs x seeds), got {a.shape}"
+        )
     return a

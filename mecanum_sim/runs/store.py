@@ -39,7 +39,18 @@ try:
 except ImportError:  # Windows: no advisory lock, one writer is then the user's job
     fcntl = None
 
-__all__ = ["StoreError", "StoreWarning", "StoreRecord", "ResultStore", "load", "plain", "job", "spec_hash", "task_name", "versions"]
+__all__ = [
+    "StoreError",
+    "StoreWarning",
+    "StoreRecord",
+    "ResultStore",
+    "load",
+    "plain",
+    "job",
+    "spec_hash",
+    "task_name",
+    "versions",
+]
 
 SCHEMA = 1
 _FIELDS = ("task", "spec_hash", "spec", "seed", "versions", "metrics", "wall_time_s", "cpu_time_s", "finished_at")
@@ -116,7 +127,9 @@ def plain(value: Any, *, identity: bool = False) -> Any:
         return os.fspath(value)
     if hasattr(value, "tolist") and hasattr(value, "dtype"):  # numpy scalar or array
         return plain(value.tolist())
-    raise TypeError(f"{type(value).__name__} value {value!r} has no plain (JSON) form; use numbers, strings, lists, dicts or dataclasses")
+    raise TypeError(
+        f"{type(value).__name__} value {value!r} has no plain (JSON) form; use numbers, strings, lists, dicts or dataclasses"
+    )
 
 
 def _canonical_numbers(value: Any) -> Any:
@@ -137,7 +150,9 @@ def spec_hash(spec: Any) -> str:
     form, integral floats as integers. The same spec gives the same hash in
     any process, on any machine and Python version.
     """
-    text = json.dumps(_canonical_numbers(plain(spec, identity=True)), sort_keys=True, separators=(",", ":"), ensure_ascii=True)
+    text = json.dumps(
+        _canonical_numbers(plain(spec, identity=True)), sort_keys=True, separators=(",", ":"), ensure_ascii=True
+    )
     return hashlib.sha256(text.encode("ascii")).hexdigest()
 
 
@@ -219,7 +234,7 @@ class ResultStore:
         self.path = Path(path)
         existing = self.path.is_file() and self.path.stat().st_size > 0
         try:
-            self._fh = open(self.path, "r+b" if existing else "a+b")
+            self._fh = open(self.path, "r+b" if existing else "a+b")  # noqa: SIM115 (held open for the store's life)
         except OSError as exc:
             raise StoreError(f"cannot open result store {str(self.path)!r}: {exc.strerror or exc}") from None
         try:
@@ -246,7 +261,9 @@ class ResultStore:
         try:
             fcntl.flock(self._fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
         except OSError:
-            raise StoreError(f"result store {str(self.path)!r} is being written by another process; wait for it or choose another file") from None
+            raise StoreError(
+                f"result store {str(self.path)!r} is being written by another process; wait for it or choose another file"
+            ) from None
 
     def __len__(self) -> int:
         return len(self._records)
@@ -305,7 +322,7 @@ class ResultStore:
             "metrics": plain(outcome.result),
             "wall_time_s": float(outcome.wall_time_s),
             "cpu_time_s": float(outcome.cpu_time_s),
-            "finished_at": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="milliseconds"),
+            "finished_at": datetime.datetime.now(datetime.UTC).isoformat(timespec="milliseconds"),
         }
         line = json.dumps(obj, separators=(",", ":")) + "\n"
         self._fh.write(line.encode("utf-8"))  # one write per record: a kill leaves at most a torn tail

@@ -14,7 +14,14 @@ from pathlib import Path
 
 __all__ = ["versions"]
 
-_DISTRIBUTIONS = {"mecanum_sim": "mecanum-sim", "mujoco": "mujoco", "numpy": "numpy", "osqp": "osqp", "scipy": "scipy", "gymnasium": "gymnasium"}
+_DISTRIBUTIONS = {
+    "mecanum_sim": "mecanum-sim",
+    "mujoco": "mujoco",
+    "numpy": "numpy",
+    "osqp": "osqp",
+    "scipy": "scipy",
+    "gymnasium": "gymnasium",
+}
 
 
 def _source_digest() -> str:
@@ -32,7 +39,12 @@ def _source_digest() -> str:
     # A source checkout keeps the models beside the package, an installed one as mecanum_sim.models.
     source_models = Path(__file__).resolve().parents[2] / "models"
     models = source_models if (source_models / "scene.xml").is_file() else folder("mecanum_sim.models")
-    roots = [(Path(__file__).resolve().parents[1], "*.py"), (folder("controllers"), "*.py"), (models, "*.xml"), (models, "*.json")]
+    roots = [
+        (Path(__file__).resolve().parents[1], "*.py"),
+        (folder("controllers"), "*.py"),
+        (models, "*.xml"),
+        (models, "*.json"),
+    ]
     digest = hashlib.sha256()
     for root, pattern in roots:
         for file in sorted(root.rglob(pattern)):

@@ -16,18 +16,26 @@ import numpy as np
 from gymnasium import spaces
 
 import mecanum_sim.physics.backends  # noqa: F401  (registers the built-in backends)
+from mecanum_sim.errors import ConfigError
 from mecanum_sim.physics.backends.base import PhysicsBackend, PhysicsParameters, PushEvent
 from mecanum_sim.physics.disturbance import Disturbance
-from mecanum_sim.errors import ConfigError
 from mecanum_sim.physics.frames import Frames, FrameSampler
 from mecanum_sim.physics.model_cache import load_chassis
-from mecanum_sim.task.paths import Path, get_path
-from mecanum_sim.registry import BACKENDS
-from mecanum_sim.task.reward import TrackingReward
-from mecanum_sim.task.reference import ReferenceWindow
 from mecanum_sim.physics.robot import RobotSpec
+from mecanum_sim.registry import BACKENDS
+from mecanum_sim.task.paths import Path, get_path
+from mecanum_sim.task.reference import ReferenceWindow
+from mecanum_sim.task.reward import TrackingReward
 from mecanum_sim.task.scenario import Randomization, Scenario, draw_scenario, parse_randomization
-from mecanum_sim.task.validation import MAX_EPISODE_STEPS, PAPER_DISTURBANCE, episode_disturbance, episode_duration, pose3, real_number, wheel_command
+from mecanum_sim.task.validation import (
+    MAX_EPISODE_STEPS,
+    PAPER_DISTURBANCE,
+    episode_disturbance,
+    episode_duration,
+    pose3,
+    real_number,
+    wheel_command,
+)
 
 __all__ = ["MecanumTrackEnv", "EnvState", "Frames", "MAX_EPISODE_STEPS", "PAPER_DISTURBANCE"]
 
@@ -196,13 +204,16 @@ class MecanumTrackEnv(gym.Env):
         self.disturbance = self.nominal_disturbance
         self.randomization = parse_randomization(randomization)
         self.randomization.check_push_window(
-            self.n_steps * control_period, (self.nominal_disturbance or Disturbance(0.2)).duration_s  # drawn pushes keep the nominal pulse_s
+            self.n_steps * control_period,
+            (self.nominal_disturbance or Disturbance(0.2)).duration_s,  # drawn pushes keep the nominal pulse_s
         )
         self.scenario: Scenario | None = None
 
         self._initial_pose = pose3(self.path.start_pose if initial_pose is None else initial_pose, "initial_pose")
         if max_distance_error is not None and not real_number(max_distance_error, "max_distance_error", "m") > 0:
-            raise ConfigError(f"max_distance_error must be a positive distance [m] or None, got {max_distance_error!r}.")
+            raise ConfigError(
+                f"max_distance_error must be a positive distance [m] or None, got {max_distance_error!r}."
+            )
         self.max_distance_error = max_distance_error
         if not isinstance(preview_steps, (int, np.integer)) or preview_steps < 0:
             raise ConfigError(f"preview_steps must be an integer >= 0, got {preview_steps!r}.")
@@ -222,7 +233,9 @@ class MecanumTrackEnv(gym.Env):
         self.frames: Frames | None = None
         self._limits = (self.ctrl_low, self.ctrl_high)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ConfigError(f"Unknown render_mode {render_mode!r}. Available: None, {', '.join(self.metadata['render_modes'])}.")
+            raise ConfigError(
+                f"Unknown render_mode {render_mode!r}. Available: None, {', '.join(self.metadata['render_modes'])}."
+            )
         self.render_mode = render_mode
         self.metadata = {**self.metadata, "render_fps": 1.0 / self.control_period}
         self._render_size = (width, height)
@@ -253,7 +266,9 @@ class MecanumTrackEnv(gym.Env):
 
     def _build_reward(self, reward, distance_weight, heading_weight, success_distance_m, success_heading_rad) -> None:
         self.reward = TrackingReward(
-            reward, real_number(distance_weight, "distance_weight", "1/m"), real_number(heading_weight, "heading_weight", "1/rad")
+            reward,
+            real_number(distance_weight, "distance_weight", "1/m"),
+            real_number(heading_weight, "heading_weight", "1/rad"),
         )
         self.reward_range = self.reward.bounds
         self.success_distance_m = real_number(success_distance_m, "success_distance_m", "m")
@@ -372,8 +387,18 @@ class MecanumTrackEnv(gym.Env):
 
     def _scenario(self) -> tuple:
         """What must match for a snapshot to be restored here."""
-        return (self.backend, self.path.name, self.path.description, self.variant, self.xml_file, self.floor_friction,
-                self.control_period, self.n_steps, self.nominal_disturbance, self.randomization)
+        return (
+            self.backend,
+            self.path.name,
+            self.path.description,
+            self.variant,
+            self.xml_file,
+            self.floor_friction,
+            self.control_period,
+            self.n_steps,
+            self.nominal_disturbance,
+            self.randomization,
+        )
 
     def set_state(self, state: EnvState) -> None:
         """Restore a :meth:`get_state` snapshot (frame sampling restarts empty)."""
@@ -394,7 +419,9 @@ class MecanumTrackEnv(gym.Env):
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
         if options is not None and not isinstance(options, dict):
-            raise ConfigError(f"reset options must be a dict or None, got {type(options).__name__}; valid keys: {', '.join(RESET_OPTIONS)}.")
+            raise ConfigError(
+                f"reset options must be a dict or None, got {type(options).__name__}; valid keys: {', '.join(RESET_OPTIONS)}."
+            )
         unknown = sorted(set(options or {}) - set(RESET_OPTIONS), key=str)
         if unknown:
             raise ConfigError(f"unknown reset option(s) {unknown}; valid keys: {', '.join(RESET_OPTIONS)}.")
@@ -405,7 +432,9 @@ class MecanumTrackEnv(gym.Env):
         self.disturbance = self.scenario.disturbance
         scale = self.scenario.wheel_speed_limit_scale
         self._limits = (self.ctrl_low * scale, self.ctrl_high * scale)
-        self.physics.configure(PhysicsParameters(self.scenario.floor_friction, self.scenario.payload_kg, self.scenario.com_offset_m))
+        self.physics.configure(
+            PhysicsParameters(self.scenario.floor_friction, self.scenario.payload_kg, self.scenario.com_offset_m)
+        )
         self._k = 0
         self._done = False
         self._tail_error = (0.0, 0.0)
@@ -445,12 +474,17 @@ class MecanumTrackEnv(gym.Env):
         if truncated:
             info["termination_reason"] = "duration"
         if self._k >= self._success_from:
-            self._tail_error = (max(self._tail_error[0], info["dl"] / 100.0), max(self._tail_error[1], abs(info["dphi"]) / 100.0))
+            self._tail_error = (
+                max(self._tail_error[0], info["dl"] / 100.0),
+                max(self._tail_error[1], abs(info["dphi"]) / 100.0),
+            )
         if terminated or truncated:
             self._done = True
             self._finish_frames()
             info["is_success"] = bool(
-                truncated and self._tail_error[0] <= self.success_distance_m and self._tail_error[1] <= self.success_heading_rad
+                truncated
+                and self._tail_error[0] <= self.success_distance_m
+                and self._tail_error[1] <= self.success_heading_rad
             )
         if self.render_mode == "human":
             self.render()

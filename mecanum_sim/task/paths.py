@@ -131,16 +131,20 @@ class Path:
             except Exception as exc:  # the user's code: report it as a path error
                 raise PathError(f"path {what} failed at t={t:g} s: {type(exc).__name__}: {exc}") from exc
             if value.shape != (3,) or not np.all(np.isfinite(value)):
-                raise PathError(f"path {what} must return 3 finite numbers [x, y, phi] at every t; at t={t:g} s it returned {value.tolist()}")
+                raise PathError(
+                    f"path {what} must return 3 finite numbers [x, y, phi] at every t; at t={t:g} s it returned {value.tolist()}"
+                )
             return value
 
         def poses(t: np.ndarray) -> np.ndarray:
             return np.array([call(fn, ti, "callable") for ti in t]).reshape(-1, 3)
 
         if velocity is not None:
+
             def velocities(t: np.ndarray) -> np.ndarray:
                 return np.array([call(velocity, ti, "velocity callable") for ti in t]).reshape(-1, 3)
         else:
+
             def velocities(t: np.ndarray) -> np.ndarray:
                 fwd, back = poses(t + _FD_STEP_S), poses(t - _FD_STEP_S)
                 diff = fwd - back
@@ -149,7 +153,16 @@ class Path:
 
         first = call(fn, 0.0, "callable")
         start = first if start_pose is None else _check_pose(start_pose)
-        return cls(name, poses, velocities, tuple(float(v) for v in start), float(default_q), _check_range(q_range), float(default_disturbance_m), f"user callable {name}")
+        return cls(
+            name,
+            poses,
+            velocities,
+            tuple(float(v) for v in start),
+            float(default_q),
+            _check_range(q_range),
+            float(default_disturbance_m),
+            f"user callable {name}",
+        )
 
     @classmethod
     def from_csv(cls, file: str | FilePath, **kwargs: Any) -> Path:
@@ -177,7 +190,9 @@ class Path:
         names = [h.strip().lower() for h in header]
         missing = [c for c in ("t", "x", "y", "phi") if c not in names]
         if missing:
-            raise PathError(f"path CSV file {str(file)!r} lacks column(s) {', '.join(missing)}; its header is {header} but t, x, y, phi are required")
+            raise PathError(
+                f"path CSV file {str(file)!r} lacks column(s) {', '.join(missing)}; its header is {header} but t, x, y, phi are required"
+            )
         cols = [names.index(c) for c in ("t", "x", "y", "phi")]
         data = []
         for i, row in enumerate(rows, start=2):  # row 1 is the header
@@ -186,7 +201,9 @@ class Path:
             try:
                 values = [float(row[c]) for c in cols]
             except (IndexError, ValueError):
-                raise PathError(f"path CSV file {str(file)!r} row {i}: expected numbers in columns t, x, y, phi, got {row}") from None
+                raise PathError(
+                    f"path CSV file {str(file)!r} row {i}: expected numbers in columns t, x, y, phi, got {row}"
+                ) from None
             if not all(math.isfinite(v) for v in values):
                 raise PathError(f"path CSV file {str(file)!r} row {i}: non-finite value in {values}")
             if max(abs(v) for v in values) > _MAX_CSV_VALUE:
@@ -195,10 +212,14 @@ class Path:
                     "(t [s], x, y [m], phi [rad]); a chassis path lies well inside that"
                 )
             if data and values[0] <= data[-1][0]:
-                raise PathError(f"path CSV file {str(file)!r} row {i}: t = {values[0]:g} is not greater than the previous t = {data[-1][0]:g}; t must increase strictly")
+                raise PathError(
+                    f"path CSV file {str(file)!r} row {i}: t = {values[0]:g} is not greater than the previous t = {data[-1][0]:g}; t must increase strictly"
+                )
             data.append(values)
         if len(data) < 4:
-            raise PathError(f"path CSV file {str(file)!r} has {len(data)} data row(s); at least 4 are needed for a smooth interpolation")
+            raise PathError(
+                f"path CSV file {str(file)!r} has {len(data)} data row(s); at least 4 are needed for a smooth interpolation"
+            )
         arr = np.array(data)
         t_knots = arr[:, 0]
         xyz = arr[:, 1:].copy()
@@ -270,7 +291,9 @@ def circle() -> Path:
 
 def infinity() -> Path:
     """Path II (paper Eq. 34): figure eight 1.4 m x 1.4 m, 30 s, phi = 0.5 rad; start [1.1, 0.6, 0]; q = 15, range [9, 15]; push 0.1 m."""
-    return Path("infinity", _infinity_pose, _infinity_vel, (1.1, 0.6, 0.0), 15.0, (9.0, 15.0), 0.1, "Path II: infinity, Eq. 34")
+    return Path(
+        "infinity", _infinity_pose, _infinity_vel, (1.1, 0.6, 0.0), 15.0, (9.0, 15.0), 0.1, "Path II: infinity, Eq. 34"
+    )
 
 
 def _vector_path(name: str, pose_fn, vel_fn, description: str) -> Path:
@@ -306,7 +329,9 @@ def _tight_pose(t: np.ndarray) -> np.ndarray:
 
 
 def _tight_vel(t: np.ndarray) -> np.ndarray:
-    return np.stack([0.5 * _TIGHT_W * np.cos(_TIGHT_W * t), 0.5 * _TIGHT_W * np.sin(_TIGHT_W * t), np.zeros_like(t)], axis=1)
+    return np.stack(
+        [0.5 * _TIGHT_W * np.cos(_TIGHT_W * t), 0.5 * _TIGHT_W * np.sin(_TIGHT_W * t), np.zeros_like(t)], axis=1
+    )
 
 
 def line() -> Path:
@@ -345,7 +370,11 @@ def get_path(spec: Any) -> Path:
         text = str(spec)
         if text.lower().endswith(".csv") or FilePath(text).is_file():
             return Path.from_csv(text)
-        raise PathError(f"unknown path {text!r}; valid: {', '.join(PATHS)}, a CSV file (columns t, x, y, phi) or a callable t -> [x, y, phi]")
+        raise PathError(
+            f"unknown path {text!r}; valid: {', '.join(PATHS)}, a CSV file (columns t, x, y, phi) or a callable t -> [x, y, phi]"
+        )
     if callable(spec):
         return Path.from_callable(spec)
-    raise PathError(f"path must be {', '.join(PATHS)}, a CSV file or a callable t -> [x, y, phi]; got {type(spec).__name__}")
+    raise PathError(
+        f"path must be {', '.join(PATHS)}, a CSV file or a callable t -> [x, y, phi]; got {type(spec).__name__}"
+    )

@@ -33,8 +33,8 @@ from typing import Any
 
 import numpy as np
 
-from mecanum_sim.physics.disturbance import Disturbance
 from mecanum_sim.errors import ConfigError
+from mecanum_sim.physics.disturbance import Disturbance
 from mecanum_sim.physics.model import FLOOR_FRICTION_RANGE
 
 __all__ = ["Randomization", "Scenario", "draw_scenario", "parse_randomization"]
@@ -134,7 +134,9 @@ def parse_randomization(spec: Any) -> Randomization:
         if unknown:
             raise ConfigError(f"unknown randomization field(s) {unknown}; valid: {', '.join(valid)}.")
         return Randomization(**spec)
-    raise ConfigError(f"randomization must be 'default', 'none', a dict of Randomization fields or a Randomization, got {spec!r}.")
+    raise ConfigError(
+        f"randomization must be 'default', 'none', a dict of Randomization fields or a Randomization, got {spec!r}."
+    )
 
 
 @dataclass(frozen=True)

@@ -56,17 +56,81 @@ class Task:
 # name -> (id stem, kwargs, what it tests, reward threshold). Thresholds sit between the MPC's worst
 # and the zero action's best return (benchmarks/suite_thresholds.py: MPC 52.9-60.0, zero <= 27.0 of 60).
 _FAMILIES: dict[str, tuple[str, dict, str, float]] = {
-    "paper_circle": ("MecanumPaperCircle", {"path": "circle"}, "paper Path I with the 0.2 m push at 10 s, 1 m start error", 45.0),
-    "paper_circle_nopush": ("MecanumPaperCircleNoPush", {"path": "circle", "disturbance": None}, "paper Path I without the push", 45.0),
+    "paper_circle": (
+        "MecanumPaperCircle",
+        {"path": "circle"},
+        "paper Path I with the 0.2 m push at 10 s, 1 m start error",
+        45.0,
+    ),
+    "paper_circle_nopush": (
+        "MecanumPaperCircleNoPush",
+        {"path": "circle", "disturbance": None},
+        "paper Path I without the push",
+        45.0,
+    ),
     "paper_infinity": ("MecanumPaperInfinity", {"path": "infinity"}, "paper Path II with the 0.1 m push at 10 s", 50.0),
-    "paper_infinity_nopush": ("MecanumPaperInfinityNoPush", {"path": "infinity", "disturbance": None}, "paper Path II without the push", 50.0),
-    "circle": ("MecanumCircle", {"path": "circle", "disturbance": None, "initial_pose": (0.0, 1.0, 0.5)}, "Path I started on the path (learning task)", 55.0),
-    "strafe": ("MecanumStrafe", {"path": "line", "disturbance": None}, "pure sideways motion: roller slip dominates", 55.0),
-    "spin": ("MecanumSpin", {"path": "spin", "disturbance": None}, "heading turning through +-pi while translating", 55.0),
-    "tight_turn": ("MecanumTightTurn", {"path": "tight", "disturbance": None}, "0.5 m circle near the wheel-speed limit", 52.0),
-    "low_friction": ("MecanumLowFriction", {"path": "circle", "disturbance": None, "initial_pose": (0.0, 1.0, 0.5), "variant": "low_friction"}, "Path I on a 0.3-friction floor", 55.0),
-    "payload": ("MecanumPayload", {"path": "circle", "disturbance": None, "initial_pose": (0.0, 1.0, 0.5), "randomization": {"payload_kg": (15.0, 25.0), "com_offset_m": 0.08}}, "15-25 kg payload off the centre of mass", 55.0),
-    "random_push": ("MecanumRandomPush", {"path": "circle", "disturbance": 0.2, "initial_pose": (0.0, 1.0, 0.5), "randomization": {"push_magnitude_m": (0.05, 0.3), "push_direction_rad": (-3.1416, 3.1416), "push_time_s": (5.0, 25.0)}}, "a push of random size, direction and time", 50.0),
+    "paper_infinity_nopush": (
+        "MecanumPaperInfinityNoPush",
+        {"path": "infinity", "disturbance": None},
+        "paper Path II without the push",
+        50.0,
+    ),
+    "circle": (
+        "MecanumCircle",
+        {"path": "circle", "disturbance": None, "initial_pose": (0.0, 1.0, 0.5)},
+        "Path I started on the path (learning task)",
+        55.0,
+    ),
+    "strafe": (
+        "MecanumStrafe",
+        {"path": "line", "disturbance": None},
+        "pure sideways motion: roller slip dominates",
+        55.0,
+    ),
+    "spin": (
+        "MecanumSpin",
+        {"path": "spin", "disturbance": None},
+        "heading turning through +-pi while translating",
+        55.0,
+    ),
+    "tight_turn": (
+        "MecanumTightTurn",
+        {"path": "tight", "disturbance": None},
+        "0.5 m circle near the wheel-speed limit",
+        52.0,
+    ),
+    "low_friction": (
+        "MecanumLowFriction",
+        {"path": "circle", "disturbance": None, "initial_pose": (0.0, 1.0, 0.5), "variant": "low_friction"},
+        "Path I on a 0.3-friction floor",
+        55.0,
+    ),
+    "payload": (
+        "MecanumPayload",
+        {
+            "path": "circle",
+            "disturbance": None,
+            "initial_pose": (0.0, 1.0, 0.5),
+            "randomization": {"payload_kg": (15.0, 25.0), "com_offset_m": 0.08},
+        },
+        "15-25 kg payload off the centre of mass",
+        55.0,
+    ),
+    "random_push": (
+        "MecanumRandomPush",
+        {
+            "path": "circle",
+            "disturbance": 0.2,
+            "initial_pose": (0.0, 1.0, 0.5),
+            "randomization": {
+                "push_magnitude_m": (0.05, 0.3),
+                "push_direction_rad": (-3.1416, 3.1416),
+                "push_time_s": (5.0, 25.0),
+            },
+        },
+        "a push of random size, direction and time",
+        50.0,
+    ),
 }
 
 VERSION = "v1"
@@ -78,8 +142,12 @@ def _build() -> dict[str, Task]:
         steps = int(round(kwargs.get("duration", 30.0) / kwargs.get("control_period", 0.5)))
         tasks[name] = Task(name, f"{stem}-{VERSION}", {"backend": "mujoco", **kwargs}, tests, threshold, steps)
         tasks[f"{name}_kinematic"] = Task(
-            f"{name}_kinematic", f"{stem}Kinematic-{VERSION}", {"backend": "kinematic", **kwargs},
-            f"{tests} (kinematic twin)", threshold, steps,
+            f"{name}_kinematic",
+            f"{stem}Kinematic-{VERSION}",
+            {"backend": "kinematic", **kwargs},
+            f"{tests} (kinematic twin)",
+            threshold,
+            steps,
         )
     return tasks
 

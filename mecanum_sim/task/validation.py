@@ -6,11 +6,19 @@ from typing import Any
 
 import numpy as np
 
-from mecanum_sim.physics.disturbance import Disturbance, check_push_fits, parse_disturbance
 from mecanum_sim.errors import ConfigError
+from mecanum_sim.physics.disturbance import Disturbance, check_push_fits, parse_disturbance
 from mecanum_sim.task.paths import Path
 
-__all__ = ["MAX_EPISODE_STEPS", "PAPER_DISTURBANCE", "episode_disturbance", "episode_duration", "pose3", "real_number", "wheel_command"]
+__all__ = [
+    "MAX_EPISODE_STEPS",
+    "PAPER_DISTURBANCE",
+    "episode_disturbance",
+    "episode_duration",
+    "pose3",
+    "real_number",
+    "wheel_command",
+]
 
 #: Sentinel default of ``disturbance``: the paper's push for the chosen path.
 PAPER_DISTURBANCE = "paper"
@@ -35,7 +43,9 @@ def real_number(value: Any, name: str, unit: str) -> float:
 def pose3(pose: Any, name: str) -> np.ndarray:
     """``pose`` as 3 finite floats [x m, y m, phi rad], or a ConfigError naming it."""
     try:
-        arr = np.asarray(pose, dtype=float) if not isinstance(pose, (str, bytes)) and not np.iscomplexobj(pose) else None
+        arr = (
+            np.asarray(pose, dtype=float) if not isinstance(pose, (str, bytes)) and not np.iscomplexobj(pose) else None
+        )
     except (TypeError, ValueError):
         arr = None
     if arr is None or arr.shape != (3,) or not np.all(np.isfinite(arr)):
@@ -61,7 +71,9 @@ def episode_duration(duration: float, T: float, path: Path) -> float:
     return duration
 
 
-def episode_disturbance(disturbance: object, path: Path, duration: float, episode_s: float, timestep_s: float, control_period_s: float) -> Disturbance | None:
+def episode_disturbance(
+    disturbance: object, path: Path, duration: float, episode_s: float, timestep_s: float, control_period_s: float
+) -> Disturbance | None:
     """The push of an episode: ``"paper"`` is the path's (dropped if the episode ends first); others are parsed.
 
     A push that starts must complete by ``episode_s`` [s], the end of the last
@@ -95,4 +107,3 @@ def wheel_command(action: Any, n_wheels: int, low: np.ndarray, high: np.ndarray)
     if not np.all(np.isfinite(a)):
         raise ValueError(f"Action must be finite, got {a}.")
     return np.clip(a, low, high)
-

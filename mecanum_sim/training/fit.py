@@ -21,10 +21,9 @@ import numpy as np
 from controllers.anfis import ANFIS
 from controllers.mpc import MPCConfig
 from mecanum_sim.io.files import atomic_output
-from mecanum_sim.physics.model import anfis_file
-from mecanum_sim.training.labelling import LabelConfig, TrainingData, collect
-from mecanum_sim.task.paths import get_path
 from mecanum_sim.runs.versions import versions
+from mecanum_sim.task.paths import get_path
+from mecanum_sim.training.labelling import LabelConfig, TrainingData, collect
 
 __all__ = ["TrainConfig", "train", "train_and_save", "train_single_threaded"]
 
@@ -69,7 +68,9 @@ def train(data: TrainingData, cfg: TrainConfig = TrainConfig()) -> tuple[ANFIS, 
     # (ANFISMPCController does the same), so linear consequents never extrapolate.
     lo, hi = Xt.min(axis=0), Xt.max(axis=0)
     X_all = np.clip(data.X, lo, hi)
-    model = ANFIS.from_data(Xt, cfg.n_mfs, mf_type=cfg.mf_type, y=yt, lse_ridge=cfg.lse_ridge, input_names=["dl", "dphi"], output_name="q")
+    model = ANFIS.from_data(
+        Xt, cfg.n_mfs, mf_type=cfg.mf_type, y=yt, lse_ridge=cfg.lse_ridge, input_names=["dl", "dphi"], output_name="q"
+    )
     model.metadata["input_range"] = np.stack([lo, hi], axis=1).tolist()
     kwargs = {"X_check": X_all[check], "y_check": data.q[check]} if check.any() else {}
     hist = model.fit(Xt, yt, epochs=cfg.epochs, method=cfg.method, lse_ridge=cfg.lse_ridge, **kwargs)
@@ -124,7 +125,10 @@ def train_and_save(
     metadata = {
         "path": path_name,
         "q_range": list(path.q_range),
-        "labelling": {"rule": "geometric mean of the candidate q whose kinematic lookahead error is within tie tolerance of the best (mecanum_sim.training)", **asdict(label_cfg)},
+        "labelling": {
+            "rule": "geometric mean of the candidate q whose kinematic lookahead error is within tie tolerance of the best (mecanum_sim.training)",
+            **asdict(label_cfg),
+        },
         "mpc_config": {k: v for k, v in asdict(mpc_config).items()},
         "data_size": int(len(data.q)),
         "training": summary,

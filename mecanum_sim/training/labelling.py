@@ -48,12 +48,24 @@ import numpy as np
 from controllers.anfis_mpc import paper_errors
 from controllers.mpc import MPCConfig, MPCController
 from mecanum_sim.errors import ConfigError
-from mecanum_sim.runs.store import job
 from mecanum_sim.io.files import atomic_output
 from mecanum_sim.physics.kinematics import integrate_pose
+from mecanum_sim.runs.store import job
 from mecanum_sim.task.paths import PAPER_PATHS, get_path
 
-__all__ = ["MuJoCoPlant", "KinematicPlant", "LabelConfig", "LabelJob", "TrainingData", "candidate_grid", "collect", "label_run", "label_step", "period_cost", "tie_label"]
+__all__ = [
+    "MuJoCoPlant",
+    "KinematicPlant",
+    "LabelConfig",
+    "LabelJob",
+    "TrainingData",
+    "candidate_grid",
+    "collect",
+    "label_run",
+    "label_step",
+    "period_cost",
+    "tie_label",
+]
 
 
 @dataclass(frozen=True)
@@ -83,7 +95,14 @@ class LabelConfig:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < (2 if name == "candidates" else 1):
                 raise ConfigError(f"{name} must be an integer >= {2 if name == 'candidates' else 1}, got {v!r}")
-        for name in ("heading_weight", "tie_relative", "tie_absolute", "start_offset_m", "start_heading_rad", "disturbance_max_m"):
+        for name in (
+            "heading_weight",
+            "tie_relative",
+            "tie_absolute",
+            "start_offset_m",
+            "start_heading_rad",
+            "disturbance_max_m",
+        ):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
                 raise ConfigError(f"{name} must be a finite number >= 0, got {v!r}")
@@ -151,7 +170,9 @@ class MuJoCoPlant:
         from mecanum_sim.physics.backends import MuJoCoBackend
 
         self.real = real_env
-        self.world = MuJoCoBackend(real_env.model, real_env.robot, real_env.control_period, real_env.physics.faults.limits)
+        self.world = MuJoCoBackend(
+            real_env.model, real_env.robot, real_env.control_period, real_env.physics.faults.limits
+        )
         self.end_step = real_env.n_steps
 
     def begin(self, pose: np.ndarray) -> None:
@@ -261,13 +282,20 @@ def label_run(job: LabelJob) -> dict:
 def _collect_run(job: LabelJob) -> tuple[np.ndarray, np.ndarray]:
     """One labelled run: ``(X (n, 2), q (n,))``."""
     cfg, path_name, run, mpc_config = job.config, job.path, job.run, job.mpc
-    from mecanum_sim.task.env import MecanumTrackEnv
     from mecanum_sim.runs.runner import REFERENCE_MARGIN_STEPS
+    from mecanum_sim.task.env import MecanumTrackEnv
 
     path = get_path(path_name)
     offset, extra = _run_variation(cfg, path_name, run)
     # The labelling runs set their own start variations: no seeded randomisation on top.
-    common = dict(path=path, backend=cfg.backend, control_period=cfg.control_period_s, duration=cfg.duration_s, max_distance_error=None, randomization="none")
+    common = dict(
+        path=path,
+        backend=cfg.backend,
+        control_period=cfg.control_period_s,
+        duration=cfg.duration_s,
+        max_distance_error=None,
+        randomization="none",
+    )
     env = MecanumTrackEnv(initial_pose=np.asarray(path.start_pose) + offset, **common, **extra)
     M = env.wheel_to_body
     mpc = MPCController(M, replace(mpc_config, control_period_s=cfg.control_period_s))
@@ -283,7 +311,9 @@ def _collect_run(job: LabelJob) -> tuple[np.ndarray, np.ndarray]:
     X, y = [], []
     for k in range(env.n_steps):
         pose = info["pose"]
-        q, _ = label_step(mpc, reference, k, pose, candidates, cfg.lookahead_steps, M, cfg.control_period_s, *rule, plant)
+        q, _ = label_step(
+            mpc, reference, k, pose, candidates, cfg.lookahead_steps, M, cfg.control_period_s, *rule, plant
+        )
         X.append(paper_errors(pose, reference[k]))
         y.append(q)
         s = mpc.step(k, pose, q=q)
@@ -316,7 +346,9 @@ def collect(
     from mecanum_sim.runs.engine.serial import SerialEngine
 
     if path_name not in PAPER_PATHS:
-        raise ConfigError(f"training data is collected on the paper's paths; got {path_name!r}, valid: {', '.join(PAPER_PATHS)}")
+        raise ConfigError(
+            f"training data is collected on the paper's paths; got {path_name!r}, valid: {', '.join(PAPER_PATHS)}"
+        )
     engine = engine if engine is not None else SerialEngine()
     jobs = [LabelJob(cfg, path_name, run, mpc_config) for run in range(cfg.runs)]
     results = engine.map(label_run, jobs, progress=progress, desc=f"{path_name} labelled runs", store=store)

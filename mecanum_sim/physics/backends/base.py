@@ -21,9 +21,9 @@ from typing import Any, Protocol, runtime_checkable
 import mujoco
 import numpy as np
 
+from mecanum_sim.errors import ConfigError
 from mecanum_sim.physics.backends.faults import Fault
 from mecanum_sim.physics.disturbance import Disturbance, PushReport
-from mecanum_sim.errors import ConfigError
 from mecanum_sim.physics.frames import FrameSampler
 from mecanum_sim.physics.robot import RobotSpec
 

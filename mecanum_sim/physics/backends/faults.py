@@ -117,7 +117,9 @@ class FaultMonitor:
         up = float(data.xmat[index.body][8])
         tilt = float(np.arccos(np.clip(up, -1.0, 1.0)))
         if tilt > lim.max_tilt_rad:
-            return Fault("tilted", f"chassis tilted by {np.rad2deg(tilt):.1f} deg (limit {np.rad2deg(lim.max_tilt_rad):.0f} deg)")
+            return Fault(
+                "tilted", f"chassis tilted by {np.rad2deg(tilt):.1f} deg (limit {np.rad2deg(lim.max_tilt_rad):.0f} deg)"
+            )
         wheel_drop = self._wheel_height0 - data.xpos[index.wheel_bodies, 2]
         radius = self.robot.geometry.rolling_radius
         if z < self._height0 - lim.sink_m or np.any(wheel_drop > 0.5 * radius):
@@ -127,7 +129,9 @@ class FaultMonitor:
                 f"largest wheel drop {wheel_drop.max():.4f} m (limit half the rolling radius)",
             )
         if z > self._height0 + lim.lift_m:
-            return Fault("airborne", f"chassis height {z:.4f} m, more than {lim.lift_m} m above the start {self._height0:.4f} m")
+            return Fault(
+                "airborne", f"chassis height {z:.4f} m, more than {lim.lift_m} m above the start {self._height0:.4f} m"
+            )
         return None
 
     def _check_speed(self, data: mujoco.MjData) -> Fault | None:
@@ -135,7 +139,11 @@ class FaultMonitor:
         speed = float(np.hypot(*data.qvel[index.qvel : index.qvel + 2]))
         yaw_rate = abs(float(data.qvel[index.qvel + 5]))
         wheel = np.abs(data.qvel[index.wheel_dofs])
-        if speed > lim.max_speed_mps or yaw_rate > lim.max_yaw_rate or np.any(wheel > lim.max_wheel_speed_factor * self._wheel_limit):
+        if (
+            speed > lim.max_speed_mps
+            or yaw_rate > lim.max_yaw_rate
+            or np.any(wheel > lim.max_wheel_speed_factor * self._wheel_limit)
+        ):
             return Fault(
                 "overspeed",
                 f"chassis speed {speed:.3g} m/s (limit {lim.max_speed_mps}), yaw rate {yaw_rate:.3g} rad/s "

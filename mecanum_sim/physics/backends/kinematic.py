@@ -15,9 +15,15 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from mecanum_sim.physics.backends.base import PhysicsParameters, PlanarState, PushEvent, StepOutcome, substeps_per_period
-from mecanum_sim.physics.disturbance import jump_report
 from mecanum_sim.errors import ConfigError
+from mecanum_sim.physics.backends.base import (
+    PhysicsParameters,
+    PlanarState,
+    PushEvent,
+    StepOutcome,
+    substeps_per_period,
+)
+from mecanum_sim.physics.disturbance import jump_report
 from mecanum_sim.physics.frames import FrameSampler
 from mecanum_sim.physics.kinematics import integrate_pose
 from mecanum_sim.physics.robot import RobotSpec
@@ -115,6 +121,8 @@ class KinematicBackend:
 
     def set_state(self, state: _Snapshot) -> None:
         if not isinstance(state, _Snapshot) or state.backend != self.name or state.n_wheels != self.robot.n_wheels:
-            raise ConfigError("this state comes from another backend or robot; restore it on an env made with the same arguments")
+            raise ConfigError(
+                "this state comes from another backend or robot; restore it on an env made with the same arguments"
+            )
         self._period = state.period
         self.state = state.state

@@ -19,10 +19,16 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from mecanum_sim.physics.backends.base import PhysicsParameters, PlanarState, PushEvent, StepOutcome, substeps_per_period
+from mecanum_sim.errors import ConfigError
+from mecanum_sim.physics.backends.base import (
+    PhysicsParameters,
+    PlanarState,
+    PushEvent,
+    StepOutcome,
+    substeps_per_period,
+)
 from mecanum_sim.physics.backends.faults import FaultLimits, FaultMonitor
 from mecanum_sim.physics.backends.kinematic import place_chassis
-from mecanum_sim.errors import ConfigError
 from mecanum_sim.physics.frames import FrameSampler
 from mecanum_sim.physics.kinematics import twist_between, wrap_angle
 from mecanum_sim.physics.push import LivePush, apply_jump, plan_push, start_push
@@ -56,7 +62,11 @@ class MuJoCoBackend:
     name = "mujoco"
 
     def __init__(
-        self, model: mujoco.MjModel, robot: RobotSpec, control_period_s: float, fault_limits: FaultLimits = FaultLimits()
+        self,
+        model: mujoco.MjModel,
+        robot: RobotSpec,
+        control_period_s: float,
+        fault_limits: FaultLimits = FaultLimits(),
     ) -> None:
         self.model = model
         self.data = mujoco.MjData(model)
@@ -69,8 +79,11 @@ class MuJoCoBackend:
         self.faults = FaultMonitor(model, robot, fault_limits)
         self._floor = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "floor")
         body = robot.index.body
-        self._nominal = (None if self._floor < 0 else float(model.geom_friction[self._floor, 0]),
-                         float(model.body_mass[body]), model.body_ipos[body].copy())
+        self._nominal = (
+            None if self._floor < 0 else float(model.geom_friction[self._floor, 0]),
+            float(model.body_mass[body]),
+            model.body_ipos[body].copy(),
+        )
         self.state = PlanarState.at_rest(np.zeros(3), robot.n_wheels)
 
     def configure(self, physics: PhysicsParameters) -> None:
@@ -183,7 +196,9 @@ class MuJoCoBackend:
             or state.backend != self.name
             or state.physics.shape != (mujoco.mj_stateSize(self.model, _STATE_SPEC),)
         ):
-            raise ConfigError("this state comes from an env with another backend or model; restore it on an env made with the same arguments")
+            raise ConfigError(
+                "this state comes from an env with another backend or model; restore it on an env made with the same arguments"
+            )
         self._period = state.period
         self.state = state.state
         self._pulse = state.pulse

@@ -19,14 +19,24 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
+from mecanum_sim.errors import ConfigError
 from mecanum_sim.runs.engine.base import Completed, Engine, default_workers
 from mecanum_sim.runs.engine.jobs import rollout_metrics
 from mecanum_sim.runs.engine.local import LocalEngine
 from mecanum_sim.runs.engine.ray_engine import RayEngine
 from mecanum_sim.runs.engine.serial import SerialEngine
-from mecanum_sim.errors import ConfigError
 
-__all__ = ["ENGINES", "Completed", "Engine", "LocalEngine", "RayEngine", "SerialEngine", "default_workers", "make_engine", "rollout_metrics"]
+__all__ = [
+    "ENGINES",
+    "Completed",
+    "Engine",
+    "LocalEngine",
+    "RayEngine",
+    "SerialEngine",
+    "default_workers",
+    "make_engine",
+    "rollout_metrics",
+]
 
 
 #: Engine factories by name: ``factory(workers=None, **options) -> Engine``.
@@ -52,6 +62,8 @@ def make_engine(name: str = "local", *, workers: int | None = None, address: str
     if name not in ENGINES:
         raise ConfigError(f"unknown engine {name!r}; available: {', '.join(ENGINES)}")
     if address is not None and name != "ray":
-        raise ConfigError(f"a cluster address applies to the ray engine only (got engine {name!r}, address {address!r})")
+        raise ConfigError(
+            f"a cluster address applies to the ray engine only (got engine {name!r}, address {address!r})"
+        )
     options = {} if address is None else {"address": address}
     return ENGINES[name](workers, **options)

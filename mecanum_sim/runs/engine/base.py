@@ -21,9 +21,9 @@ import time
 from collections.abc import Callable, Iterable, Iterator
 from typing import TYPE_CHECKING, Any, Generic, NamedTuple, TypeVar
 
+from mecanum_sim.errors import ConfigError
 from mecanum_sim.runs.engine.progress import progress_bar
 from mecanum_sim.runs.engine.worker import Outcome
-from mecanum_sim.errors import ConfigError
 
 if TYPE_CHECKING:
     from mecanum_sim.runs.store import ResultStore
@@ -65,7 +65,9 @@ def check_workers(workers: int | None) -> int:
     if workers is None:
         return default_workers()
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
-        raise ConfigError(f"workers must be an integer >= 1 (or None: one per core, {default_workers()} here), got {workers!r}")
+        raise ConfigError(
+            f"workers must be an integer >= 1 (or None: one per core, {default_workers()} here), got {workers!r}"
+        )
     return workers
 
 
@@ -124,7 +126,15 @@ class Engine(abc.ABC):
         """
 
     # ------------------------------------------------------------------- API
-    def map(self, fn: Callable[[J], R], jobs: Iterable[J], *, progress: bool = True, desc: str = "rollouts", store: ResultStore | None = None) -> list[R]:
+    def map(
+        self,
+        fn: Callable[[J], R],
+        jobs: Iterable[J],
+        *,
+        progress: bool = True,
+        desc: str = "rollouts",
+        store: ResultStore | None = None,
+    ) -> list[R]:
         """``[fn(job) for job in jobs]``, run on this engine; results in job order.
 
         Args:
@@ -149,7 +159,13 @@ class Engine(abc.ABC):
         return results
 
     def imap_unordered(
-        self, fn: Callable[[J], R], jobs: Iterable[J], *, progress: bool = True, desc: str = "rollouts", store: ResultStore | None = None
+        self,
+        fn: Callable[[J], R],
+        jobs: Iterable[J],
+        *,
+        progress: bool = True,
+        desc: str = "rollouts",
+        store: ResultStore | None = None,
     ) -> Iterator[Completed[R]]:
         """Like :meth:`map`, but yield each :class:`Completed` as it finishes (stored ones first).
 

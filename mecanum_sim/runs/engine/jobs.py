@@ -24,7 +24,11 @@ def rollout_metrics(spec) -> dict[str, float | int | str]:
     from mecanum_sim.runs.experiments import run_spec
 
     result = run_spec(spec)
-    return {**result.metrics.to_dict(), "termination_reason": result.termination_reason, "end_time_s": float(result.t[-1])}
+    return {
+        **result.metrics.to_dict(),
+        "termination_reason": result.termination_reason,
+        "end_time_s": float(result.t[-1]),
+    }
 
 
 def reproducible(metrics: dict) -> dict:

@@ -36,8 +36,12 @@ class LocalEngine(Engine):
 
     def _start(self) -> None:
         with one_blas_thread():
-            self._pool = ProcessPoolExecutor(max_workers=self.workers, mp_context=multiprocessing.get_context("spawn"), initializer=init_worker,
-                                             initargs=(mujoco_log_settings(),))
+            self._pool = ProcessPoolExecutor(
+                max_workers=self.workers,
+                mp_context=multiprocessing.get_context("spawn"),
+                initializer=init_worker,
+                initargs=(mujoco_log_settings(),),
+            )
             # A spawn pool starts a worker per submit while none is idle: as many
             # warm-ups as workers start them all, inside the one-BLAS-thread environment.
             warm = [self._pool.submit(warm_up) for _ in range(self.workers)]
@@ -58,7 +62,9 @@ class LocalEngine(Engine):
 
     def _run(self, fn: Callable, jobs: list, want_versions: bool) -> Iterator[tuple[int, Outcome]]:
         self.start()
-        futures: dict[Future, int] = {self._pool.submit(execute, fn, job, want_versions): k for k, job in enumerate(jobs)}
+        futures: dict[Future, int] = {
+            self._pool.submit(execute, fn, job, want_versions): k for k, job in enumerate(jobs)
+        }
         finished = False
         try:
             pending = set(futures)
@@ -68,9 +74,11 @@ class LocalEngine(Engine):
                     try:
                         outcome = future.result()
                     except BrokenProcessPool as exc:
-                        raise mark_job(RuntimeError("a worker process died (killed, or a crash in native code)"), futures[future]) from exc
+                        raise mark_job(
+                            RuntimeError("a worker process died (killed, or a crash in native code)"), futures[future]
+                        ) from exc
                     except Exception as exc:
-                        raise mark_job(exc, futures[future])
+                        raise mark_job(exc, futures[future]) from None
                     yield futures[future], outcome
             finished = True
         finally:

@@ -26,7 +26,9 @@ def progress_enabled(quiet: bool = False, stream: TextIO | None = None) -> bool:
     return bool(isatty and isatty())
 
 
-def progress_bar(total: int, *, desc: str = "rollouts", quiet: bool = False, resumed: int = 0, stream: TextIO | None = None) -> tqdm:
+def progress_bar(
+    total: int, *, desc: str = "rollouts", quiet: bool = False, resumed: int = 0, stream: TextIO | None = None
+) -> tqdm:
     """A tqdm bar over ``total`` jobs (disabled per :func:`progress_enabled`).
 
     Args:

@@ -18,9 +18,9 @@ import logging
 import re
 from collections.abc import Callable, Iterator
 
+from mecanum_sim.errors import ConfigError
 from mecanum_sim.runs.engine.base import Engine, mark_job
 from mecanum_sim.runs.engine.worker import BLAS_ENV, Outcome, execute, warm_up
-from mecanum_sim.errors import ConfigError
 
 __all__ = ["RayEngine", "check_address"]
 
@@ -31,7 +31,9 @@ def check_address(address: str | None) -> str | None:
     """``address`` validated: None (start Ray locally), ``"auto"``, ``HOST:PORT`` or ``ray://HOST:PORT``."""
     if address is None or address == "auto" or (isinstance(address, str) and _ADDRESS.match(address)):
         return address
-    raise ConfigError(f"Ray address must be 'auto' (the cluster this machine is in) or HOST:PORT (ray://HOST:PORT for Ray Client), got {address!r}")
+    raise ConfigError(
+        f"Ray address must be 'auto' (the cluster this machine is in) or HOST:PORT (ray://HOST:PORT for Ray Client), got {address!r}"
+    )
 
 
 def _import_ray():
@@ -93,7 +95,7 @@ class RayEngine(Engine):
                     try:
                         outcome = ray.get(ref)
                     except Exception as exc:  # Ray re-raises the task's exception (an instance of its class)
-                        raise mark_job(exc, position[ref])
+                        raise mark_job(exc, position[ref]) from None
                     yield position[ref], outcome
         finally:
             for ref in pending:

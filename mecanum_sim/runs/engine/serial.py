@@ -8,9 +8,9 @@ from __future__ import annotations
 
 from collections.abc import Callable, Iterator
 
+from mecanum_sim.errors import ConfigError
 from mecanum_sim.runs.engine.base import Engine, mark_job
 from mecanum_sim.runs.engine.worker import Outcome, execute
-from mecanum_sim.errors import ConfigError
 
 __all__ = ["SerialEngine"]
 
@@ -23,7 +23,9 @@ class SerialEngine(Engine):
     def __init__(self, workers: int | None = 1):
         super().__init__(1 if workers is None else workers)
         if self.workers != 1:
-            raise ConfigError(f"the serial engine runs one job at a time; got workers={workers!r} (use --engine local for a pool)")
+            raise ConfigError(
+                f"the serial engine runs one job at a time; got workers={workers!r} (use --engine local for a pool)"
+            )
 
     def _start(self) -> None:
         pass
@@ -33,5 +35,5 @@ class SerialEngine(Engine):
             try:
                 outcome = execute(fn, job, want_versions)
             except Exception as exc:
-                raise mark_job(exc, position)
+                raise mark_job(exc, position) from None
             yield position, outcome
