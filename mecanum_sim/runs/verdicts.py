@@ -13,14 +13,31 @@ same value wins.
 from __future__ import annotations
 
 from collections import Counter
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+from pathlib import Path as FilePath
 
 import numpy as np
 
 from mecanum_sim.errors import ConfigError
-from mecanum_sim.runs.stats import PairedComparison, paired_comparison
+from mecanum_sim.runs.experiments import RolloutSpec
+from mecanum_sim.runs.stats import PairedComparison, paired_comparison, summarize
+from mecanum_sim.runs.store import job
 
-__all__ = ["WINDOWS", "VERDICT_METRICS", "window_set", "holm", "Verdict", "verdicts", "selection_stability"]
+__all__ = [
+    "WINDOWS",
+    "VERDICT_METRICS",
+    "VerdictArm",
+    "VerdictCell",
+    "parse_arm",
+    "verdict_jobs",
+    "verdict_metrics",
+    "window_set",
+    "holm",
+    "Verdict",
+    "verdicts",
+    "selection_stability",
+    "analyse",
+]
 
 #: Scoring windows: name -> start time [s] (0: the whole run).
 WINDOWS = {"from 5 s": 5.0, "from 10 s": 10.0, "from 15 s": 15.0, "whole run": 0.0}
@@ -37,6 +54,107 @@ def window_set(result) -> dict[str, dict[str, float]]:
         m = rescore(result, start).to_dict()
         out[name] = {k: float(m[k]) for k in VERDICT_METRICS}
     return out
+
+
+@dataclass(frozen=True)
+class VerdictCell:
+    """Backend, path, push and what the controller sees."""
+
+    backend: str
+    path: str
+    pushed: bool
+    feedback: str
+
+    @property
+    def label(self) -> str:
+        push = "push" if self.pushed else "no push"
+        return f"{self.backend} {self.path} {push} {self.feedback}"
+
+
+@dataclass(frozen=True)
+class VerdictArm:
+    """One controller configuration: label, controller, parameters, MPC overrides and ANFIS folder."""
+
+    label: str
+    controller: str
+    params: tuple = ()
+    anfis_dir: str | None = None
+    q: float | None = None
+
+
+def parse_arm(text: str) -> VerdictArm:
+    """An arm from ``CONTROLLER[@PARAMS.json][+ANFIS_DIR]`` or ``q=<value>`` (the fixed MPC at that q).
+
+    ``ANFIS_DIR`` holds ``anfis_<path>.json`` files (``mecanum-sim train-anfis --out-dir``).
+    """
+    from mecanum_sim.runs.factories import CONTROLLERS
+    from mecanum_sim.runs.params import read_params
+
+    if text.startswith("q="):
+        try:
+            return VerdictArm(text, "mpc", q=float(text[2:]))
+        except ValueError:
+            raise ConfigError(f"arm {text!r}: q=<number> expected") from None
+    head, _, anfis_dir = text.partition("+")
+    controller, at, file = head.partition("@")
+    if controller not in CONTROLLERS:
+        raise ConfigError(f"arm {text!r}: unknown controller {controller!r}; valid: {', '.join(CONTROLLERS.names())}")
+    params = read_params(file, controller).params if at else {}
+    if anfis_dir and not FilePath(anfis_dir).is_dir():
+        raise ConfigError(f"arm {text!r}: ANFIS folder {anfis_dir!r} does not exist")
+    if anfis_dir and controller != "anfis-mpc":
+        raise ConfigError(f"arm {text!r}: only anfis-mpc takes an ANFIS folder (+DIR)")
+    label = (
+        controller + (f"@{FilePath(file).stem}" if at else "") + (f"+{FilePath(anfis_dir).name}" if anfis_dir else "")
+    )
+    return VerdictArm(label, controller, tuple(sorted(params.items())), anfis_dir or None)
+
+
+def _spec(cell: VerdictCell, arm: VerdictArm, seed: int, base: RolloutSpec) -> RolloutSpec:
+    from mecanum_sim.physics.model import anfis_file
+    from mecanum_sim.runs.factories import default_anfis_file, file_sha256
+
+    anfis = digest = None
+    if arm.controller == "anfis-mpc":
+        anfis = str(anfis_file(cell.path, arm.anfis_dir) if arm.anfis_dir else default_anfis_file(cell.path))
+        if not FilePath(anfis).is_file():
+            raise ConfigError(f"arm {arm.label!r}: ANFIS file {anfis!r} does not exist")
+        digest = file_sha256(anfis)
+    return replace(
+        base,
+        path=cell.path,
+        controller=arm.controller,
+        q=arm.q,
+        anfis=anfis,
+        anfis_sha256=digest,
+        backend=cell.backend,
+        disturbance="paper" if cell.pushed else None,
+        seed=seed,
+        feedback=cell.feedback,
+        params=dict(arm.params),
+    )
+
+
+def verdict_jobs(
+    cells: list[VerdictCell], arms: list[VerdictArm], seeds: list[int], base: RolloutSpec
+) -> list[tuple[VerdictCell, VerdictArm, int, RolloutSpec]]:
+    """Every (cell, arm, seed) with its rollout spec (``base`` holds the shared settings), in a fixed order."""
+    if len({a.label for a in arms}) != len(arms):
+        raise ConfigError(f"arms must have distinct labels, got {[a.label for a in arms]}")
+    return [(c, a, s, _spec(c, a, s, base)) for c in cells for a in arms for s in seeds]
+
+
+@job("mecanum_sim.verdicts.verdict_metrics")
+def verdict_metrics(spec: RolloutSpec) -> dict:
+    """Engine job: run ``spec``; its :func:`window_set`, how it ended and its belief error (JSON values)."""
+    from mecanum_sim.runs.experiments import run_spec
+
+    result = run_spec(spec)
+    return {
+        "windows": window_set(result),
+        "termination_reason": result.termination_reason,
+        "estimate_error_peak_m": float(getattr(result.metrics, "estimate_error_peak_m", 0.0)),
+    }
 
 
 def holm(p_values) -> np.ndarray:
@@ -134,4 +252,56 @@ def selection_stability(scores: np.ndarray, labels: list[str], splits: int = 20,
         "most_often": wins.most_common(1)[0][0],
         "reported": reported,
         "splits": splits,
+    }
+
+
+def analyse(jobs: list, results: list[dict], candidate: str, window: str = "from 15 s", splits: int = 20) -> dict:
+    """The verdict tables of :func:`verdict_jobs` ``jobs`` and their :func:`verdict_metrics` ``results``.
+
+    Returns ``{"summaries": rows of arm means per cell, "verdicts": Holm-corrected verdicts of ``candidate``
+    against every other arm, "selection": best-fixed-q stability per cell (when ``q=`` arms exist)}``.
+    """
+    by = {(c, a.label, s): r for (c, a, s, _), r in zip(jobs, results)}
+    cells = list(dict.fromkeys(c for c, _, _, _ in jobs))
+    arms = list(dict.fromkeys(a.label for _, a, _, _ in jobs))
+    seeds = list(dict.fromkeys(s for _, _, s, _ in jobs))
+    if candidate not in arms:
+        raise ConfigError(f"candidate {candidate!r} is not an arm; arms: {', '.join(arms)}")
+    values = {
+        (c.label, a, w, m): np.array([by[(c, a, s)]["windows"][w][m] for s in seeds])
+        for c in cells
+        for a in arms
+        for w in WINDOWS
+        for m in VERDICT_METRICS
+    }
+    fixed_q = [a for a in arms if a.startswith("q=")]
+    named = [a for a in arms if a not in fixed_q]
+    summaries = []
+    for c in cells:
+        for a in named:
+            failed = sum(by[(c, a, s)]["termination_reason"] != "duration" for s in seeds)
+            belief = np.mean([by[(c, a, s)]["estimate_error_peak_m"] for s in seeds])
+            stats = {m: summarize(values[(c.label, a, window, m)]) for m in ("dl_peak", "dphi_peak")}
+            summaries.append(
+                {
+                    "cell": c.label,
+                    "arm": a,
+                    "n": len(seeds),
+                    "failed": int(failed),
+                    "estimate_error_peak_cm": float(100 * belief),
+                    **stats,
+                }
+            )
+    pairs = [(c.label, candidate, b) for c in cells for b in named if b != candidate]
+    selection = {}
+    if len(fixed_q) >= 2:
+        for c in cells:
+            scores = np.array([values[(c.label, q, window, "dl_peak")] for q in fixed_q])
+            selection[c.label] = selection_stability(scores, fixed_q, splits=splits)
+    return {
+        "summaries": summaries,
+        "verdicts": verdicts(values, pairs),
+        "selection": selection,
+        "window": window,
+        "seeds": seeds,
     }
