@@ -19,9 +19,9 @@ def add_parser(sub) -> None:
         "verdicts",
         help="a candidate controller against every other arm: paired seeds, Holm-corrected, every scoring window",
         description=(
-            "Runs every arm in every cell (backend x path x push x feedback) on the same seeds and compares the first "
-            "arm with each other one: P_or of the means (Eq. 32) with a paired bootstrap CI and the win rate, for the dl "
-            "and dphi peak and RMS from --window, and the dl peak from 5, 10 and 15 s and the whole-run dl RMS. Every "
+            "Runs every arm in every cell (backend x path x push x feedback) on the same seeds and compares the "
+            "first arm with each other one: P_or of the means (Eq. 32) with a paired bootstrap CI and the win rate, "
+            "for the dl and dphi peak and RMS from --window, and the dl peak from 5, 10 and 15 s and the whole-run dl RMS. Every "
             "test of the table is corrected together (Holm-Bonferroni); * marks significance after the correction. "
             "q=<value> arms are the fixed MPC at that q: the best of them is picked on half the seeds and reported on "
             "the other half, over --splits random splits, to show how stable that choice is."
@@ -163,10 +163,11 @@ def markdown(report: dict) -> str:
         )
     lines += [
         "",
-        f"P_or = (baseline - candidate) / baseline of the means (> 0: the candidate's error is smaller), win = share of "
-        f"seeds it is better; * = significant after Holm-Bonferroni over all {len(report['verdicts'])} tests of this table.",
+        "P_or = (baseline - candidate) / baseline of the means (> 0: the candidate's error is smaller), "
+        f"win = share of seeds it is better; * = significant after Holm-Bonferroni over all "
+        f"{len(report['verdicts'])} tests of this table.",
         "",
-        f"| cell | candidate vs | dl peak | dphi peak | dl RMS | dphi RMS | dl peak from 5 / 10 / 15 s, dl RMS whole run |",
+        "| cell | candidate vs | dl peak | dphi peak | dl RMS | dphi RMS | dl peak from 5/10/15 s, dl RMS whole run |",
         "|---|---|---|---|---|---|---|",
     ]
     index = {(v.cell, v.baseline, v.window, v.metric): v for v in report["verdicts"]}
