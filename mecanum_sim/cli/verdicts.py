@@ -22,7 +22,8 @@ def add_parser(sub) -> None:
             "Runs every arm in every cell (backend x path x push x feedback) on the same seeds and compares the "
             "first arm with each other one: P_or of the means (Eq. 32) with a paired bootstrap CI and the win rate, "
             "for the dl and dphi peak and RMS from --window, and the dl peak from 5, 10 and 15 s and the whole-run "
-            "dl RMS. Every test of the table is corrected together (Holm-Bonferroni); * marks significance after the correction. "
+            "dl RMS. Every test of the table is corrected together (Holm-Bonferroni); * marks significance "
+            "after the correction. "
             "q=<value> arms are the fixed MPC at that q: the best of them is picked on half the seeds and reported on "
             "the other half, over --splits random splits, to show how stable that choice is."
         ),
