@@ -95,6 +95,8 @@ nav:
       - The push: push.md
       - Sensors and estimation: sensing.md
       - The controllers: controllers.md
+      - The MPC in depth: mpc.md
+      - The ANFIS in depth: anfis.md
       - Many rollouts (engine, store): runs.md
       - Tuning: tuning.md
       - Recordings and video: recordings.md
