@@ -14,8 +14,9 @@ exclude_docs: |
   griffe_roles.py
   results/compare_store.jsonl
 
+# A page missing from the nav is reported by tests/test_docs.py (naming it); links and anchors fail here.
 validation:
-  omitted_files: warn
+  omitted_files: info
   absolute_links: warn
   unrecognized_links: warn
   anchors: warn
