@@ -1,18 +1,7 @@
-"""Path-tracking controllers for a Mecanum (or any omni-directional) chassis: pure numpy + OSQP.
+"""Path-tracking controllers for an omni-directional chassis (numpy, OSQP, scipy; never imports ``mecanum_sim``).
 
-This package never imports ``mecanum_sim``: a controller is handed plain
-arrays and values (the 3 x n wheel-to-body matrix, the wheel-speed limit, the
-control period, the pose, the reference sampled at the control period) so it
-can be tested without MuJoCo and used on a real robot.
-
-Modules: :mod:`~controllers.mpc` (the paper's MPC), :mod:`~controllers.anfis`
-(the ANFIS network and its training), :mod:`~controllers.anfis_mpc` (the MPC
-with q chosen by the ANFIS), :mod:`~controllers.feedforward` (open-loop
-baseline), :mod:`~controllers.pid`, :mod:`~controllers.fuzzy_pid` and
-:mod:`~controllers.preview` (feedback baselines on
-:mod:`~controllers.baseline`), :mod:`~controllers.se2` (angles, errors, chords),
-:mod:`~controllers.paper` (the paper's constants), :mod:`~controllers.types`
-(errors, step report, controller protocol).
+A controller gets plain values (the 3 x n wheel-to-body matrix, the wheel-speed limit, the control
+period, the pose, the reference sampled at the control period), so it runs without MuJoCo.
 """
 
 from controllers.anfis import ANFIS, ANFISFormatError

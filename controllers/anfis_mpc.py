@@ -1,17 +1,8 @@
-"""ANFIS-MPC (the paper's Sec. 3.3, Fig. 5): the MPC with its weight ratio q chosen online by an ANFIS.
+"""ANFIS-MPC (the paper's Sec. 3.3, Fig. 5): the MPC with its weight ratio q chosen every step by an ANFIS.
 
-Every control step the controller measures the paper's Eq. 29 errors against
-the time-indexed reference,
-
-    dl   = 100 * |p_ref,k - p|          (distance error, cm)
-    dphi = 100 * wrap(phi_ref,k - phi)  (signed heading error, 0.01 rad)
-
-evaluates the trained ANFIS on (dl, dphi) (saturated to the ANFIS's universe
-of discourse, ``metadata["input_range"]``, when the file has one: the range
-it was trained on), clips the output to the path's q
-range (Path I (13, 50), Path II [9, 15]; the closed interval, since a clipped
-value has to be attainable) and solves the MPC with Q_i = diag(q, q, 1)
-(Eq. 30). The MPC's solver is built once; only q's values change.
+The ANFIS sees the Eq. 29 errors ``dl = 100 |p_ref,k - p|`` [cm] and ``dphi = 100 wrap(phi_ref,k - phi)``
+[0.01 rad], saturated to the range it was trained on (``metadata["input_range"]``); its output, clipped to the path's
+closed q range, is the q of Q_i = diag(q, q, 1) (Eq. 30) the MPC solves with.
 """
 
 from __future__ import annotations
@@ -36,32 +27,14 @@ __all__ = ["ANFISMPCController", "ANFISMPCStep", "paper_errors"]
 
 
 def paper_errors(pose: np.ndarray, reference: np.ndarray) -> tuple[float, float]:
-    """The paper's Eq. 29, the ANFIS inputs.
-
-    Args:
-        pose: Measured pose [x, y, phi] [m, m, rad], (3,).
-        reference: Reference pose [x, y, phi] [m, m, rad], (3,).
-
-    Returns:
-        ``(dl, dphi)``: 100 x the distance error [m] and 100 x the wrapped
-        heading error ref - real [rad] (:func:`controllers.se2.tracking_errors`).
-    """
+    """The paper's Eq. 29 ``(dl, dphi)``: 100 x :func:`controllers.se2.tracking_errors` of pose against reference."""
     distance, heading = tracking_errors(pose, reference)
     return 100.0 * distance, 100.0 * heading
 
 
 @dataclass(frozen=True)
 class ANFISMPCStep:
-    """One ANFIS-MPC step (a :class:`~controllers.types.StepReport`): the MPC's report plus what the ANFIS saw and said.
-
-    Attributes:
-        u, ok, status, iterations, solve_time_s, predicted_poses: As the MPC's step.
-        q: The weight ratio used (ANFIS output clipped to ``q_range``).
-        q_raw: The ANFIS output before clipping.
-        dl, dphi: The ANFIS inputs (paper's Eq. 29 units).
-        anfis_time_s: Wall time of the ANFIS evaluation [s].
-        mpc: The underlying MPC step report.
-    """
+    """One ANFIS-MPC step: the MPC's report (``mpc``) plus the ANFIS inputs, its raw output and its time [s]."""
 
     u: np.ndarray
     q: float
@@ -81,11 +54,9 @@ class ANFISMPCController:
     """MPC whose weight ratio q is picked every step by a trained ANFIS from (dl, dphi).
 
     Args:
-        wheel_to_body: The 3 x n wheel-to-body matrix M (from the chassis kinematics).
-        anfis: A trained 2-input :class:`~controllers.anfis.ANFIS` (inputs dl, dphi), or
-            a path to its JSON file.
-        q_range: (low, high) the ANFIS output is clipped to, within
-            :data:`~controllers.mpc.config.WEIGHT_RATIO_Q_RANGE`, low <= high.
+        wheel_to_body: The 3 x n matrix M, body twist = M u.
+        anfis: A trained 2-input :class:`~controllers.anfis.ANFIS` (dl, dphi), or the path of its JSON file.
+        q_range: (low, high) the ANFIS output is clipped to, within ``WEIGHT_RATIO_Q_RANGE``.
         config: The MPC's configuration; its ``weight_ratio_q`` is unused.
     """
 

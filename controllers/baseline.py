@@ -1,10 +1,7 @@
-"""What the feedback baselines (PID, fuzzy PID, preview point) share: checks, the reference, the wheel command.
+"""What the baselines (feed-forward, PID, fuzzy PID, preview point) share: checks, the reference, the wheel command.
 
-:class:`ReferenceTracker` validates the chassis matrix, the control period and
-the wheel-speed limit, holds the reference of an episode, checks the step
-index and the measured pose, and turns a body twist into wheel speeds,
-``u = s pinv(M) nu`` with ``s = min(1, u_max / max|pinv(M) nu|)``: the whole
-vector is scaled down, so a saturated command keeps its direction.
+A body twist nu becomes wheel speeds ``u = s pinv(M) nu`` with ``s = min(1, u_max / max|pinv(M) nu|)``: the whole
+vector is scaled, so a saturated command keeps its direction.
 """
 
 from __future__ import annotations
@@ -22,7 +19,7 @@ __all__ = ["ReferenceTracker", "check_gain"]
 
 
 def check_gain(name: str, value: float) -> float:
-    """``value`` as a float if it is a finite number >= 0, else :class:`ControllerConfigError` naming ``name``."""
+    """``value`` as a float if it is a finite number >= 0, else a ControllerConfigError naming ``name``."""
     try:
         gain = float(value)
     except (TypeError, ValueError):
@@ -33,13 +30,7 @@ def check_gain(name: str, value: float) -> float:
 
 
 class ReferenceTracker:
-    """Base of the feedback baselines: the checks and the twist -> wheel-speed map.
-
-    Args:
-        wheel_to_body: The 3 x n matrix M mapping the n wheel speeds [rad/s] to the body twist.
-        control_period_s: Control period T between reference rows [s].
-        u_max: Wheel-speed limit [rad/s]; pass the robot's actuator limit.
-    """
+    """Base of the baselines: checks M (3 x n), the control period T [s] and the wheel-speed limit u_max [rad/s]."""
 
     name = "tracker"
 
@@ -66,16 +57,21 @@ class ReferenceTracker:
             raise ControllerConfigError(f"reference_poses must be a finite (n >= 2, 3) array, got shape {ref.shape}")
         self._ref = ref
 
-    def _checked(self, k: int, pose: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
-        """The reference and the pose as a float (3,) array, after checking ``k`` is in 0..K-2."""
+    def _check_index(self, k: int) -> np.ndarray:
+        """The reference, after checking that ``k`` is in 0..K-2."""
         if self._ref is None:
             raise ControllerError("step() called before reset(reference_poses)")
         if not 0 <= k < self._ref.shape[0] - 1:
             raise ControllerError(f"step index k={k} outside the reference (valid 0..{self._ref.shape[0] - 2})")
+        return self._ref
+
+    def _checked(self, k: int, pose: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
+        """The reference and the pose as a finite float (3,) array, after checking ``k``."""
+        ref = self._check_index(k)
         p = np.asarray(pose, dtype=float)
         if p.shape != (3,) or not np.all(np.isfinite(p)):
             raise ControllerError(f"pose must be a finite [x, y, phi] of shape (3,), got {pose!r}")
-        return self._ref, p
+        return ref, p
 
     def _command(self, twist: np.ndarray) -> BasicStep:
         """Wheel speeds for a body twist [m/s, m/s, rad/s], scaled uniformly into +-u_max."""

@@ -1,9 +1,4 @@
-"""The controllers' whole view of a chassis: its 3 x n wheel-to-body matrix.
-
-``M`` maps the n wheel speeds u [rad/s] to the body twist [v_x, v_y, omega]
-[m/s, m/s, rad/s] (paper Eqs. 3-8, ``body twist = pinv(J) u``). The number of
-wheels is the number of its columns; nothing else about the robot is assumed.
-"""
+"""The controllers' whole view of a chassis: the 3 x n matrix M with body twist = M u (paper Eq. 8)."""
 
 from __future__ import annotations
 
@@ -16,18 +11,7 @@ __all__ = ["wheel_to_body_matrix"]
 
 
 def wheel_to_body_matrix(wheel_to_body: ArrayLike) -> np.ndarray:
-    """The wheel-to-body matrix as a float array, checked.
-
-    Args:
-        wheel_to_body: The 3 x n matrix M, body twist = M u.
-
-    Returns:
-        M as a float64 array of shape (3, n).
-
-    Raises:
-        ControllerConfigError: If M is not a finite 3 x n matrix with n >= 3,
-            or has rank < 3 (the chassis could not move in every direction).
-    """
+    """M as a float (3, n) array; ControllerConfigError unless it is finite, n >= 3 and of rank 3."""
     M = np.asarray(wheel_to_body, dtype=float)
     if M.ndim != 2 or M.shape[0] != 3 or M.shape[1] < 3 or not np.all(np.isfinite(M)):
         raise ControllerConfigError(

@@ -1,18 +1,9 @@
-"""Fuzzy gain-scheduled PID (the paper's related work, refs. 4-5): the PID of :mod:`controllers.pid` with scaled gains.
+"""Fuzzy gain-scheduled PID (the paper's related work, refs. 4-5): :mod:`controllers.pid` with scaled gains.
 
-Each step a zero-order Sugeno rule base scales the PID's proportional and
-integral gains, ``Kp = s_p Kp0``, ``Ki = s_i Ki0`` (all three axes, ``Kd`` kept),
-from the distance error ``d = |e_xy|`` and its rate ``r = |d_k - d_k-1| / T``.
-Each input, normalised as ``E = d / error_scale_m`` and ``R = r / rate_scale_m_s``
-and clipped to [0, 1], has three triangular sets small/medium/large peaking
-at 0, 0.5 and 1 (a partition of unity); a rule fires with the product of its
-two memberships and the outputs are the firing-weighted sums of the rule
-table's singletons. ``s_p`` rises from 1 at small error to ``kp_scale_max``
-at large error (monotone in ``E`` for any ``R``); ``s_i`` is 1 when the robot
-sits near the path and falls to 0 when the error is large (wind-up) or when
-it closes in fast (overshoot). :data:`TUNABLE` holds the tuner's ranges in
-physical units, the same for any T; the base ``Kp`` range times
-``kp_scale_max`` stays <= 2 /s, at most deadbeat at T = 0.5 s.
+Each step ``Kp = s_p Kp0`` and ``Ki = s_i Ki0`` (``Kd`` kept) come from a zero-order Sugeno rule base on the distance
+error ``E = |e_xy| / error_scale_m`` and its rate ``R = |d_k - d_k-1| / (T rate_scale_m_s)``, each clipped to [0, 1]
+with triangular small/medium/large sets at 0, 0.5, 1 (product firing, weighted singletons). ``s_p`` rises from 1 to
+``kp_scale_max`` with the error; ``s_i`` is 1 near the path and falls to 0 at large error or a fast approach.
 """
 
 from __future__ import annotations
@@ -56,17 +47,11 @@ class FuzzyPIDController(PIDController):
     """The PID with ``Kp`` and ``Ki`` scaled each step by a 3 x 3 fuzzy rule base on the distance error.
 
     Args:
-        wheel_to_body: The 3 x n matrix M mapping the n wheel speeds [rad/s] to the body twist.
-        control_period_s: Control period T between reference rows [s].
-        u_max: Wheel-speed limit [rad/s]; the command is scaled uniformly into +-u_max.
-        kp_scale_max: Largest factor on the base ``Kp``, reached at large error [-], >= 1.
+        wheel_to_body, control_period_s, u_max: As :class:`~controllers.pid.PIDController`.
+        kp_scale_max: Largest factor on the base ``Kp`` (at large error) [-], >= 1.
         error_scale_m: Distance error counted fully "large" [m], > 0.
         rate_scale_m_s: Rate of the distance error counted fully "large" [m/s], > 0.
-        **pid_gains: The base gains and clamps of :class:`~controllers.pid.PIDController`
-            (``kp_xy``, ``ki_xy``, ``kd_xy``, ``kp_phi``, ``ki_phi``, ``kd_phi``, ``i_max_xy``, ``i_max_phi``).
-
-    Raises:
-        ControllerConfigError: If a parameter is out of its range, or M, T or u_max is invalid.
+        **pid_gains: The base gains and clamps of :class:`~controllers.pid.PIDController`.
     """
 
     name = "fuzzy-pid"

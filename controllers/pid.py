@@ -1,21 +1,10 @@
-"""Body-frame PID on the pose error with chord feed-forward of the reference (the paper's related work, ref. 2).
+"""Body-frame PID on the pose error plus the reference's chord feed-forward (the paper's related work, ref. 2).
 
-At step k (time kT) the command held over [kT, (k+1)T] aims at the reference
-sample k+1: ``nu_k = R(phi) (zeta_r,k+1 - zeta_r,k) / T + Kp e_k + I_k + Kd (e_k - e_k-1) / T``
-with the error ``e_k = R(phi) (zeta_r,k - zeta_k)`` in the robot's body frame
-(``R`` the paper's Eq. 2, heading wrapped). The first term is the chord twist
-of :func:`controllers.se2.chord_twists` expressed in the robot's frame (the
-same when the heading is on the reference), so zero gains reproduce the
-feed-forward, and on the ideal model ``Kp = 1/T`` removes the whole error in
-one period (deadbeat). The integral ``I_k = clip(I_k-1 + Ki
-e_k T, +-I_max)`` accumulates the gain-weighted error (so a scheduled ``Ki``
-switches bumplessly); against wind-up it is clamped to ``I_max`` and held
-(``I_k = I_k-1``) while the command saturates. The derivative is zero at the
-first step. ``Kp, Ki, Kd`` are diagonal, one value shared by x and y and
-one for the heading. ``nu_k`` becomes wheel speeds through ``pinv(M)``,
-scaled uniformly into +-u_max. :data:`TUNABLE` holds the tuner's ranges in
-physical units ([1/s], [1/s^2], [-]), the same for any T: ``Kp <= 2 /s`` is
-at most deadbeat at T = 0.5 s and a time constant >= 0.5 s at smaller T.
+``nu_k = R(phi) (zeta_r,k+1 - zeta_r,k) / T + Kp e_k + I_k + Kd (e_k - e_k-1) / T`` with the body-frame error
+``e_k = R(phi) (zeta_r,k - zeta_k)`` (heading wrapped); zero gains give the feed-forward and ``Kp = 1/T`` is deadbeat
+on the ideal model. ``I_k = clip(I_k-1 + Ki e_k T, +-I_max)`` is held while the command saturates (anti-windup);
+the derivative is zero at the first step. Gains are diagonal: one value for x and y, one for the heading.
+:data:`TUNABLE` holds a tuner's ranges in physical units.
 """
 
 from __future__ import annotations
@@ -42,24 +31,15 @@ TUNABLE: dict[str, tuple[float, float, bool]] = {
 
 
 class PIDController(ReferenceTracker):
-    """PID per body axis on the pose error plus the reference's chord feed-forward.
+    """PID per body axis on the pose error plus the chord feed-forward.
 
     Args:
-        wheel_to_body: The 3 x n matrix M mapping the n wheel speeds [rad/s] to the body twist.
+        wheel_to_body: The 3 x n matrix M, body twist = M u.
         control_period_s: Control period T between reference rows [s].
         u_max: Wheel-speed limit [rad/s]; the command is scaled uniformly into +-u_max.
-        kp_xy: Proportional gain of the x and y errors [1/s].
-        ki_xy: Integral gain of the x and y errors [1/s^2].
-        kd_xy: Derivative gain of the x and y errors [-].
-        kp_phi: Proportional gain of the heading error [1/s].
-        ki_phi: Integral gain of the heading error [1/s^2].
-        kd_phi: Derivative gain of the heading error [-].
-        i_max_xy: Clamp of the x and y integral terms [m/s].
-        i_max_phi: Clamp of the heading integral term [rad/s].
-
-    Raises:
-        ControllerConfigError: If a gain or clamp is not a finite number >= 0,
-            or M, T or u_max is invalid.
+        kp_xy, ki_xy, kd_xy: Gains of the x and y errors [1/s, 1/s^2, -].
+        kp_phi, ki_phi, kd_phi: Gains of the heading error [1/s, 1/s^2, -].
+        i_max_xy, i_max_phi: Clamps of the integral terms [m/s, rad/s].
     """
 
     name = "pid"
@@ -96,12 +76,7 @@ class PIDController(ReferenceTracker):
         self._e_prev = None
 
     def gains(self, error: np.ndarray, previous_error: np.ndarray | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The ``(Kp, Ki, Kd)`` diagonals for this step, each (3,); constant here, scheduled by subclasses.
-
-        Args:
-            error: Body-frame error e_k [m, m, rad], (3,).
-            previous_error: e_k-1, or None at the first step.
-        """
+        """The ``(Kp, Ki, Kd)`` diagonals, each (3,), for e_k and e_k-1 (None at first); subclasses schedule them."""
         return self.kp, self.ki, self.kd
 
     def step(self, k: int, pose: ArrayLike) -> BasicStep:

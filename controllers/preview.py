@@ -1,15 +1,8 @@
 """Preview-point baseline: drive straight at a reference sample a little ahead.
 
-At step k the command held over [kT, (k+1)T] is the body twist
-``nu_k = gain R(phi) (zeta_r,j - zeta_k) / ((1 + lookahead) T)`` with
-``j = min(k + 1 + lookahead, K - 1)`` (the last sample held), ``R`` the
-paper's Eq. 2 and the heading difference wrapped: with ``gain = 1`` it reaches
-sample j in 1 + lookahead periods on the ideal model, so ``lookahead = 0`` is
-deadbeat and a longer lookahead cuts corners. There is no feed-forward beyond
-that. ``nu_k`` becomes wheel speeds through ``pinv(M)``, scaled uniformly into
-+-u_max. :data:`TUNABLE` holds the tuner's ranges: ``gain`` is dimensionless
-and T-independent; ``lookahead`` counts samples (integer bounds), so its
-range assumes T = 0.5 s (0-5 s ahead) and means ten times less time at T = 0.05 s.
+``nu_k = gain R(phi) (zeta_r,j - zeta_k) / ((1 + lookahead) T)`` with ``j = min(k + 1 + lookahead, K - 1)``: with
+``gain = 1`` it reaches sample j in 1 + lookahead periods on the ideal model (``lookahead = 0`` is deadbeat, a longer
+one cuts corners). :data:`TUNABLE`'s ``lookahead`` counts samples, so its range assumes T = 0.5 s.
 """
 
 from __future__ import annotations
@@ -35,15 +28,9 @@ class PreviewPointController(ReferenceTracker):
     """Commands the constant twist that would reach a reference sample ahead on the ideal model.
 
     Args:
-        wheel_to_body: The 3 x n matrix M mapping the n wheel speeds [rad/s] to the body twist.
-        control_period_s: Control period T between reference rows [s].
-        u_max: Wheel-speed limit [rad/s]; the command is scaled uniformly into +-u_max.
+        wheel_to_body, control_period_s, u_max: As :class:`~controllers.pid.PIDController`.
         gain: Factor on the twist towards the preview point [-], >= 0.
         lookahead: Samples beyond k + 1 the preview point lies ahead, an integer >= 0.
-
-    Raises:
-        ControllerConfigError: If ``gain`` is not a finite number >= 0, ``lookahead``
-            not an integer >= 0, or M, T or u_max is invalid.
     """
 
     name = "preview"

@@ -1,9 +1,6 @@
-"""Planar pose helpers shared by the controllers and the simulator: angles, the paper's errors, chords.
+"""Planar pose arithmetic shared by the controllers and the simulator: angles, the paper's errors, chords.
 
-A pose is ``[x, y, phi]`` [m, m, rad] in the world frame. ``mecanum_sim``
-imports these too (``mecanum_sim.physics.kinematics.wrap_angle`` is
-:func:`wrap_angle`), so the controllers and the environment measure errors and
-headings with the same arithmetic.
+A pose is ``[x, y, phi]`` [m, m, rad] in the world frame; ``R(phi)`` is the paper's Eq. 2 (world -> body).
 """
 
 from __future__ import annotations
@@ -17,44 +14,21 @@ __all__ = ["wrap_angle", "tracking_errors", "chord_deltas", "chord_twists", "bod
 
 
 def wrap_angle(angle: Any) -> Any:
-    """Wrap an angle or an array of angles [rad] to [-pi, pi).
-
-    A Python float is wrapped in Python floats (the MPC's per-step path, no
-    numpy dispatch); anything else through numpy, returning a numpy scalar or
-    array. Both give the same bits for the same value.
-    """
+    """An angle or array of angles [rad] wrapped to [-pi, pi) (a Python float stays a float, same bits)."""
     if type(angle) is float:
         return (angle + math.pi) % math.tau - math.pi
     return (np.asarray(angle) + np.pi) % (2.0 * np.pi) - np.pi
 
 
 def tracking_errors(pose: np.ndarray, reference: np.ndarray) -> tuple[float, float]:
-    """Distance and heading error of a pose against its reference (the paper's Eq. 29 before scaling).
-
-    Args:
-        pose: Measured pose [x, y, phi] [m, m, rad], (3,).
-        reference: Reference pose [x, y, phi] [m, m, rad], (3,).
-
-    Returns:
-        ``(distance, heading)``: the distance |p_ref - p| [m] and the heading
-        error wrap(phi_ref - phi) [rad], signed, in [-pi, pi).
-    """
+    """``(|p_ref - p| [m], wrap(phi_ref - phi) [rad])``: the paper's Eq. 29 errors before scaling."""
     distance = math.hypot(reference[0] - pose[0], reference[1] - pose[1])
     heading = wrap_angle(reference[2] - pose[2])
     return float(distance), float(heading)
 
 
 def chord_deltas(reference_poses: np.ndarray) -> np.ndarray:
-    """World-frame differences from each reference sample to the next, the last one held.
-
-    Args:
-        reference_poses: Reference poses [x, y, phi] [m, m, rad], (K, 3).
-
-    Returns:
-        ``d`` (K, 3) with ``d[l] = zeta_r,l+1 - zeta_r,l`` (heading difference
-        wrapped, so a reference crossing +-pi turns the short way) and
-        ``d[K-1] = 0``.
-    """
+    """``d[l] = zeta_r,l+1 - zeta_r,l`` (heading wrapped) for (K, 3) reference poses; the last row is zero."""
     d = np.zeros_like(reference_poses)
     d[:-1] = reference_poses[1:] - reference_poses[:-1]
     d[:, 2] = wrap_angle(d[:, 2])
@@ -62,22 +36,10 @@ def chord_deltas(reference_poses: np.ndarray) -> np.ndarray:
 
 
 def chord_twists(reference_poses: np.ndarray, period_s: float) -> np.ndarray:
-    """Body twists that carry each reference sample to the next in one control period (the chord).
+    """Body twists ``R(phi_r,l) d[l] / T`` [m/s, m/s, rad/s], (K, 3), that carry each sample to the next in one period.
 
-    ``R(phi_r,l) (zeta_r,l+1 - zeta_r,l) / T`` with ``R`` the paper's Eq. 2
-    (world -> body). Held constant over a period on the ideal model (Eq. 8),
-    it moves the reference point along the chord, so ``pinv(M)`` of it is the
-    wheel input that makes the sampled reference a trajectory of the discrete
-    model. At T = 0.5 s the instantaneous reference velocity instead leaves a
-    steady lag on curved paths.
-
-    Args:
-        reference_poses: Reference poses [x, y, phi] [m, m, rad], (K, 3).
-        period_s: Control period T between the samples [s].
-
-    Returns:
-        Body twists [m/s, m/s, rad/s], (K, 3); the last row is zero (the last
-        sample held).
+    Held over a period on the ideal model (Eq. 8) this moves along the chord, so ``pinv(M)`` of it is the wheel
+    input that makes the sampled reference a trajectory of the discrete model.
     """
     d = chord_deltas(reference_poses)
     c, s = np.cos(reference_poses[:, 2]), np.sin(reference_poses[:, 2])
@@ -85,18 +47,7 @@ def chord_twists(reference_poses: np.ndarray, period_s: float) -> np.ndarray:
 
 
 def body_frame_error(pose: np.ndarray, target: np.ndarray) -> np.ndarray:
-    """The error from a pose to a target expressed in the pose's body frame.
-
-    ``R(phi) (target - pose)`` with ``R`` the paper's Eq. 2 (world -> body)
-    and the heading difference wrapped.
-
-    Args:
-        pose: Pose [x, y, phi] [m, m, rad], (3,).
-        target: Target pose [x, y, phi] [m, m, rad], (3,).
-
-    Returns:
-        ``[e_x, e_y, e_phi]`` [m, m, rad], (3,), e_phi in [-pi, pi).
-    """
+    """``R(phi) (target - pose)`` [m, m, rad], (3,), the heading difference wrapped."""
     dx, dy = float(target[0]) - float(pose[0]), float(target[1]) - float(pose[1])
     c, s = math.cos(float(pose[2])), math.sin(float(pose[2]))
     return np.array([c * dx + s * dy, -s * dx + c * dy, wrap_angle(float(target[2]) - float(pose[2]))])

@@ -1,15 +1,5 @@
-"""Types every controller shares: the error classes, the step report and the controller protocol.
-
-``controllers`` never imports ``mecanum_sim``, so it cannot use
-``mecanum_sim.errors``; these mirror them. Like ``MecanumSimError`` they derive
-from ``ValueError``, so a caller that catches bad values catches them too, and
-every message says what was wrong and what would have been valid.
-
-:class:`StepReport` is what every controller's ``step`` returns (the MPC's,
-the ANFIS-MPC's and the feed-forward's reports all have these fields), and
-:class:`Controller` what a rollout needs of a controller, so a runner reads
-fields and attributes instead of guessing.
-"""
+"""What every controller shares: its errors (``ValueError`` subclasses, like ``mecanum_sim.errors``), the step report
+and the controller protocol a rollout relies on."""
 
 from __future__ import annotations
 
@@ -31,19 +21,16 @@ class ControllerConfigError(ControllerError):
 
 @runtime_checkable
 class StepReport(Protocol):
-    """The fields every controller step report has.
+    """The fields of every controller step report.
 
     Attributes:
-        u: Wheel-speed command to apply for the next control period [rad/s], (n_wheels,).
-        q: Weight ratio q of Q_i = diag(q, q, 1) used (paper Eq. 30), NaN for
-            a controller without one.
-        ok: False when the controller could not compute a new command (e.g.
-            the QP solver failed) and held a safe one instead.
+        u: Wheel-speed command for the next control period [rad/s], (n_wheels,).
+        q: Weight ratio q of Q_i = diag(q, q, 1) (paper Eq. 30), NaN without one.
+        ok: False when the controller held a safe command instead of a new one (e.g. the QP failed).
         status: Solver status text, or what the controller did instead.
-        iterations: Solver iterations of the step (0 without a solver).
-        solve_time_s: Solver time of the step [s] (0 without a solver).
-        predicted_poses: Poses the controller predicts for the next steps
-            [m, m, rad], (N, 3), or None if it makes no prediction.
+        iterations: Solver iterations (0 without a solver).
+        solve_time_s: Solver time [s] (0 without a solver).
+        predicted_poses: Predicted poses [m, m, rad], (N, 3), or None.
     """
 
     u: np.ndarray
@@ -57,13 +44,7 @@ class StepReport(Protocol):
 
 @runtime_checkable
 class Controller(Protocol):
-    """What a rollout needs of a path-tracking controller.
-
-    Attributes:
-        name: Short name of the controller kind (``"mpc"``, ``"anfis-mpc"``, ...).
-        control_period_s: Period T the controller was built for [s]; ``step``
-            is called once per period.
-    """
+    """What a rollout needs of a path-tracking controller: a name, its period T [s], ``reset`` and ``step``."""
 
     name: str
     control_period_s: float
@@ -77,12 +58,7 @@ class Controller(Protocol):
 
 @dataclass(frozen=True)
 class BasicStep:
-    """A :class:`StepReport` for controllers without a solver (baselines, learned policies).
-
-    Attributes:
-        u: Wheel-speed command [rad/s], (n_wheels,).
-        status: What the controller did.
-    """
+    """A :class:`StepReport` of a controller without a solver: the command and what the controller did."""
 
     u: np.ndarray
     status: str = "ok"

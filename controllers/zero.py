@@ -1,8 +1,4 @@
-"""The zero-action baseline: every wheel commanded to stand still.
-
-A lower bound for any tracking controller and a trivial policy a task's
-``reward_threshold`` must exclude.
-"""
+"""The zero-action baseline: every wheel commanded to stand still (a bound a task's reward threshold must exclude)."""
 
 from __future__ import annotations
 
@@ -15,12 +11,7 @@ __all__ = ["ZeroController"]
 
 
 class ZeroController:
-    """Commands 0 rad/s to every wheel.
-
-    Args:
-        n_wheels: Number of wheels.
-        control_period_s: Control period T [s].
-    """
+    """Commands 0 rad/s to each of ``n_wheels`` wheels every control period T [s]."""
 
     name = "zero"
 

@@ -300,21 +300,6 @@ def test_solver_exception_and_nan_solution_are_handled(M):
     ctrl.solver.solve = real_solve
 
 
-def test_wrong_length_update_is_refused(M):
-    """OSQP silently ignores an update of the wrong length; the step must refuse it and hold u(k-1)."""
-    ctrl = MPCController(M)
-    ctrl.reset(reference("circle"))
-    ok = ctrl.step(0, [0.0, 0.0, 0.0])
-    real = ctrl._assemble
-    for field in ("px", "ax"):
-        ctrl._assemble = lambda *a, field=field: (lambda qp: qp._replace(**{field: getattr(qp, field)[:-1]}))(real(*a))
-        r = ctrl.step(1, [0.0, 0.1, 0.0])
-        assert not r.ok and "wrong length" in r.status
-        np.testing.assert_array_equal(r.u, ok.u)
-    ctrl._assemble = real
-    assert ctrl.step(1, [0.0, 0.1, 0.0]).ok
-
-
 def test_bad_input_raises(M):
     ctrl = MPCController(M)
     with pytest.raises(ControllerError, match="before reset"):

@@ -1,13 +1,7 @@
-"""First-order Sugeno ANFIS (Jang 1993) with grid partition, in numpy: the paper's Sec. 3.2.
+"""First-order Sugeno ANFIS (Jang 1993) with a grid partition: the paper's Sec. 3.2, Eqs. 24-28.
 
-The network of the paper's Eqs. 24-28 (:mod:`~controllers.anfis.model`),
-trained like MATLAB's ``anfis`` (the paper's tool, Table 2): hybrid learning
-(least squares for the consequents, :mod:`~controllers.anfis.lstsq`, and a
-step on the premise) or pure back-propagation, with MATLAB's step-size rule
-and best-epoch selection; by default the step's direction is a trust-region
-Gauss-Newton direction instead of MATLAB's plain gradient
-(:mod:`~controllers.anfis.fit`; ``direction="gradient"`` is MATLAB's).
-Parameters are saved as readable JSON (:mod:`~controllers.anfis.fileformat`).
+Trained like MATLAB's ``anfis`` (:mod:`~controllers.anfis.fit`), saved as readable JSON
+(:mod:`~controllers.anfis.fileformat`).
 """
 
 from controllers.anfis.fileformat import FORMAT_NAME, FORMAT_VERSION, ANFISFormatError

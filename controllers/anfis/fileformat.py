@@ -1,10 +1,7 @@
-"""The ANFIS parameter file: a readable JSON document, its writer and its checked reader.
+"""The ANFIS parameter file (format ``mecanum-sim-anfis`` version 1, readable JSON), its writer and checked reader.
 
-Format ``mecanum-sim-anfis``, version 1: ``mf_type``, one entry per input
-(``name``, ``centers``, ``widths`` and, for bell MFs, ``slopes``), the
-``output`` name, the rule ``consequents`` (one row ``[p_1 .. p_d, s]`` per
-rule, grid in C order) and free ``metadata``. Every way a file can be wrong
-is an :class:`ANFISFormatError` naming the file.
+A document holds ``mf_type``, one entry per input (``name``, ``centers``, ``widths``, for bell MFs ``slopes``), the
+``output`` name, the ``consequents`` (one row ``[p_1 .. p_d, s]`` per rule, grid in C order) and ``metadata``.
 """
 
 from __future__ import annotations
@@ -58,15 +55,7 @@ def save(model: Any, path: str | Path, metadata: Mapping[str, Any] | None = None
 
 
 def from_dict(cls: type, doc: Any, source: str = "<dict>") -> Any:
-    """Rebuild a model of class ``cls`` from :func:`to_dict` output.
-
-    Every field is checked for its JSON type before the model checks the
-    values, so a wrong file fails with one line naming the field and what it
-    must be.
-
-    Raises:
-        ANFISFormatError: ``"<source>: <field> ..."``.
-    """
+    """A model of class ``cls`` from :func:`to_dict` output; ANFISFormatError ``"<source>: <field> ..."`` if wrong."""
     fields = _Reader(source).document(doc)
     try:
         model = cls(**fields)
@@ -81,14 +70,7 @@ def from_dict(cls: type, doc: Any, source: str = "<dict>") -> Any:
 
 
 def load(cls: type, path: str | Path) -> Any:
-    """Read a file written by :func:`save` into a model of class ``cls``.
-
-    Raises:
-        ANFISFormatError: If ``path`` does not exist or cannot be read, is not
-            valid JSON (or nested deeper than the JSON reader allows), of
-            another format or version, or has a field of the wrong type, shape
-            or value.
-    """
+    """Read a file written by :func:`save` into a model of class ``cls`` (ANFISFormatError naming the file)."""
     path = Path(path)
     try:
         doc = json.loads(path.read_text(encoding="utf-8"))

@@ -1,49 +1,10 @@
-"""Training of an ANFIS like MATLAB's ``anfis`` (the paper's tool, Table 2), with two deliberate differences.
+"""Training of an ANFIS like MATLAB's ``anfis`` (the paper's Table 2): hybrid (least-squares consequents plus a
+premise step) or back-propagation, MATLAB's step-size rule and best-epoch selection.
 
-Each epoch: (hybrid) solve the consequents by least squares for the current
-premise, or (backprop) keep them; measure the RMSE; then move the premise
-(hybrid) or all parameters (backprop) by a step of length ``step_size``; then
-adapt the step size from the error history as anfis.c does: x
-``step_increase`` after 4 consecutive error decreases, x ``step_decrease``
-after two consecutive down-up oscillations, each at most once per 4 epochs.
-The parameters of the best epoch are kept.
-
-First difference from MATLAB: the step is measured in normalised parameter
-units (:func:`step_scale`): centres and widths of input i in units of half
-input i's range in the training data, bell slopes as they are. MATLAB
-measures it in raw input units, so its step size means something else for
-every input scaling (the paper's inputs are 100 x distance and 100 x heading
-error); the two agree for inputs spanning [-1, 1]. Measured on Jang's sinc
-example (4 bell MFs per input, 250 epochs) this makes the result insensitive
-to the initial step (RMSE 0.0063-0.0070 for initial steps 0.003-0.1), where
-raw-unit steps gave anything between 0.0044 and 0.044 over the same range.
-
-Second difference, the step direction (``direction="gauss-newton"``, the
-default; ``direction="gradient"`` is MATLAB's normalised negative gradient
-exactly). MATLAB's fixed-length gradient step zigzags across the narrow
-valleys of the premise error surface (bell widths vs. slopes); the
-oscillation rule then shrinks the step (measured ~100x on the 64-rule case)
-and training stalls (sinc: RMSE 0.0069; 64 rules: 6e-4). Instead the step is
-the minimiser of the Gauss-Newton model of the error within the same length
-``step_size`` (a trust region whose radius is MATLAB's step size, adapted by
-MATLAB's rule): d = (H + lambda I)^-1 g with lambda >= 0 the smallest value
-giving ||d|| <= step_size, in the normalised units, and the exact
-Gauss-Newton step when that is shorter. For a small step this is the gradient
-direction, so MATLAB's behaviour is the limit. In hybrid mode H is the
-Gauss-Newton matrix of the *reduced* problem (consequents re-solved for every
-premise, variable projection, Kaufman's approximation):
-H = J^T J - J^T A (A^T A + lambda_ridge I)^-1 A^T J, J the premise Jacobian,
-A the least-squares regressor; without that projection the direction is
-hardly better than the gradient (sinc 0.0062, 64 rules 8.7e-4). In backprop
-mode H = J^T J over all parameters. Extra cost per epoch: one
-(n, R (d + 1)) x (n, P) product and a P x P eigendecomposition (P premise
-parameters, 48 for 2 x 8 bell MFs); measured 0.61 s -> 0.91 s for the 64-rule
-training. Measured with the defaults (bell MFs), gradient -> gauss-newton:
-sinc 0.0069 -> 2.8e-5 (250 epochs); 64 rules, 2000 samples, 150 epochs:
-6.0e-4 -> 1.5e-5; with Gaussian MFs sinc 0.034 -> 1.4e-5 and 64 rules
-8.4e-6 -> 5.3e-6; backprop on sinc (4 MFs, 250 epochs) 0.094 -> 3.6e-5.
-Initial steps 0.001-0.3 give sinc RMSE 6e-8 to 8e-4 and 64-rule 1.4e-5 to
-2.1e-5. ``benchmarks/bench_anfis.py`` measures the 64-rule case.
+Two deliberate differences: the step is measured in normalised parameter units (:func:`step_scale`), and by default
+it is the trust-region Gauss-Newton step of MATLAB's length (``d = (H + lambda I)^-1 g``, ``||d|| <= step_size``,
+H the Gauss-Newton matrix of the variable-projection problem in hybrid mode) rather than MATLAB's gradient step
+(``direction="gradient"``). ``docs/anfis.md`` gives the reasons and the measurements.
 """
 
 from __future__ import annotations
@@ -63,14 +24,10 @@ __all__ = ["FIT_METHODS", "DIRECTIONS", "FitHistory", "FitSettings", "fit_anfis"
 
 FIT_METHODS = ("hybrid", "backprop")
 
+#: Step directions of :meth:`ANFIS.fit`: the trust-region Gauss-Newton step (default) or MATLAB's gradient step.
 DIRECTIONS = ("gauss-newton", "gradient")
-"""Direction of the premise (hybrid) or parameter (backprop) step of
-:meth:`ANFIS.fit`: ``gradient`` is MATLAB's (the normalised negative gradient),
-``gauss-newton`` (default) the trust-region Gauss-Newton direction of the same
-length (see :mod:`controllers.anfis.fit`)."""
 
-# Widths and bell slopes stay above these fractions of their value at the start
-# of a fit: a collapsing MF would make the premise gradient blow up.
+# Widths (a fraction of their start value) and bell slopes stay above these: a collapsing MF blows the gradient up.
 _MIN_WIDTH_FRACTION = 1e-3
 _MIN_SLOPE = 0.05
 
@@ -81,15 +38,10 @@ class FitHistory:
 
     Attributes:
         method: ``hybrid`` or ``backprop``.
-        train_rmse: Training RMSE at each epoch, shape (epochs_run,). In hybrid
-            mode it is measured after the epoch's least-squares step (as MATLAB).
-        check_rmse: Checking RMSE at each epoch with the same parameters, or
-            None without checking data.
-        step_size: MATLAB's step size used after each epoch: the step's length
-            (``direction="gradient"``) or its maximum length (``gauss-newton``).
-        best_epoch: Index of the epoch whose parameters the model now holds:
-            lowest checking RMSE if checking data was given, else lowest
-            training RMSE.
+        train_rmse: Training RMSE per epoch (hybrid: after the epoch's least squares, as MATLAB), (epochs_run,).
+        check_rmse: Checking RMSE per epoch, or None without checking data.
+        step_size: Step size (gradient: length, gauss-newton: maximum length) used after each epoch.
+        best_epoch: Epoch whose parameters the model now holds (lowest checking, else training, RMSE).
         best_rmse: The RMSE that selected ``best_epoch``.
         reached_goal: True if training stopped because train RMSE <= error_goal.
     """
@@ -151,20 +103,7 @@ class FitSettings:
 def fit_anfis(
     model: Any, X: Any, y: Any, settings: FitSettings, X_check: Any = None, y_check: Any = None
 ) -> FitHistory:
-    """Train ``model`` in place and keep the best epoch's parameters (see the module docstring).
-
-    Args:
-        model: The :class:`~controllers.anfis.ANFIS` to train.
-        X: Training inputs, (n, n_inputs).
-        y: Training targets, (n,).
-        settings: Epochs, method, step-size rule, ridge, direction.
-        X_check: Optional checking inputs, (m, n_inputs); with them the
-            parameters of the lowest checking RMSE are kept.
-        y_check: Checking targets, (m,).
-
-    Returns:
-        The :class:`FitHistory`; a summary is stored in ``model.metadata["fit"]``.
-    """
+    """Train ``model`` in place on (X, y), keep the best epoch's parameters and summarise in ``metadata["fit"]``."""
     n_inputs = model.n_inputs
     X = check_inputs(X, n_inputs, "X")
     y = check_targets(y, X.shape[0], "y")
@@ -215,8 +154,7 @@ class _Training:
                 break
             if epoch == settings.epochs - 1:
                 break
-            # The step of this epoch uses the current step size; the size is
-            # adapted afterwards from the error history (anfis.c order).
+            # This epoch's step uses the current size, adapted afterwards (anfis.c order).
             update = self._update(wbar, terms, f, yhat, error)
             if update is None:
                 break
@@ -298,13 +236,10 @@ class _Training:
 
 
 def step_scale(model: Any, X: np.ndarray, y: np.ndarray, with_consequents: bool) -> np.ndarray:
-    """Per-parameter unit of the training step (see the module docstring).
+    """Per-parameter unit of the training step.
 
-    Centres and widths of input i are measured in units of half the range of
-    input i in the training data, bell slopes in their own (unitless) units
-    and, for back-propagation, the consequents of rule r as if inputs and
-    output were both rescaled to [-1, 1]: p_i in (output half-range / input i
-    half-range), s in output half-range.
+    Centres and widths of input i in half input i's training range, bell slopes as they are and (backprop) the
+    consequents as if inputs and output were rescaled to [-1, 1].
     """
     low, high = X.min(axis=0), X.max(axis=0)
     half = np.where(high > low, (high - low) / 2.0, 1.0)
@@ -321,15 +256,9 @@ def step_scale(model: Any, X: np.ndarray, y: np.ndarray, with_consequents: bool)
 
 
 def _trust_region_step(eig: tuple[np.ndarray, np.ndarray], grad: np.ndarray, radius: float) -> np.ndarray:
-    """Minimiser of the Gauss-Newton model 0.5 d^T H d - g^T d over ||d|| <= radius.
+    """Minimiser d (to subtract) of 0.5 d^T H d - g^T d over ||d|| <= radius, H = V diag(s) V^T from ``eig = (s, V)``.
 
-    H = V diag(s) V^T, ``eig`` = (s, V) (positive semi-definite), g = ``grad``; the
-    step is subtracted. Solved exactly through the eigendecomposition of H
-    (k <~ a few hundred parameters): d = (H + lambda I)^-1 g with lambda = 0
-    (the Gauss-Newton step) if that is inside the radius, else the lambda with
-    ||d|| = radius, found by Newton's method on 1/||d(lambda)|| - 1/radius
-    (More & Sorensen; concave, so it converges monotonically from below).
-    A small radius gives (nearly) the gradient direction, a large one Gauss-Newton.
+    ``d = (H + lambda I)^-1 g``, lambda by Newton's method on 1/||d(lambda)|| - 1/radius (More & Sorensen).
     """
     s, v = eig
     s = np.maximum(s, 0.0)

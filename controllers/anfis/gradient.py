@@ -1,9 +1,5 @@
-"""Analytic derivatives of the ANFIS output: the premise Jacobian and the consequent gradient.
-
-Training (:mod:`controllers.anfis.fit`) uses the Jacobian both for the
-gradient of E = 0.5 sum e^2 (``error @ jacobian``) and for the Gauss-Newton
-matrix J^T J; the tests compare both against finite differences.
-"""
+"""Analytic derivatives of the ANFIS output: the premise Jacobian (for the gradient and J^T J) and the consequent
+gradient."""
 
 from __future__ import annotations
 
@@ -17,18 +13,10 @@ __all__ = ["sse_gradient", "premise_jacobian", "consequent_gradient"]
 
 
 def sse_gradient(model: Any, X: np.ndarray, y: Any) -> tuple[float, np.ndarray, np.ndarray]:
-    """Half the sum of squared errors of ``model`` on (X, y) and its analytic gradient.
+    """``(E, premise_gradient, consequent_gradient)`` of ``model`` on (X, y), E = 0.5 sum (yhat - y)^2.
 
-    Args:
-        model: The :class:`~controllers.anfis.ANFIS`.
-        X: Checked inputs, (n, n_inputs).
-        y: Targets, (n,).
-
-    Returns:
-        (E, premise_gradient, consequent_gradient) with E = 0.5 sum (yhat - y)^2.
-        The premise gradient is flat: dE/dcentres, then dE/dwidths, then
-        (bell only) dE/dslopes, each in MF order (input 0's MFs first);
-        the consequent gradient has the shape of the consequents.
+    The premise gradient is flat (dE/dcentres, dE/dwidths, for bell dE/dslopes, each in MF order); the consequent
+    gradient has the consequents' shape.
     """
     y = check_targets(y, X.shape[0], "y")
     wbar, terms = model._normalised_strengths(X)
@@ -45,18 +33,9 @@ def sse_gradient(model: Any, X: np.ndarray, y: Any) -> tuple[float, np.ndarray, 
 def premise_jacobian(
     model: Any, wbar: np.ndarray, f: np.ndarray, terms: dict[str, np.ndarray], yhat: np.ndarray
 ) -> np.ndarray:
-    """d yhat_n / d(premise parameter), shape (n, P), columns in the flat premise order.
+    """d yhat_n / d(premise parameter), (n, P), in the flat premise order, from the values of a forward pass.
 
-    Args:
-        model: The :class:`~controllers.anfis.ANFIS` the values were computed with.
-        wbar: Normalised firing strengths, (n, R) (Eq. 26).
-        f: Rule outputs, (n, R) (Eq. 27).
-        terms: The MF terms of ``model._normalised_strengths``.
-        yhat: Network outputs, (n,) (Eq. 28).
-
-    Returns:
-        Columns d/dcentres, then d/dwidths, then (bell only) d/dslopes, each in
-        MF order (input 0's MFs first).
+    ``wbar`` (Eq. 26), ``f`` (Eq. 27), ``terms`` (of ``model._normalised_strengths``) and ``yhat`` (Eq. 28).
     """
     n_mfs, offsets = model.n_mfs, model._mf_offsets
     d_log_mu = _output_by_log_membership(terms["mu"], f, yhat, n_mfs, offsets)
@@ -87,13 +66,7 @@ def premise_jacobian(
 def _output_by_log_membership(
     mu: np.ndarray, f: np.ndarray, yhat: np.ndarray, n_mfs: tuple[int, ...], offsets: np.ndarray
 ) -> np.ndarray:
-    """d yhat / d(log mu_m), (n, M).
-
-    This is the sum over the rules r containing MF m of wbar_r (f_r - yhat)
-    = mu_m (sum_r' prod_{other inputs} mu f_r' - yhat), the memberships
-    normalised per input summing to 1: one einsum over f per input, no (n, R)
-    temporary.
-    """
+    """d yhat / d(log mu_m), (n, M): mu_m (sum over the other inputs' memberships of f - yhat), one einsum per input."""
     n = mu.shape[0]
     d = len(n_mfs)
     f_grid = f.reshape((n,) + n_mfs)

@@ -1,10 +1,7 @@
 """Least squares of the rule consequents for a fixed premise (Jang's forward pass), guarded for ill-conditioning.
 
-The consequents of a first-order Sugeno ANFIS enter its output linearly
-(paper Eq. 28), so for fixed membership functions they are the solution of a
-ridge-regularised linear least-squares problem; :class:`ConsequentSolver`
-solves it with LAPACK, through the normal equations when that is accurate and
-through QR otherwise.
+The consequents enter the output linearly (paper Eq. 28), so for a fixed premise they solve a ridge-regularised
+least-squares problem, here through the normal equations when that is accurate and through QR otherwise.
 """
 
 from __future__ import annotations
@@ -14,50 +11,28 @@ from collections.abc import Sequence
 
 import numpy as np
 
-# scipy.linalg (~0.1 s to import) is imported where a fit needs it: a controller that only
-# evaluates a trained ANFIS (``mecanum-sim rollout``) never loads it.
+# scipy.linalg is imported where a fit needs it: evaluating a trained ANFIS never loads it.
 
 __all__ = ["ConsequentSolver"]
 
-# Block size of LAPACK dgeqrt: measured ~3x faster than dgeqrf on the
-# 2000 x 193 tall-skinny regressor of the 64-rule case.
-_QR_BLOCK = 32
-# The least-squares step uses the (scaled, regularised) normal equations only
-# when LAPACK's reciprocal condition estimate of the scaled Gram matrix is at
-# least this (cond(A) <~ 3e6) and one refinement step changed the solution by
-# at most _GRAM_MAX_CORRECTION relative; otherwise it falls back to QR. Measured
-# over whole training runs (sinc, 64 rules, Gaussian and bell; rcond down to
-# 2e-12): fitted values equal the QR solution's to 2e-14 relative.
+_QR_BLOCK = 32  # block size of LAPACK dgeqrt
+# The normal equations are used only when the scaled Gram matrix's reciprocal condition estimate is at least this
+# (cond(A) <~ 3e6) and one refinement step changes the solution by at most _GRAM_MAX_CORRECTION relative.
 _GRAM_MIN_RCOND = 1e-13
 _GRAM_MAX_CORRECTION = 1e-3
 
 
 class ConsequentSolver:
-    """Consequents minimising the squared error for a fixed premise (Jang's forward pass).
+    """min ||A theta - y||^2 + lambda ||theta||^2 for A = [wbar_r * (x~, 1)], inputs x~ rescaled to [-1, 1].
 
-    Solves min ||A theta - y||^2 + lambda ||theta||^2 for the regressor
-    A = [wbar_r * (x~, 1)] with inputs rescaled to [-1, 1] (x~) and
-    lambda = ridge * mean squared column norm. Rule matrices are often
-    ill-conditioned (rules that hardly fire in the data), so the solve is guarded:
-
-    1. Fast path: Cholesky of the Jacobi-scaled Gram matrix A^T A + lambda I,
-       accepted only if LAPACK's reciprocal condition estimate of the scaled
-       Gram matrix is >= ``_GRAM_MIN_RCOND`` (i.e. cond(A) <~ 3e6), followed by
-       one step of iterative refinement against the true residual y - A theta
-       that must change theta by less than ``_GRAM_MAX_CORRECTION`` relative.
-    2. Otherwise: Householder QR (LAPACK dgeqrt) of [A, y; sqrt(lambda) I, 0],
-       never the normal equations.
-
-    The Gram matrix costs about half the flops of the QR (measured 2.0 ms vs
-    4.3 ms for the 2000 x 192 regressor of the 64-rule case). Buffers are
-    allocated once per fit.
+    Cholesky of the Jacobi-scaled Gram matrix plus one refinement step when well conditioned, else Householder QR
+    of [A, y; sqrt(lambda) I, 0].
 
     Args:
         X: Training inputs, (n, d) [input units].
         n_rules: Number of rules R.
-        ridge: Relative ridge (lambda = ridge * mean squared column norm), >= 0.
-        n_mfs: MFs per input of the grid partition; with it the Gram matrix is
-            built from its Kronecker structure (see :meth:`_kron_gram`).
+        ridge: Relative ridge, lambda = ridge * mean squared column norm, >= 0.
+        n_mfs: MFs per input of the grid; with it the Gram matrix comes from its Kronecker structure.
     """
 
     def __init__(self, X: np.ndarray, n_rules: int, ridge: float, n_mfs: Sequence[int] | None = None) -> None:
@@ -79,8 +54,7 @@ class ConsequentSolver:
         # Factor of the last solve: (upper R, column scale) with
         # R^T R = S (A^T A + lambda I) S, S = diag(scale) (S = I after QR).
         self._factor: tuple[np.ndarray, np.ndarray | None] | None = None
-        self.used_qr = 0
-        """How many solves fell back to the QR path (for tests and diagnostics)."""
+        self.used_qr = 0  # solves that fell back to QR
 
     def _build_regressor(self) -> np.ndarray:
         if not self._a_valid:
@@ -91,10 +65,7 @@ class ConsequentSolver:
         return self._a
 
     def regressor_t_dot(self, v: np.ndarray) -> np.ndarray:
-        """A^T v for the last :meth:`solve`'s regressor A, v of shape (n,) or (n, k).
-
-        Without forming A (n x R (d + 1)): A^T v = [wbar^T (z_k v)]_k, the same flops.
-        """
+        """A^T v for the last :meth:`solve`'s regressor A, v (n,) or (n, k), without forming A."""
         if self._a_valid:
             return self._a.T @ v
         n, d, n_rules = self._shape
@@ -116,11 +87,9 @@ class ConsequentSolver:
         return np.einsum("nr,nr->n", self._wbar, self._z @ theta.reshape(d + 1, n_rules))
 
     def projected_gram(self, b: np.ndarray) -> np.ndarray:
-        """B^T (A^T A + lambda I)^-1 B for the last solve's factor, B = A^T J of shape (p, k).
+        """B^T (A^T A + lambda I)^-1 B for the last solve's factor, B = A^T J (p, k).
 
-        J^T J minus this is J^T (I - A (A^T A + lambda I)^-1 A^T) J, the
-        Gauss-Newton matrix of the residual after the consequents are re-solved
-        (positive semi-definite: the middle factor's eigenvalues are lambda / (s^2 + lambda)).
+        J^T J minus this is the Gauss-Newton matrix of the residual after the consequents are re-solved.
         """
         from scipy.linalg import solve_triangular
 
@@ -130,8 +99,7 @@ class ConsequentSolver:
         return w.T @ w
 
     def solve(self, wbar: np.ndarray, y: np.ndarray, mu: np.ndarray | None = None) -> np.ndarray:
-        """Consequents for normalised strengths ``wbar`` (n, R); ``mu`` (n, M), the
-        per-input normalised memberships wbar is the grid product of, speeds up the Gram matrix."""
+        """Consequents for strengths ``wbar`` (n, R); ``mu`` (n, M), whose grid product wbar is, speeds up the Gram."""
         n, d, n_rules = self._shape
         p = n_rules * (d + 1)
         self._wbar = wbar
@@ -155,15 +123,11 @@ class ConsequentSolver:
     def _kron_gram(self, mu: np.ndarray) -> np.ndarray:
         """A^T A from the row-wise Kronecker structure A_n = z_n (x) mu_1n (x) ... (x) mu_dn.
 
-        Entry ((k, i_1..i_d), (l, j_1..j_d)) is sum_n z_k z_l prod_f mu_f,i_f mu_f,j_f, so
-        only the products of unordered index pairs per factor are needed: one
-        (n, P_0 ... P_{d-1}) x (n, P_d) product (P_f = m_f (m_f + 1) / 2), 4.8x
-        fewer flops than A^T A for 2 inputs x 8 MFs, then a gather.
+        Entry ((k, i..), (l, j..)) is sum_n z_k z_l prod_f mu_f,i_f mu_f,j_f: one product over the unordered index
+        pairs of each factor, then a gather.
         """
         index, pairs, bounds = self._gram_index
         total = None
-        # Row blocks keep the (rows, P_0 ... P_{d-1}) temporary in L2 cache (measured
-        # 1.5x faster than one pass over all rows on a busy 2-core machine).
         for rows in _row_blocks(mu.shape[0]):
             factors = [self._z[rows]] + [mu[rows, lo:hi] for lo, hi in bounds]
             sym = [f[:, ia] * f[:, ib] for f, (ia, ib) in zip(factors, pairs)]
@@ -195,10 +159,8 @@ class ConsequentSolver:
             return u * scale
 
         theta = gram_solve(self.regressor_t_dot(y))
-        # One refinement step on the regularised normal equations, residual from A
-        # itself. Its size estimates the first solve's error, which it contracts by
-        # about cond(A)^2 eps (<~ 1e-3 here); a large correction means the estimate
-        # was optimistic, so QR decides.
+        # One refinement step, residual from A itself: a large correction means the normal equations were too
+        # inaccurate, so QR decides.
         correction = gram_solve(self.regressor_t_dot(y - self._regressor_dot(theta)) - lam * theta)
         theta += correction
         if not np.all(np.isfinite(theta)):
@@ -213,8 +175,7 @@ class ConsequentSolver:
 
         n, p = a.shape
         if self._qr_buf is None:
-            # Stored transposed in C order so that buf.T is the Fortran-ordered
-            # matrix LAPACK factorises in place.
+            # Stored transposed in C order: buf.T is the Fortran-ordered matrix LAPACK factorises in place.
             self._qr_buf = np.empty((p + 1, n + p))
         buf = self._qr_buf
         buf[:p, :n] = a.T

@@ -1,12 +1,9 @@
-"""The ANFIS network (paper Sec. 3.2.1, Eqs. 24-28): parameters, inference and the error gradient.
+"""The ANFIS network (paper Sec. 3.2.1, Eqs. 24-28): parameters, inference, training and files.
 
-Layer 1 evaluates one membership function (MF) per fuzzy set of each input,
-layer 2 multiplies them into the firing strength of every rule of the full
-grid (8 x 8 = 64 rules for the paper's inputs dl and dphi), layer 3
-normalises, layer 4 weights the linear consequents f_r = p_r . x + s_r and
-layer 5 sums. Firing strengths are handled in the log domain, so an input far
-outside the training range still gives the output of the nearest rules
-instead of 0/0.
+Layer 1 evaluates one membership function (MF) per fuzzy set of each input, layer 2 multiplies them into the firing
+strength of every rule of the full grid, layer 3 normalises, layer 4 weights the linear consequents
+f_r = p_r . x + s_r and layer 5 sums. Strengths are handled in the log domain, so an input far outside the training
+range gives the output of the nearest rules instead of 0/0.
 """
 
 from __future__ import annotations
@@ -37,34 +34,22 @@ from controllers.types import ControllerConfigError
 
 __all__ = ["ANFIS"]
 
-# Below this sum of firing strengths the single-sample path rescales in the log
-# domain (the rules' log strengths are all < -575 there).
+# Below this sum of firing strengths the single-sample path rescales in the log domain.
 _TINY_STRENGTH_SUM = 1e-250
 
 
 class ANFIS:
-    """First-order Sugeno ANFIS with a grid partition of the inputs.
-
-    Rules are the full grid of input MFs in C order (the last input's MF index
-    varies fastest); rule r's consequent is ``consequents[r] = [p_1 .. p_d, s]``
-    giving f_r = p . x + s (paper Eq. 27).
+    """First-order Sugeno ANFIS; rules are the grid of input MFs in C order (the last input's MF varies fastest).
 
     Args:
-        centers: MF centres per input, e.g. ``[[0, 10, 20, 30], [-30, 0, 30]]``
-            [input units]; input i has ``len(centers[i])`` MFs.
-        widths: MF widths per input, same shapes, > 0: sigma for ``gaussian``,
-            a for ``bell`` [input units].
-        consequents: Shape (n_rules, n_inputs + 1); zeros if None.
-        mf_type: One of :data:`~controllers.anfis.MF_TYPES`; default ``bell``
-            (MATLAB genfis1's gbellmf).
+        centers: MF centres per input, e.g. ``[[0, 10, 20, 30], [-30, 0, 30]]`` [input units].
+        widths: MF widths per input, same shapes, > 0: sigma (``gaussian``) or a (``bell``) [input units].
+        consequents: Rows ``[p_1 .. p_d, s]`` giving f_r = p . x + s (Eq. 27), (n_rules, n_inputs + 1); zeros if None.
+        mf_type: One of :data:`~controllers.anfis.MF_TYPES` (default ``bell``, MATLAB genfis1's gbellmf).
         slopes: Bell slopes b per input, > 0 (default 2); only for ``bell``.
         input_names: One name per input (default ``x0``, ``x1``, ...), kept in files.
         output_name: Name of the output, kept in files.
         metadata: Free JSON-serialisable dict written by :meth:`save`.
-
-    Raises:
-        ControllerConfigError: On inconsistent shapes, non-finite or
-            non-positive parameters, or an unknown ``mf_type``.
     """
 
     def __init__(
@@ -103,7 +88,6 @@ class ANFIS:
         self._incidence = rule_incidence(self._n_mfs, self._mf_offsets)
         self._refresh()
 
-    # ----------------------------------------------------------------- factories
     @classmethod
     def from_ranges(
         cls,
@@ -113,14 +97,9 @@ class ANFIS:
         mf_type: str = "bell",
         **kwargs: Any,
     ) -> ANFIS:
-        """MF centres evenly over each input's (low, high) range, neighbours crossing at 0.5.
+        """``n_mfs`` MFs per input (an int or one per input) evenly over each (low, high), neighbours crossing at 0.5.
 
-        Args:
-            ranges: One (low, high) per input [input units].
-            n_mfs: MFs per input, an int or one per input, each >= 1.
-            mf_type: One of :data:`~controllers.anfis.MF_TYPES`; default ``bell``
-                with slope 2 and width half the centre spacing, as MATLAB genfis1.
-            **kwargs: Passed to the constructor (consequents, input_names, ...).
+        ``**kwargs`` go to the constructor (consequents, input_names, ...).
         """
         check_mf_type(mf_type)
         bounds = np.asarray(ranges, dtype=float)
@@ -143,17 +122,9 @@ class ANFIS:
         lse_ridge: float = 1e-10,
         **kwargs: Any,
     ) -> ANFIS:
-        """Grid over the range of each column of X (see :meth:`from_ranges`).
+        """:meth:`from_ranges` over the range of each column of X (n, n_inputs).
 
-        Args:
-            X: Inputs, shape (n, n_inputs).
-            n_mfs: MFs per input, an int or one per input, each >= 1.
-            mf_type: One of :data:`~controllers.anfis.MF_TYPES`; default ``bell``.
-            y: Targets, shape (n,); if given, the consequents start from their
-                least-squares fit on the initial premise (a good start for
-                ``method="backprop"``), else at zero.
-            lse_ridge: Relative ridge of that least-squares fit.
-            **kwargs: Passed to the constructor.
+        With targets ``y`` (n,) the consequents start from their least-squares fit (relative ridge ``lse_ridge``).
         """
         X = check_inputs(X, None, "X")
         model = cls.from_ranges(np.stack([X.min(axis=0), X.max(axis=0)], axis=1), n_mfs, mf_type=mf_type, **kwargs)
@@ -164,7 +135,6 @@ class ANFIS:
             model._set_consequents(solver.solve(wbar, y, terms["mu"]))
         return model
 
-    # ---------------------------------------------------------------- properties
     @property
     def mf_type(self) -> str:
         """``gaussian`` or ``bell``."""
@@ -208,7 +178,6 @@ class ANFIS:
         """Rule consequents [p_1 .. p_d, s], shape (n_rules, n_inputs + 1) (copy)."""
         return self._consequents.copy()
 
-    # ------------------------------------------------- parameter state (package use)
     def _refresh(self) -> None:
         """Cache what the per-sample path needs after any parameter change."""
         self._inv_widths = 1.0 / self._widths
@@ -229,12 +198,10 @@ class ANFIS:
         self._centers, self._widths, self._slopes, self._consequents = params
         self._refresh()
 
-    # ----------------------------------------------------------------- inference
     def _log_memberships(self, t: np.ndarray) -> np.ndarray:
         if self._two_b is None:
             return -0.5 * t * t
-        # log(1 + |t|^(2b)) as logaddexp(0, 2b log|t|): no overflow for huge |t|,
-        # exactly 0 at t = 0.
+        # log(1 + |t|^(2b)) as logaddexp(0, 2b log|t|): no overflow for huge |t|, exactly 0 at t = 0.
         with np.errstate(divide="ignore", invalid="ignore"):
             return -np.logaddexp(0.0, self._two_b * np.log(np.abs(t)))
 
@@ -258,16 +225,11 @@ class ANFIS:
         return y
 
     def _normalised_strengths(self, X: np.ndarray) -> tuple[np.ndarray, dict[str, np.ndarray]]:
-        """Normalised firing strengths (n, R) (Eq. 26) and the MF terms the Jacobian reuses.
+        """Normalised firing strengths (n, R) (Eq. 26) and the MF terms the Jacobian and the least squares reuse.
 
-        On a full grid, sum_r prod_i mu_i = prod_i sum_k mu_ik, so normalising
-        each input's memberships and taking the row-wise outer product gives
-        Eq. 26 exactly, with no exp of rule strengths and no small BLAS calls
-        (OpenBLAS threading made a (2000, 16) x (16, 64) product 18x slower).
-        The second value holds what the Jacobian and the least-squares step
-        reuse, all (n, M): ``t`` the scaled distance (x - c)/width, ``mu`` the
-        memberships normalised per input and, for bell MFs, ``log_abs_t`` and
-        ``u`` = |t|^(2b).
+        On a full grid sum_r prod_i mu_i = prod_i sum_k mu_ik, so the row-wise outer product of each input's
+        normalised memberships is Eq. 26. The terms, all (n, M): ``t`` = (x - c)/width, ``mu`` (normalised per input)
+        and, for bell MFs, ``log_abs_t`` and ``u`` = |t|^(2b).
         """
         t = (X[:, self._mf_input] - self._centers) * self._inv_widths
         if self._two_b is None:
@@ -279,8 +241,7 @@ class ANFIS:
                 u = np.exp(self._two_b * log_abs_t)
             log_mu = -np.log1p(u)
             if not np.all(np.isfinite(log_mu)):
-                # u overflowed (|t| beyond ~1e154^(1/b)): log(1 + |t|^(2b)) as
-                # logaddexp(0, 2b log|t|), exact and finite.
+                # u overflowed: log(1 + |t|^(2b)) as logaddexp(0, 2b log|t|), exact and finite.
                 log_mu = -np.logaddexp(0.0, self._two_b * log_abs_t)
             terms = {"t": t, "log_abs_t": log_abs_t, "u": u}
         # Shift each input's log memberships by their maximum: no 0/0 far outside the range.
@@ -296,20 +257,12 @@ class ANFIS:
 
     def _rule_outputs(self, X: np.ndarray) -> np.ndarray:
         """f_r = p_r . x + s_r for every sample and rule, shape (n, R) (Eq. 27)."""
-        # One small matmul: 20x faster than a loop of broadcast multiply-adds (2000 x 64).
         f = X @ self._cons_linear_t
         f += self._cons_offset
         return f
 
     def predict(self, x: Any) -> float | np.ndarray:
-        """Network output (Eq. 28).
-
-        Args:
-            x: One sample, shape (n_inputs,), or a batch, shape (n, n_inputs).
-
-        Returns:
-            A float for one sample, shape (n,) for a batch.
-        """
+        """Network output (Eq. 28): a float for one sample (n_inputs,), an (n,) array for a batch (n, n_inputs)."""
         x = np.asarray(x, dtype=float)
         if x.ndim == 1 and x.shape[0] == len(self._n_mfs):
             return self._predict_one(x)
@@ -319,9 +272,8 @@ class ANFIS:
 
     __call__ = predict
 
-    # ------------------------------------------------------------------ training
     def sse_gradient(self, X: Any, y: Any) -> tuple[float, np.ndarray, np.ndarray]:
-        """Half the sum of squared errors and its analytic gradient (see :func:`controllers.anfis.gradient.sse_gradient`)."""
+        """Half the sum of squared errors and its gradient (:func:`controllers.anfis.gradient.sse_gradient`)."""
         return sse_gradient(self, check_inputs(X, len(self._n_mfs), "X"), y)
 
     def fit(
@@ -339,31 +291,18 @@ class ANFIS:
         lse_ridge: float = 1e-10,
         direction: str = "gauss-newton",
     ) -> FitHistory:
-        """Train in place like MATLAB's ``anfis`` and keep the best epoch's parameters.
-
-        The algorithm and its two deliberate differences from MATLAB (steps in
-        normalised parameter units, a trust-region Gauss-Newton direction) are
-        described in :mod:`controllers.anfis.fit`; the defaults are MATLAB's.
+        """Train in place like MATLAB's ``anfis`` (:mod:`controllers.anfis.fit`) and keep the best epoch's parameters.
 
         Args:
-            X: Training inputs, shape (n, n_inputs).
-            y: Training targets, shape (n,).
+            X, y: Training inputs (n, n_inputs) and targets (n,).
             epochs: Maximum number of epochs, >= 1.
-            method: ``hybrid`` (Jang's LSE + gradient step) or ``backprop`` (the paper's Table 2).
+            method: ``hybrid`` (Jang's LSE + premise step) or ``backprop`` (the paper's Table 2).
             initial_step_size: Initial step length in normalised parameter units, > 0.
-            step_increase: Step-size increase factor, >= 1.
-            step_decrease: Step-size decrease factor, in (0, 1].
+            step_increase, step_decrease: Step-size factors, >= 1 and in (0, 1].
             error_goal: Stop once the training RMSE is <= this, >= 0.
-            X_check: Optional checking inputs, (m, n_inputs): keep the lowest checking RMSE.
-            y_check: Checking targets, shape (m,).
+            X_check, y_check: Optional checking data: keep the epoch of the lowest checking RMSE.
             lse_ridge: Relative ridge of the least-squares step, >= 0.
             direction: ``gauss-newton`` (trust-region step) or ``gradient`` (MATLAB's).
-
-        Returns:
-            The :class:`~controllers.anfis.FitHistory`; a summary is stored in ``metadata["fit"]``.
-
-        Raises:
-            ControllerConfigError: On a bad setting or bad data (named in the message).
         """
         settings = FitSettings(
             epochs=epochs,
@@ -377,19 +316,12 @@ class ANFIS:
         )
         return fit_anfis(self, X, y, settings, X_check, y_check)
 
-    # ---------------------------------------------------------------- save/load
     def to_dict(self, metadata: Mapping[str, Any] | None = None) -> dict[str, Any]:
         """The JSON document :meth:`save` writes (``metadata`` merged over :attr:`metadata`)."""
         return fileformat.to_dict(self, metadata)
 
     def save(self, path: str | Path, metadata: Mapping[str, Any] | None = None) -> None:
-        """Write the parameters as readable JSON.
-
-        Args:
-            path: File to write.
-            metadata: Extra JSON-serialisable entries (training error, data
-                size, settings, ...), merged over :attr:`metadata`.
-        """
+        """Write the parameters as readable JSON, ``metadata`` merged over :attr:`metadata`."""
         fileformat.save(self, path, metadata)
 
     @classmethod
@@ -399,13 +331,7 @@ class ANFIS:
 
     @classmethod
     def load(cls, path: str | Path) -> ANFIS:
-        """Read a file written by :meth:`save`.
-
-        Raises:
-            ANFISFormatError: If ``path`` does not exist or cannot be read, is
-                not valid JSON, of another format or version, or has
-                inconsistent shapes or values.
-        """
+        """Read a file written by :meth:`save`; ANFISFormatError names the file and what is wrong."""
         return fileformat.load(cls, path)
 
     def __repr__(self) -> str:

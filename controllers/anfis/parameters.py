@@ -1,8 +1,4 @@
-"""Checked ANFIS parameters and data: MF centres, widths, slopes, consequents, the initial grid, samples.
-
-Every check raises :class:`~controllers.types.ControllerConfigError` naming the
-value and what would have been valid.
-"""
+"""Checked ANFIS parameters and data (ControllerConfigError naming the value and what is valid), the initial grid."""
 
 from __future__ import annotations
 
@@ -34,21 +30,14 @@ __all__ = [
     "short_repr",
 ]
 
-#: Largest magnitude of any centre, width, slope or consequent. Far beyond any
-#: trained model; it keeps (x - c) / width, 2 b log|t| and p . x + s finite for
-#: inputs up to 1e200, where a 1e308 consequent overflows at the first input.
+#: Largest magnitude of any parameter: keeps (x - c) / width and p . x + s finite for inputs up to 1e200.
 PARAMETER_LIMIT = 1e100
-
-#: Smallest MF width: 1 / width must stay finite (a subnormal width gives inf and then NaN memberships).
+#: Smallest MF width: 1 / width must stay finite.
 MIN_WIDTH = 1e-100
-
-#: Most rules of a grid: the MF-rule incidence matrix and the firing strengths
-#: of a batch are dense (M x R and n x R), 8 bytes each.
+#: Most rules of a grid (the incidence matrix and a batch's strengths are dense).
 MAX_RULES = 100_000
-
+#: MF types: ``gaussian`` exp(-(x-c)^2 / (2 sigma^2)), ``bell`` 1 / (1 + |(x-c)/a|^(2b)).
 MF_TYPES = ("gaussian", "bell")
-"""Membership-function types: ``gaussian`` exp(-(x-c)^2 / (2 sigma^2)) with
-width sigma, ``bell`` 1 / (1 + |(x-c)/a|^(2b)) with width a and slope b."""
 
 
 def check_mf_type(mf_type: str) -> str:
@@ -186,15 +175,7 @@ def consequent_array(consequents: Any, n_rules: int, d: int) -> np.ndarray:
 
 
 def check_input_range(bounds: Any, n_inputs: int) -> np.ndarray:
-    """The range each input was trained on (the ANFIS's universe of discourse) as an (n_inputs, 2) array.
-
-    Args:
-        bounds: One ``[low, high]`` pair per input [input units].
-        n_inputs: Number of inputs of the ANFIS.
-
-    Raises:
-        ControllerConfigError: Unless ``bounds`` is ``n_inputs`` pairs of finite numbers with low <= high.
-    """
+    """The range each input was trained on (universe of discourse): ``n_inputs`` finite [low, high] pairs, (n, 2)."""
     valid = f"one [low, high] pair per input ({n_inputs} pairs) of finite numbers with low <= high"
     try:
         arr = np.asarray(bounds, dtype=float)
@@ -215,8 +196,7 @@ def short_repr(value: Any) -> str:
 
 
 def rule_incidence(n_mfs: tuple[int, ...], offsets: np.ndarray) -> np.ndarray:
-    """Incidence of MFs in rules, (M, R): a rule's log firing strength is the
-    sum of the log memberships of its MFs (Eq. 25), one matmul for all rules."""
+    """Incidence of MFs in rules, (M, R): a rule's log strength is the sum of its MFs' log memberships (Eq. 25)."""
     d, n_rules = len(n_mfs), math.prod(n_mfs)
     grid = np.indices(n_mfs).reshape(d, n_rules)
     incidence = np.zeros((int(np.sum(n_mfs)), n_rules))

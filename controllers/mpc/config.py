@@ -1,9 +1,7 @@
 """Parameters of the MPC (paper Sec. 3.1 and Eq. 31) and the OSQP settings they give.
 
-Values from the paper are the defaults from :mod:`controllers.paper`; the ones
-it leaves out (N_p = 15, N_c = 2, R = 0.1 I, rho = 100) were chosen by the
-sweep in ``benchmarks/sweep_mpc.py``, measurements and reasons in
-``controllers/MPC_TUNING.md``.
+Paper values come from :mod:`controllers.paper`; the ones it leaves out (N_p = 15, N_c = 2, R = 0.1 I, rho = 100)
+were chosen by ``benchmarks/sweep_mpc.py`` (``docs/mpc.md``).
 """
 
 from __future__ import annotations
@@ -28,26 +26,14 @@ __all__ = [
 
 #: Valid values of :attr:`MPCConfig.reference_selection`.
 REFERENCE_SELECTIONS = ("time", "nearest")
-
-#: Largest N_p. For every reference sample the MPC keeps the dense condensed
-#: prediction matrices Theta (3 N_p x n N_c, twice) and F (3 N_p x (3 + n)) and
-#: the slack rows of A (4 N_p x n N_c), so memory and step time grow with N_p
-#: (a horizon of 1e5 steps needs tens of GB). 200 steps are 100 s of look-ahead
-#: at T = 0.5 s, more than the paper's 30 s paths; the sweep's best is 15.
+#: Largest N_p: the dense condensed tables grow with it per reference sample.
 MAX_PREDICTION_HORIZON = 200
-
-#: Largest N_c: the Hessian over the n N_c increments is dense, (n N_c)^2 per
-#: reference sample, and OSQP factorises it every step; the sweep's best is 2.
+#: Largest N_c: the Hessian over the n N_c increments is dense.
 MAX_CONTROL_HORIZON = 50
-
-#: Valid weight ratios q of Q_i = diag(q, q, 1). Within it (and R, rho <=
-#: MAX_COST_WEIGHT) OSQP solves or reports max-iter, measured at every corner;
-#: far beyond it (q = 1e300) the KKT factorisation fails.
+#: Valid weight ratios q of Q_i = diag(q, q, 1): OSQP's factorisation is sound within them.
 WEIGHT_RATIO_Q_RANGE = (1e-6, 1e6)
-
-#: Largest r (R = r I) and rho, for the same reason as WEIGHT_RATIO_Q_RANGE.
+#: Largest r (R = r I) and rho, for the same reason.
 MAX_COST_WEIGHT = 1e6
-
 #: OSQP's own bounds of the ADMM step size (OSQP_RHO_MIN, OSQP_RHO_MAX).
 ADMM_RHO_RANGE = (1e-6, 1e6)
 
@@ -58,29 +44,19 @@ class MPCConfig:
 
     Attributes:
         control_period_s: Sampling period T [s] (paper: 0.5).
-        prediction_horizon: N_p, predicted steps (paper: not given).
+        prediction_horizon: N_p, predicted steps.
         control_horizon: N_c < N_p, steps with a free input increment.
-        weight_ratio_q: Default q of Q_i = diag(q, q, 1) (Eq. 30) when
-            :meth:`~controllers.mpc.MPCController.step` gets none [1/rad^2 per 1/m^2].
+        weight_ratio_q: q of Q_i = diag(q, q, 1) (Eq. 30) when ``step`` gets none.
         input_rate_weight: r of R = r I on delta-u_hat [per (rad/s)^2].
-        slack_weight_rho: rho on eps^2, eps the peak predicted position error
-            beyond the margin [per m^2].
-        u_max: Wheel-speed limit |u| <= u_max [rad/s] (Eq. 31: 7); pass the
-            robot's actuator limit.
+        slack_weight_rho: rho on eps^2, eps the peak predicted position error beyond the margin [per m^2].
+        u_max: Wheel-speed limit |u| <= u_max [rad/s] (Eq. 31: 7).
         du_max: Per-step rate limit |u(k) - u(k-1)| <= du_max [rad/s] (Eq. 31: 3).
         slack_max: eps_max, upper bound of the slack [m] (Eq. 31: 10).
-        reference_selection: "time" (linearise at sample k) or "nearest"
-            (at the sample nearest the measured position, paper Sec. 3.1.1).
-        time_varying: Linearise along the whole horizon (True) or freeze the
-            model at the selected sample as the paper does (False).
-        eps_abs: OSQP absolute tolerance.
-        eps_rel: OSQP relative tolerance.
-        max_iter: OSQP iteration limit per solve.
-        polish: OSQP solution polishing (off by default: OSQP 1.1 prints
-            "Polishing not needed" lines even with verbose off).
-        adaptive_rho: OSQP adaptive ADMM step size (interval fixed by
-            ``adaptive_rho_interval``, never wall-time based, so runs repeat).
-        adaptive_rho_interval: Iterations between ADMM step-size updates.
+        reference_selection: "time" (linearise at sample k) or "nearest" (at the sample nearest the measured
+            position, paper Sec. 3.1.1).
+        time_varying: Linearise along the whole horizon (True) or freeze the model at the selected sample (paper).
+        eps_abs, eps_rel, max_iter, polish: OSQP tolerances, iteration limit and solution polishing.
+        adaptive_rho, adaptive_rho_interval: OSQP's ADMM step-size adaptation, every N iterations (repeatable).
         admm_rho: OSQP's initial ADMM step size (not the slack weight).
     """
 
@@ -104,32 +80,49 @@ class MPCConfig:
     admm_rho: float = 0.1
 
     def __post_init__(self) -> None:
-        _positive(self, "control_period_s", " [s]")
-        _integer(self, "control_horizon", 1, MAX_CONTROL_HORIZON)
-        _integer(self, "prediction_horizon", 2, MAX_PREDICTION_HORIZON)
+        self._number("control_period_s", "a positive finite number [s]", lambda v: v > 0)
+        self._integer("control_horizon", 1, MAX_CONTROL_HORIZON)
+        self._integer("prediction_horizon", 2, MAX_PREDICTION_HORIZON)
         if self.prediction_horizon <= self.control_horizon:
             raise ControllerConfigError(
                 f"prediction_horizon (N_p={self.prediction_horizon}) must be greater than control_horizon "
                 f"(N_c={self.control_horizon}), as in the paper's Eq. 16"
             )
-        _in_range(self, "weight_ratio_q", *WEIGHT_RATIO_Q_RANGE)
-        _in_range(self, "input_rate_weight", 0.0, MAX_COST_WEIGHT)
-        _in_range(self, "slack_weight_rho", 0.0, MAX_COST_WEIGHT)
-        _positive(self, "u_max", " [rad/s]")
-        _positive(self, "du_max", " [rad/s per step]")
-        _positive(self, "slack_max", " [m]")
+        for name, (low, high) in (
+            ("weight_ratio_q", WEIGHT_RATIO_Q_RANGE),
+            ("input_rate_weight", (0.0, MAX_COST_WEIGHT)),
+            ("slack_weight_rho", (0.0, MAX_COST_WEIGHT)),
+            ("admm_rho", ADMM_RHO_RANGE),
+        ):
+            self._number(name, f"a finite number in [{low:g}, {high:g}]", lambda v, lo=low, hi=high: lo <= v <= hi)
+        for name, unit in (("u_max", " [rad/s]"), ("du_max", " [rad/s per step]"), ("slack_max", " [m]")):
+            self._number(name, f"a positive finite number{unit}", lambda v: v > 0)
+        self._number("eps_abs", "a positive finite number", lambda v: v > 0)
+        self._number("eps_rel", "a finite number >= 0", lambda v: v >= 0)
         if self.reference_selection not in REFERENCE_SELECTIONS:
             raise ControllerConfigError(
-                f"Unknown reference_selection {self.reference_selection!r}. Available: {', '.join(REFERENCE_SELECTIONS)}"
+                f"Unknown reference_selection {self.reference_selection!r}. "
+                f"Available: {', '.join(REFERENCE_SELECTIONS)}"
             )
         for name in ("time_varying", "polish", "adaptive_rho"):
             if not isinstance(getattr(self, name), (bool, np.bool_)):
                 raise ControllerConfigError(f"{name} must be True or False, got {getattr(self, name)!r}")
-        _positive(self, "eps_abs", "")
-        _non_negative(self, "eps_rel", "")
-        _integer(self, "max_iter", 1)
-        _integer(self, "adaptive_rho_interval", 1)
-        _in_range(self, "admm_rho", *ADMM_RHO_RANGE)
+        self._integer("max_iter", 1)
+        self._integer("adaptive_rho_interval", 1)
+
+    def _number(self, name: str, valid: str, ok) -> None:
+        value = getattr(self, name)
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not (math.isfinite(value) and ok(value)):
+            raise ControllerConfigError(f"{name} must be {valid}, got {value!r}")
+
+    def _integer(self, name: str, lowest: int, highest: int | None = None) -> None:
+        value = getattr(self, name)
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < lowest:
+            raise ControllerConfigError(f"{name} must be an integer >= {lowest}, got {value!r}")
+        if highest is not None and value > highest:
+            raise ControllerConfigError(
+                f"{name} must be an integer in [{lowest}, {highest}] (memory of the dense condensed QP), got {value!r}"
+            )
 
     def osqp_settings(self) -> dict:
         """The settings handed to ``osqp.OSQP.setup`` (OSQP 1.x names)."""
@@ -143,36 +136,4 @@ class MPCConfig:
             rho=float(self.admm_rho),
             warm_starting=True,
             verbose=False,
-        )
-
-
-def _is_number(value: object) -> bool:
-    return not isinstance(value, bool) and isinstance(value, (int, float))
-
-
-def _positive(cfg: MPCConfig, name: str, unit: str) -> None:
-    value = getattr(cfg, name)
-    if not _is_number(value) or not (math.isfinite(value) and value > 0):
-        raise ControllerConfigError(f"{name} must be a positive finite number{unit}, got {value!r}")
-
-
-def _non_negative(cfg: MPCConfig, name: str, unit: str) -> None:
-    value = getattr(cfg, name)
-    if not _is_number(value) or not (math.isfinite(value) and value >= 0):
-        raise ControllerConfigError(f"{name} must be a finite number >= 0{unit}, got {value!r}")
-
-
-def _in_range(cfg: MPCConfig, name: str, low: float, high: float) -> None:
-    value = getattr(cfg, name)
-    if not _is_number(value) or not (math.isfinite(value) and low <= value <= high):
-        raise ControllerConfigError(f"{name} must be a finite number in [{low:g}, {high:g}], got {value!r}")
-
-
-def _integer(cfg: MPCConfig, name: str, lowest: int, highest: int | None = None) -> None:
-    value = getattr(cfg, name)
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < lowest:
-        raise ControllerConfigError(f"{name} must be an integer >= {lowest}, got {value!r}")
-    if highest is not None and value > highest:
-        raise ControllerConfigError(
-            f"{name} must be an integer in [{lowest}, {highest}] (memory of the dense condensed QP), got {value!r}"
         )

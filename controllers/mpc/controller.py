@@ -1,7 +1,4 @@
-"""The MPC controller: reset along a reference, one QP solve per control period, snapshot and replay.
-
-See :mod:`controllers.mpc` for the model and the QP, equation by equation.
-"""
+"""The MPC controller: reset along a reference, one QP solve per control period, snapshot and replay."""
 
 from __future__ import annotations
 
@@ -17,7 +14,7 @@ from controllers.chassis import wheel_to_body_matrix
 from controllers.mpc.config import WEIGHT_RATIO_Q_RANGE, MPCConfig
 from controllers.mpc.layout import QPLayout
 from controllers.mpc.solver import STATUS_INTERRUPTED, STATUS_OK, OSQPOutput, admm_step_size, setup_solver
-from controllers.mpc.step_qp import QPValues, StepQP
+from controllers.mpc.step_qp import QPValues, assemble_qp
 from controllers.mpc.tables import MAX_TABLE_BYTES, ReferenceTables, table_bytes
 from controllers.types import ControllerConfigError, ControllerError
 
@@ -38,12 +35,10 @@ class MPCStep:
         status: OSQP's status text, or why the step fell back to u(k-1).
         iterations: ADMM iterations of the solve.
         solve_time_s: OSQP's own update + solve time [s].
-        step_time_s: Wall time of the whole step (QP values + solve) [s].
-        predicted_poses: Predicted poses at k+1..k+N_p under the plan (under
-            the held input if the solve failed) [m, m, rad], (N_p, 3).
+        step_time_s: Wall time of the whole step [s].
+        predicted_poses: Poses at k+1..k+N_p under the plan (the held input if the solve failed), (N_p, 3).
         planned_inputs: Planned applied inputs u(k..k+N_c-1) [rad/s], (N_c, n).
-        increments: The QP's optimal delta-u_hat(k..k+N_c-1) [rad/s], (N_c, n)
-            (zeros if the solve failed).
+        increments: The QP's optimal delta-u_hat(k..k+N_c-1) [rad/s], (N_c, n) (zeros if the solve failed).
         slack: Optimal eps [m] (NaN if the solve failed).
         reference_index: Reference sample the model was linearised at.
     """
@@ -75,15 +70,11 @@ class MPCSnapshot:
 
 
 class MPCController:
-    """The paper's linearised MPC (Sec. 3.1) on OSQP; see :mod:`controllers.mpc`.
+    """The paper's linearised MPC (Sec. 3.1) on OSQP: :meth:`reset` along a reference, then :meth:`step` per period.
 
     Args:
-        wheel_to_body: The 3 x n matrix M with body twist = M u for the n
-            wheel speeds u [rad/s -> m/s, m/s, rad/s]; rank 3.
+        wheel_to_body: The 3 x n matrix M, body twist = M u, of rank 3.
         config: Horizons, weights, limits and solver settings.
-
-    Use: :meth:`reset` with the reference sampled at the control period, then
-    :meth:`step` once per period.
     """
 
     name = "mpc"
@@ -99,10 +90,8 @@ class MPCController:
         self._np = config.prediction_horizon
         self._nc = config.control_horizon
         self._layout = QPLayout(self._nw, config)
-        self._qp = StepQP(self._layout, self._np, config.slack_max)
-        self._osqp_settings = config.osqp_settings()
         self._osqp_output = OSQPOutput()
-        self._solver = setup_solver(self._layout, self._osqp_settings, self._osqp_output)
+        self._solver = setup_solver(self._layout, config.osqp_settings(), self._osqp_output)
         self._q_default = float(config.weight_ratio_q)
         self._select_time = config.reference_selection == "time"
         self._tables: ReferenceTables | None = None
@@ -112,7 +101,6 @@ class MPCController:
         self._admm_rho = config.admm_rho
         self._u_prev = np.zeros(self._nw)
 
-    # ------------------------------------------------------------------ public API
     @property
     def control_period_s(self) -> float:
         """Control period T the controller was built for [s]."""
@@ -128,18 +116,12 @@ class MPCController:
         """The OSQP object, set up once in the constructor and only updated afterwards."""
         return self._solver
 
-    @property
-    def osqp_settings(self) -> dict:
-        """The settings OSQP was set up with (a copy)."""
-        return dict(self._osqp_settings)
-
     def reset(self, reference_poses: ArrayLike, initial_input: ArrayLike | None = None) -> None:
         """Tabulate the prediction model along a reference and clear the solver state.
 
         Args:
-            reference_poses: Row k is the reference pose [x, y, phi] at t = k T
-                [m, m, rad], (K, 3) with K >= 2; supply rows beyond the episode
-                for the horizon (past the last row the last sample is held).
+            reference_poses: Row k is the reference pose [x, y, phi] at t = k T [m, m, rad], (K >= 2, 3); rows beyond
+                the episode serve the horizon (past the last row the last sample is held).
             initial_input: u(-1) [rad/s], (n,), within +-u_max; default zeros.
         """
         ref = np.asarray(reference_poses, dtype=float)
@@ -203,19 +185,15 @@ class MPCController:
             q: Weight ratio of Q_i = diag(q, q, 1); None -> config.weight_ratio_q.
 
         Returns:
-            The applied input and the solve report. Solver failures never
-            raise: they return u(k-1) with ``ok=False``.
+            The applied input and the solve report; a failed solve holds u(k-1) with ``ok=False``.
 
         Raises:
-            ControllerError: step before reset, k out of range, pose not 3
-                finite numbers, q not a number in WEIGHT_RATIO_Q_RANGE.
-            KeyboardInterrupt: Ctrl-C arrived during the solve (OSQP catches
-                SIGINT and returns; the step passes it on).
+            ControllerError: step before reset, k out of range, pose not 3 finite numbers, q outside
+                WEIGHT_RATIO_Q_RANGE.
+            KeyboardInterrupt: Ctrl-C arrived during the solve (OSQP catches SIGINT and returns).
         """
         t_start = time.perf_counter()
         qp = self._assemble(k, pose, q)
-        if qp.px.size != self._layout.p_nnz or qp.ax.size != self._layout.a_nnz:  # OSQP would ignore it silently
-            return self._fallback(t_start, qp, "internal: QP update of the wrong length", 0, 0.0)
         solver = self._solver
         try:
             with self._osqp_output:
@@ -236,26 +214,19 @@ class MPCController:
             self._admm_rho = admm_step_size(solver)
         x = res.x
         status_ok = info.status_val in STATUS_OK
-        # The sum is non-finite if any entry is (or if it overflows: then check every entry).
-        if not status_ok or (not math.isfinite(x.sum()) and not np.all(np.isfinite(x))):
+        if not status_ok or not np.all(np.isfinite(x)):
             why = _with_printed(
                 f"OSQP: {info.status}" if not status_ok else "OSQP returned a non-finite solution", printed
             )
             self._x = np.zeros(self._layout.n)
             self._y = np.zeros(self._layout.m)
             return self._fallback(t_start, qp, why, int(info.iter), solve_time)
-        # OSQP's wrapper returns fresh arrays every solve, and these are never written to.
-        self._x = x
+        self._x = x  # fresh arrays every solve, never written to
         self._y = res.y
         return self._apply(t_start, qp, x, str(info.status), int(info.iter), solve_time)
 
     def qp_matrices(self, k: int, pose: ArrayLike, q: float | None = None) -> dict:
-        """The QP that :meth:`step` would solve now, as OSQP data (for inspection, tests, benchmarks).
-
-        Returns:
-            ``P`` (upper triangle, CSC), ``q``, ``A`` (CSC), ``l``, ``u`` with
-            decision variables ``[dU (n N_c); eps]``; no state changes.
-        """
+        """The QP :meth:`step` would solve now: OSQP data ``P`` (upper, CSC), ``q``, ``A``, ``l``, ``u``."""
         qp = self._assemble(k, pose, q)
         return {
             "P": self._layout.hessian(qp.px.copy()),
@@ -265,34 +236,26 @@ class MPCController:
             "u": qp.hi.copy(),
         }
 
-    # ------------------------------------------------------------------ helpers
     def _assemble(self, k, pose, q) -> QPValues:
         """Validate the step's inputs, select the linearisation sample and compute the QP values."""
         tab = self._tables
         if tab is None:
             raise ControllerError("step() called before reset(reference_poses)")
         K = tab.ref.shape[0]
-        if type(k) is not int and (isinstance(k, bool) or not isinstance(k, (int, np.integer))):
+        if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or not 0 <= k < K:
             raise ControllerError(f"step index k={k!r} outside the reference (valid: integers 0..{K - 1})")
-        if not 0 <= k < K:
-            raise ControllerError(f"step index k={k!r} outside the reference (valid: integers 0..{K - 1})")
-        # Fast paths for the common types (float64 pose array, float or None q), full checks otherwise.
-        if type(pose) is not np.ndarray or pose.dtype != np.float64:
-            pose = np.asarray(pose, dtype=float)
-        if pose.shape != (3,):
-            raise ControllerError(f"pose must be 3 finite numbers [x, y, phi], got {pose!r}")
-        p0, p1, p2 = pose.tolist()
-        if not math.isfinite(p0 + p1 + p2) and not np.all(np.isfinite(pose)):  # the sum can overflow
+        pose = np.asarray(pose, dtype=float)
+        if pose.shape != (3,) or not np.all(np.isfinite(pose)):
             raise ControllerError(f"pose must be 3 finite numbers [x, y, phi], got {pose!r}")
         if q is None:
             q = self._q_default
-        elif type(q) is not float or not (_Q_LOW <= q <= _Q_HIGH):
-            if (
-                isinstance(q, bool)
-                or not isinstance(q, (int, float, np.floating, np.integer))
-                or not (math.isfinite(q) and _Q_LOW <= q <= _Q_HIGH)
-            ):
-                raise ControllerError(f"weight ratio q must be a finite number in [{_Q_LOW:g}, {_Q_HIGH:g}], got {q!r}")
+        elif (
+            isinstance(q, bool)
+            or not isinstance(q, (int, float, np.floating, np.integer))
+            or not (math.isfinite(q) and _Q_LOW <= q <= _Q_HIGH)
+        ):
+            raise ControllerError(f"weight ratio q must be a finite number in [{_Q_LOW:g}, {_Q_HIGH:g}], got {q!r}")
+        else:
             q = float(q)
         if self._select_time:
             j = int(k)
@@ -303,7 +266,7 @@ class MPCController:
             dist = np.sum((tab.ref[lo:hi, :2] - pose[:2]) ** 2, axis=1)
             j = lo + int(np.argmin(dist))
             target = tab.target(k, j)
-        return self._qp.assemble(tab, j, target, pose, self._u_prev, q)
+        return assemble_qp(tab, self._layout, j, target, pose, self._u_prev, q, self.config.slack_max)
 
     def _apply(
         self, t_start: float, qp: QPValues, x: np.ndarray, status: str, iterations: int, solve_time: float
@@ -312,8 +275,7 @@ class MPCController:
         cfg, tab, nw = self.config, self._tables, self._nw
         j = qp.j
         dU = x[:-1]
-        # Eqs. 22-23 on the applied input, projected onto the rate and wheel-speed limits
-        # (minimum(maximum()) is np.clip for finite values, without its Python-level dispatch).
+        # Eqs. 22-23 on the applied input, projected onto the rate and wheel-speed limits.
         du_max, u_max = cfg.du_max, cfg.u_max
         du = dU[:nw] + tab.dur[j, :nw]
         np.minimum(np.maximum(du, -du_max, out=du), du_max, out=du)
@@ -321,7 +283,7 @@ class MPCController:
         np.minimum(np.maximum(u, -u_max, out=u), u_max, out=u)
         du = u - self._u_prev
         self._u_prev = u
-        # Predicted poses lin + (e_lin + Theta dU), in one new array.
+        # Predicted poses lin + (e_lin + Theta dU).
         pred = np.dot(tab.theta[j], dU)
         pred += qp.e_lin
         pred = pred.reshape(self._np, 3)
@@ -374,5 +336,5 @@ class MPCController:
 
 
 def _with_printed(why: str, printed: str) -> str:
-    """A fallback's reason plus what OSQP printed meanwhile, if anything (a step's diagnosis)."""
+    """A fallback's reason plus what OSQP printed meanwhile, if anything."""
     return f"{why} (OSQP printed: {printed})" if printed else why

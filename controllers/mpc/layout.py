@@ -1,12 +1,9 @@
 """Sparsity pattern and constant values of the MPC's condensed QP (paper Eqs. 19-21 plus the slack rows).
 
-Decision variables ``[dU; eps]``: the N_c increments of ``u_hat`` for each of
-the robot's n wheels (``n_u = n N_c``), then the slack eps. Constraint rows:
-N_c blocks of wheel-speed limits (Eq. 18, the lower block-triangular Gamma),
-N_c blocks of rate limits (Eq. 20), four rows per predicted step
-(``|e_x,i|, |e_y,i| <= eps + c``, each two-sided in eps) and the bounds of eps.
-Every structurally non-zero entry is stored explicitly, so the per-step
-updates of OSQP's values always have the same length and order (CSC).
+Decision variables ``[dU; eps]``: the N_c increments of ``u_hat`` per wheel (``n_u = n N_c``), then eps. Rows: N_c
+blocks of wheel-speed limits (Eq. 18, the block-triangular Gamma), N_c blocks of rate limits (Eq. 20), four rows per
+predicted step (``|e_x,i|, |e_y,i| <= eps + c``) and the bounds of eps. Every structural non-zero is stored, so
+OSQP's value updates always have the same length and (CSC) order.
 """
 
 from __future__ import annotations
@@ -28,22 +25,15 @@ def upper_csc_order(n: int) -> tuple[np.ndarray, np.ndarray]:
 class QPLayout:
     """Index structure of the condensed QP for ``n_wheels`` inputs and the horizons of ``config``.
 
-    Args:
-        n_wheels: Number of wheel-speed inputs n (columns of the wheel-to-body matrix).
-        config: Horizons, weights and the slack bound.
-
     Attributes:
         n, m: Number of decision variables (n_u + 1) and of constraint rows.
-        n_inputs: n_u = n_wheels N_c, the increments in the decision vector.
+        n_inputs: n_u = n_wheels N_c.
         r_slack, r_eps: First slack row and the row of eps's own bounds.
-        p_base: Values of P that do not depend on the reference: r on the
-            diagonal of the dU block, rho on eps (Eq. 17).
-        a_base: Values of A that do not depend on the reference (Gamma, the
-            identity of the rate rows, the eps column).
-        a_slack_pos, a_slack_src: Positions in A's values of the slack rows'
-            dU entries and the flat index into Theta (3 N_p x n_u) they copy.
-        lo, hi: Bounds that do not depend on the reference: +-inf except
-            0 <= eps <= eps_max.
+        p_base, a_base: Values of P (r on dU, rho on eps) and A (Gamma, rate rows, eps column) independent of the
+            reference.
+        a_slack_pos, a_slack_src: Positions of the slack rows' dU entries in A's values and their flat index into
+            Theta (3 N_p x n_u).
+        lo, hi: Bounds independent of the reference: +-inf except 0 <= eps <= eps_max.
     """
 
     def __init__(self, n_wheels: int, config: MPCConfig) -> None:

@@ -1,15 +1,8 @@
-"""OSQP, set up once on the condensed QP's fixed sparsity pattern and then only updated by values.
+"""OSQP, set up once on the condensed QP's fixed sparsity pattern (upper-triangular P, sorted CSC) and then only
+updated by values.
 
-The matrices handed to OSQP are upper-triangular (P) and CSC with sorted
-indices, the form OSQP's Python wrapper passes through unchanged, so every
-explicitly stored zero stays in the pattern and the per-step value updates
-(whose length :class:`~controllers.mpc.MPCController` checks) always match it.
-
-OSQP 1.x's Python build prints through ``sys.stdout`` even with
-``verbose=False``: "Polishing not needed ..." whenever polishing finds no
-active constraint, "Solver interrupted" on Ctrl-C, and factorisation errors.
-Every OSQP call of this package runs inside :class:`OSQPOutput`, so none of it
-reaches a caller's stdout (which may be a JSON document).
+OSQP 1.x prints through ``sys.stdout`` even with ``verbose=False`` (polishing notes, interrupts, factorisation
+errors); every call runs inside :class:`OSQPOutput`, so none of it reaches a caller's stdout (maybe a JSON document).
 """
 
 from __future__ import annotations
@@ -32,10 +25,7 @@ STATUS_INTERRUPTED = osqp.SolverStatus.OSQP_SIGINT
 
 
 class OSQPOutput:
-    """A context in which ``sys.stdout`` is a buffer that collects what OSQP prints.
-
-    Use: ``with output: solver.solve(...)``, then :meth:`take` for the text.
-    """
+    """A context in which ``sys.stdout`` collects what OSQP prints: ``with output: solver.solve()``, then ``take()``."""
 
     __slots__ = ("_buffer", "_saved")
 
@@ -63,13 +53,7 @@ class OSQPOutput:
 
 
 def setup_solver(layout: QPLayout, settings: dict, output: OSQPOutput) -> osqp.OSQP:
-    """An OSQP object on the layout's pattern with placeholder values (every step overwrites them).
-
-    Args:
-        layout: The QP's index structure.
-        settings: OSQP settings (:meth:`~controllers.mpc.MPCConfig.osqp_settings`).
-        output: Where OSQP's messages go.
-    """
+    """An OSQP object on the layout's pattern with placeholder values (every step overwrites them)."""
     p_init = layout.p_base.copy()  # any positive definite values on the pattern
     p_init[layout.p_diag] += 1.0
     p_init[-1] += 1.0
@@ -88,13 +72,9 @@ def setup_solver(layout: QPLayout, settings: dict, output: OSQPOutput) -> osqp.O
 
 
 def admm_step_size(solver: osqp.OSQP) -> float:
-    """The ADMM step size OSQP uses now, after the adaptive updates of its last solve.
+    """The ADMM step size OSQP uses now (a replay needs it).
 
-    A replay (:meth:`~controllers.mpc.MPCController.restore`) needs it. OSQP
-    1.x's Python wrapper has no accessor for it: ``info.rho_estimate`` is a
-    fresh estimate computed after the last iteration, not the value in use,
-    and the wrapper's ``settings`` are the values given at setup. The value in
-    use is in the settings of the wrapper's extension solver, read here and
-    nowhere else.
+    OSQP 1.x's wrapper has no accessor: ``info.rho_estimate`` is a fresh estimate, ``settings`` the setup values; the
+    value in use is in the extension solver's settings.
     """
     return float(solver._solver.get_settings().rho)

@@ -1,13 +1,9 @@
-"""What the MPC's QP needs of the reference, tabulated once per reference for every linearisation sample.
+"""What the MPC's QP needs of the reference, tabulated once per reference for every linearisation sample j.
 
-With ``chi = [e0; u_hat(k-1)]`` (3 + n values) and ``n_u = n N_c`` decision
-variables, the predicted errors relative to the linearisation trajectory are
-``e = F[j] chi + Theta[j] dU``, stacked ``[e_1; ...; e_Np]`` (paper Eqs.
-12-16). ``A~_{k+i}`` has only its heading column off the identity (Eq. 10), so
-the products of Eq. 15 reduce to cumulative sums and ``F``, ``Theta`` depend on
-the reference only; so do the Hessian pieces, the constraint matrix values and
-the constant parts of the bounds, which are tabulated here as well. A step
-then only combines them with the measured pose, q and u(k-1).
+With ``chi = [e0; u_hat(k-1)]`` the predicted errors relative to the linearisation trajectory are
+``e = F[j] chi + Theta[j] dU``, stacked ``[e_1; ...; e_Np]`` (paper Eqs. 12-16). ``F``, ``Theta``, the Hessian pieces,
+the constraint values and the constant parts of the bounds depend on the reference only; a step combines them with
+the measured pose, q and u(k-1).
 """
 
 from __future__ import annotations
@@ -20,20 +16,12 @@ from controllers.se2 import chord_deltas, chord_twists, wrap_angle
 
 __all__ = ["ReferenceTables", "table_bytes", "MAX_TABLE_BYTES"]
 
-#: Most memory the tables of one reference may take [bytes] (1 GiB): at the
-#: default horizons :func:`table_bytes` counts ~24 kB per sample (16 kB kept),
-#: i.e. ~45 000 samples (6 h at T = 0.5 s); at N_p = 200, N_c = 50 ~5 MB.
+#: Most memory the tables of one reference may take [bytes].
 MAX_TABLE_BYTES = 2**30
 
 
 def table_bytes(n_samples: int, layout: QPLayout, prediction_horizon: int) -> int:
-    """Upper estimate of the memory :class:`ReferenceTables` needs for a reference of ``n_samples`` [bytes].
-
-    Counts the float64 tables kept per sample (reference, linearisation
-    trajectory, reference inputs, F, Theta twice, the hold and target errors,
-    both Hessian pieces, A's values, the bounds) and the temporaries of their
-    construction (the sensitivities, the two Hessian products, the bound rows).
-    """
+    """Upper estimate of the memory [bytes] :class:`ReferenceTables` keeps and builds for ``n_samples`` samples."""
     Np, nu, nw = prediction_horizon, layout.n_inputs, layout.n_wheels
     n_chi = 3 + nw
     kept = 3 + 12 * Np + nw + 2 * nu + 3 * Np * n_chi + 6 * Np * nu + 2 * layout.p_nnz + layout.a_nnz + 2 * layout.m
@@ -42,15 +30,7 @@ def table_bytes(n_samples: int, layout: QPLayout, prediction_horizon: int) -> in
 
 
 class ReferenceTables:
-    """Prediction model and QP values along one reference, for every linearisation sample j.
-
-    Args:
-        ref: Reference poses [x, y, phi] [m, m, rad], (K, 3).
-        M: Wheel-to-body matrix, (3, n).
-        M_pinv: Its pseudo-inverse, (n, 3).
-        cfg: The controller's configuration.
-        layout: The QP's index structure.
-    """
+    """Prediction model and QP values along reference poses ``ref`` (K, 3) for the chassis matrix M and pinv(M)."""
 
     def __init__(self, ref: np.ndarray, M: np.ndarray, M_pinv: np.ndarray, cfg: MPCConfig, layout: QPLayout) -> None:
         self.ref = ref
@@ -138,9 +118,7 @@ class ReferenceTables:
 def _sensitivities(a: np.ndarray, Bt: np.ndarray, sample: np.ndarray, Np: int, Nc: int) -> np.ndarray:
     """d e_i / d[e0 (3) | u_hat(k-1) (n) | dU (n N_c)] for i = 1..N_p and every j, (K, 3 N_p, 3 + n + n N_c).
 
-    Steps Eq. 12's augmented model forward for all linearisation samples at
-    once: ``e_i+1 = A~ e_i + B~ u_hat_i`` with ``u_hat_i = u_hat(k-1) + sum of
-    the increments so far``, held past N_c (Eq. 15).
+    Eq. 12's augmented model ``e_i+1 = A~ e_i + B~ u_hat_i`` for all j at once; u_hat is held past N_c (Eq. 15).
     """
     K, nw = Bt.shape[0], Bt.shape[2]
     n_chi = 3 + nw
