@@ -5,7 +5,7 @@ default chassis's roller chain (10 x 5), other roller counts and sphere counts,
 and plain cylinder wheels, all at the fast variant's options (4 ms, sparse
 Jacobian): speed relative to fast, measured interleaved in this run under the
 same pseudo-random wheel commands
-(``mecanum_sim.physics.chassis_report.interleaved_speed``), the hull ripple of the
+(``chassis_report.interleaved_speed``), the hull ripple of the
 roller chain, the height ripple while strafing at 0.3 m/s and the worst twist
 ratio |measured / commanded - 1| over the five reference twists. The last row
 is the shipped default scene itself (10 x 5 at its own 2 ms, dense options).
@@ -29,16 +29,9 @@ import argparse
 
 import mujoco
 import numpy as np
+from chassis_report import REFERENCE_TWISTS, drive_twist, interleaved_speed, plain_wheel_model
 
-from mecanum_sim.physics.chassis_report import REFERENCE_TWISTS, drive_twist, interleaved_speed
-from mecanum_sim.physics.model import (
-    WHEEL_NAMES,
-    _hull_profile,
-    kinematics_from_model,
-    load_model,
-    model_dir,
-    plain_wheel_model,
-)
+from mecanum_sim.physics.model import WHEEL_NAMES, _hull_profile, kinematics_from_model, load_model, model_dir
 
 RIM = 0.127
 ROLLER_CENTRE = 0.102

@@ -15,7 +15,7 @@ Open loop, one row per option set, "default" (the shipped default: 10 rollers,
   process, so the ratio to "default" is a paired, interleaved measurement
   (median of the per-round ratios, interquartile range in brackets). CPU time
   is ``time.process_time`` (MuJoCo steps on one thread).
-- twist: for the five reference twists of ``mecanum_sim.physics.chassis_report``,
+- twist: for the five reference twists of ``benchmarks/chassis_report.py``,
   measured / commanded body twist after a 2 s transient; "worst" is the
   largest |ratio - 1| (the no-slip kinematics is ratio 1), "vs default" the
   largest |ratio - ratio of default|.
@@ -79,8 +79,8 @@ from pathlib import Path
 
 import mujoco
 import numpy as np
+from chassis_report import REFERENCE_TWISTS, drive_twist, interleaved_speed, random_drive
 
-from mecanum_sim.physics.chassis_report import REFERENCE_TWISTS, drive_twist, interleaved_speed, random_drive
 from mecanum_sim.physics.model import VARIANTS, kinematics_from_model, load_model, model_dir
 
 ROOT = Path(__file__).resolve().parent.parent

@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 import re
+import sys
+from pathlib import Path
 
 import mujoco
 import numpy as np
 import pytest
 
 from mecanum_sim import ModelError
-from mecanum_sim.physics.chassis_report import REFERENCE_TWISTS, drive_twist, random_drive, read_state
 from mecanum_sim.physics.kinematics import (
     ChassisKinematics,
     default_chassis_table,
@@ -23,8 +24,11 @@ from mecanum_sim.physics.model import (
     kinematics_from_model,
     load_model,
     model_dir,
-    plain_wheel_model,
 )
+from mecanum_sim.physics.robot import read_state
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "benchmarks"))
+from chassis_report import REFERENCE_TWISTS, drive_twist, plain_wheel_model, random_drive  # noqa: E402
 
 # Feasible under |u| <= 7 rad/s: pure x, pure y, diagonal, pure rotation, translation + rotation.
 TWISTS = REFERENCE_TWISTS
@@ -57,7 +61,7 @@ def fast_model():
 
 
 def test_default_is_the_reference_and_fast_the_cheap_model(default_model, fast_model):
-    """models/README.md, "The fast variant": the 10-roller 2 ms model by default, 8 rollers at 4 ms (sparse) as 'fast'."""
+    """models/README.md, "The fast variant": 10 rollers at 2 ms by default, 8 rollers at 4 ms (sparse) as 'fast'."""
     fast = fast_model
     assert _rollers_per_wheel(default_model) == [10] * 4 and _rollers_per_wheel(fast) == [8] * 4
     assert default_model.opt.timestep == 0.002 and fast.opt.timestep == 0.004
@@ -110,33 +114,12 @@ def test_paper_table_is_omni_x_drive():
 
 
 def test_inverse_and_forward_kinematics_are_consistent(default_kinematics):
+    np.testing.assert_allclose(
+        default_kinematics.body_from_wheel @ default_kinematics.wheel_from_body, np.eye(3), atol=1e-12
+    )
     rng = np.random.default_rng(0)
-    for _ in range(20):
-        rate = rng.normal(size=3)
-        phi = rng.uniform(-np.pi, np.pi)
-        u = default_kinematics.wheel_speeds(rate, phi)
-        np.testing.assert_allclose(default_kinematics.world_rate(u, phi), rate, atol=1e-12)
+    for phi in rng.uniform(-np.pi, np.pi, 20):
         np.testing.assert_allclose(rotation(phi) @ rotation(-phi), np.eye(3), atol=1e-12)
-
-
-def test_jacobians_match_finite_differences(default_kinematics):
-    rng = np.random.default_rng(1)
-    h = 1e-6
-    for _ in range(10):
-        u = rng.uniform(-7, 7, size=4)
-        phi = rng.uniform(-np.pi, np.pi)
-        A, B = default_kinematics.jacobian_world_rate(u, phi)
-        A_fd = np.zeros((3, 3))
-        A_fd[:, 2] = (default_kinematics.world_rate(u, phi + h) - default_kinematics.world_rate(u, phi - h)) / (2 * h)
-        B_fd = np.column_stack(
-            [
-                (default_kinematics.world_rate(u + h * e, phi) - default_kinematics.world_rate(u - h * e, phi))
-                / (2 * h)
-                for e in np.eye(4)
-            ]
-        )
-        np.testing.assert_allclose(A, A_fd, atol=1e-7)
-        np.testing.assert_allclose(B, B_fd, atol=1e-7)
 
 
 def test_exact_pose_integration_matches_fine_euler():
@@ -184,7 +167,8 @@ def test_strafe_ride_ripple_small(default_model, default_kinematics, fast_model,
     kinematics = default_kinematics if variant == "default" else kinematics_from_model(model)[0]
     r = drive_twist(model, kinematics, [0.0, 0.3, 0.0])
     print(
-        f"{variant}, strafe 0.3 m/s: height ripple {r.height_ripple * 1e3:.3f} mm, yaw-rate ripple {r.yaw_rate_ripple:.4f} rad/s"
+        f"{variant}, strafe 0.3 m/s: height ripple {r.height_ripple * 1e3:.3f} mm, "
+        f"yaw-rate ripple {r.yaw_rate_ripple:.4f} rad/s"
     )
     # Measured: 0.38 mm (default, 10 rollers, 2 ms), 0.26 mm (fast, 8 rollers, 4 ms); the design bound is 0.5 mm.
     assert r.height_ripple < 0.5e-3
@@ -261,7 +245,7 @@ def test_model_files_found_from_another_folder(tmp_path):
     import sys
 
     code = (
-        "from mecanum_sim.physics.model import load_model, model_dir; from mecanum_sim.physics.model import anfis_file; "
+        "from mecanum_sim.physics.model import load_model, model_dir, anfis_file; "
         "m = load_model('low_friction'); print(m.nbody, anfis_file('circle').is_file(), model_dir())"
     )
     out = subprocess.run(

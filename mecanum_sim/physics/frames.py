@@ -1,9 +1,5 @@
-"""Body poses sampled for visualisation: an observer a physics backend feeds while it steps.
-
-Recordings (and anything else that wants to see the motion between control
-samples) attach a :class:`FrameSampler`; the backend calls it on a global grid
-of physics steps, so frames are evenly spaced across control periods.
-"""
+"""Body poses sampled for visualisation by a :class:`FrameSampler` a physics backend calls on a global grid of
+physics steps, so frames are evenly spaced across control periods."""
 
 from __future__ import annotations
 
@@ -11,18 +7,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from mecanum_sim.errors import ConfigError
+
 __all__ = ["Frames", "FrameSampler"]
 
 
 @dataclass
 class Frames:
-    """Poses of every body of the model, sampled for visualisation.
-
-    Attributes:
-        t: Sample times [s], shape (F,).
-        xpos: Body positions in the world [m], shape (F, nbody, 3).
-        xquat: Body orientations (w, x, y, z), shape (F, nbody, 4).
-    """
+    """Sample times ``t`` [s] (F,), body positions ``xpos`` [m] (F, nbody, 3), orientations ``xquat`` (F, nbody, 4)."""
 
     t: np.ndarray
     xpos: np.ndarray
@@ -30,11 +22,7 @@ class Frames:
 
 
 class FrameSampler:
-    """Collects body poses every ``every`` physics steps.
-
-    Args:
-        every: Sampling interval in physics steps, >= 1.
-    """
+    """Collects body poses every ``every`` (>= 1) physics steps."""
 
     def __init__(self, every: int) -> None:
         self.every = int(every)
@@ -44,18 +32,13 @@ class FrameSampler:
 
     @classmethod
     def for_rate(cls, frame_rate: float | None, timestep_s: float) -> FrameSampler | None:
-        """A sampler at ``frame_rate`` [Hz] rounded to whole physics steps, or None for no frames.
-
-        Raises:
-            ConfigError: the rate is not in (0, 1 / timestep].
-        """
-        from mecanum_sim.errors import ConfigError
-
+        """A sampler at ``frame_rate`` [Hz] rounded to whole physics steps (None: no frames)."""
         if frame_rate is None:
             return None
         if not np.isfinite(frame_rate) or frame_rate <= 0 or frame_rate > 1.0 / timestep_s + 1e-9:
             raise ConfigError(
-                f"frame_rate must be a rate in (0, {1.0 / timestep_s:g}] Hz (at most one frame per physics step) or None, got {frame_rate!r}."
+                f"frame_rate must be a rate in (0, {1.0 / timestep_s:g}] Hz (at most one frame per physics step) "
+                f"or None, got {frame_rate!r}."
             )
         return cls(max(1, int(round(1.0 / (frame_rate * timestep_s)))))
 

@@ -1,14 +1,11 @@
-"""Loading the Mecanum MJCF, its variants, and the kinematics derived from it.
+"""Loading the Mecanum MJCF and its variants, and the kinematics derived from the compiled model.
 
-The MJCF in ``models/`` is the one source of truth for the chassis: the
-matrices the controller uses are computed here from the compiled ``MjModel``
-(wheel positions, axle directions, the roller axis at the contact and the
-effective rolling radius of the roller hull), never typed in a second time.
+The MJCF in ``models/`` is the one source of truth for the chassis: wheel positions, axles, the roller axis at the
+contact and the effective rolling radius of the roller hull are read off the ``MjModel``, never typed in again.
 """
 
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -29,7 +26,6 @@ __all__ = [
     "ModelGeometry",
     "model_dir",
     "load_model",
-    "plain_wheel_model",
     "kinematics_from_model",
 ]
 
@@ -45,30 +41,23 @@ if "default" not in VARIANTS:
         "training and throughput; its closed-loop tracking differs from the default's (models/README.md)",
     )
 
-#: Floor sliding-friction coefficients the chassis model is valid for [-]. Rubber on
-#: floors is 0.3-1.5; above 2 the soft contacts let the chassis sink ever deeper (largest drop
-#: under random commands: 0.9 mm at 1, 1.3 at 2, 2.2 at 3, 5.9 at 5, 40 at 10; benchmarks/floor_friction.py).
+#: Floor sliding-friction coefficients the chassis model is valid for [-] (above, the soft contacts let it sink;
+#: models/README.md, benchmarks/floor_friction.py).
 FLOOR_FRICTION_RANGE: tuple[float, float] = (0.01, 2.0)
-
-#: Wheel (joint and actuator) names of the shipped chassis in the paper's order: alpha = 45, 135, -135, -45 deg.
-#: Code reads a model's wheels from :class:`ChassisIndex`; this names the shipped ones for tests and docs.
+#: Wheel names of the shipped chassis in the paper's order, alpha = 45, 135, -135, -45 deg.
 WHEEL_NAMES: tuple[str, ...] = ("wheel_fl", "wheel_rl", "wheel_rr", "wheel_fr")
 
 
 def model_dir() -> Path:
-    """Folder holding the MJCF and the trained ANFIS file.
-
-    A source checkout uses ``<repo>/models``; an installed package uses the
-    copy installed as ``mecanum_sim.models`` (package data).
-    """
+    """Folder of the MJCF and the trained ANFIS files: ``<repo>/models``, or the installed ``mecanum_sim.models``."""
     source = Path(__file__).resolve().parents[2] / "models"
     if (source / VARIANTS["default"]).is_file():
         return source
     return Path(str(resources.files("mecanum_sim.models")))
 
 
-def anfis_file(path_name: str, folder: str | os.PathLike | None = None) -> Path:
-    """Where the trained ANFIS of a paper path lives (``models/anfis_<path>.json``, or in ``folder``)."""
+def anfis_file(path_name: str, folder: str | Path | None = None) -> Path:
+    """Where the trained ANFIS of a paper path lives: ``anfis_<path>.json`` in ``folder`` (default ``models/``)."""
     return Path(folder if folder is not None else model_dir()) / f"anfis_{path_name}.json"
 
 
@@ -134,8 +123,7 @@ def load_model(
         if not (low <= value <= high):
             raise ModelError(
                 f"floor_friction must be a sliding friction coefficient in [{low}, {high}], got {floor_friction!r} "
-                "(above it the soft contacts let the chassis sink into the floor: 5.9 mm at 5, 40 mm at 10; "
-                "see models/README.md)."
+                "(above it the soft contacts let the chassis sink into the floor; see models/README.md)."
             )
         try:
             floor = spec.geom("floor")
@@ -151,41 +139,11 @@ def load_model(
     return _compile(spec, origin)
 
 
-def plain_wheel_model(variant: str | None = "default") -> mujoco.MjModel:
-    """The same chassis with every wheel's rollers replaced by one plain cylinder.
-
-    It cannot strafe; it exists to measure what the passive rollers cost
-    (``benchmarks/bench_model.py``).
-    """
-    model = load_model(variant)
-    _, geometry = kinematics_from_model(model)
-    index = ChassisIndex(model)
-    spec = _spec(variant, None)
-    for wheel_body, radius in zip(index.wheel_bodies, geometry.rolling_radius):
-        wheel = model.body(wheel_body).name
-        body = spec.body(wheel)
-        for child in list(body.bodies):
-            spec.delete(child)
-        body.add_geom(
-            name=f"{wheel}_cylinder",
-            type=mujoco.mjtGeom.mjGEOM_CYLINDER,
-            size=[float(radius), 0.035, 0.0],
-            quat=[np.sqrt(0.5), np.sqrt(0.5), 0.0, 0.0],
-            contype=0,
-            conaffinity=1,
-            density=0.0,
-        )
-    return _compile(spec, f"{variant} (plain wheels)")
-
-
 class ChassisIndex:
     """Addresses of the chassis' free joint, wheel joints and actuators in a model.
 
-    The chassis is the body and free joint named ``chassis``. Its wheels are
-    read off the model: every actuator that drives a hinge of a body attached
-    directly to the chassis is a wheel, in actuator order (for the shipped
-    model the paper's order, alpha = 45, 135, -135, -45 deg). Nothing here
-    assumes four wheels or their names.
+    The chassis is the body and free joint named ``chassis``; every actuator driving a hinge of a body attached to
+    it is a wheel, in actuator order (no wheel count or names assumed).
     """
 
     def __init__(self, model: mujoco.MjModel):
@@ -214,8 +172,8 @@ class ChassisIndex:
                 joints.append(j)
         if len(actuators) < 3:
             raise ModelError(
-                f"The model has {len(actuators)} wheel actuators (actuators on hinges of bodies attached to 'chassis'); "
-                "an omni-directional chassis needs at least 3."
+                f"The model has {len(actuators)} wheel actuators (actuators on hinges of bodies attached to "
+                "'chassis'); an omni-directional chassis needs at least 3."
             )
         self.actuators = np.array(actuators)
         self.wheel_joints = np.array(joints)
@@ -257,20 +215,13 @@ class ModelGeometry:
 
 
 def _hull_profile(centres: np.ndarray, radii: np.ndarray, axle: np.ndarray, samples: int = 3600) -> np.ndarray:
-    """Distance from the axle to the lowest hull point, for wheel angles over one turn.
-
-    ``centres`` are sphere centres relative to the wheel centre. Each centre
-    circles the axle at a fixed radius; the hull's ground contact at wheel
-    angle theta is the sphere reaching lowest.
-    """
+    """Distance from the axle to the lowest point of the spheres (centres relative to the wheel) over one turn."""
     e1 = np.cross(axle, [0.0, 0.0, 1.0])
     e1 /= np.linalg.norm(e1)
     e2 = np.cross(axle, e1)  # with e1: an orthonormal basis of the wheel plane
     radial = np.hypot(centres @ e1, centres @ e2)
     angle = np.arctan2(centres @ e2, centres @ e1)
-    # How far each sphere reaches along one fixed in-plane direction when the
-    # wheel is turned by theta; over a whole turn the phase of that direction
-    # does not matter.
+    # How far each sphere reaches along one fixed in-plane direction with the wheel turned by theta.
     theta = np.linspace(0.0, 2.0 * np.pi, samples, endpoint=False)
     reach = radial[None, :] * np.cos(angle[None, :] + theta[:, None]) + radii[None, :]
     return reach.max(axis=1)
@@ -279,75 +230,61 @@ def _hull_profile(centres: np.ndarray, radii: np.ndarray, axle: np.ndarray, samp
 def kinematics_from_model(model: mujoco.MjModel) -> tuple[ChassisKinematics, ModelGeometry]:
     """Derive the paper's J1, J2 (Eqs. 6-7) from a compiled chassis model.
 
-    For wheel i with centre p_i, driven (roller-axis) direction a_i at the
-    contact, rolling direction f_i and effective radius r_i, the no-slip
-    condition along the roller axis gives ``a_i . (v + omega z x p_i) =
-    r_i (f_i . a_i) u_i``: J1 row ``[a_x, a_y, a . (z x p_i)]`` and
-    ``J2_ii = r_i cos(gamma_i)`` with ``cos(gamma_i) = f_i . a_i``.
+    For wheel i with centre p_i, driven (roller-axis) direction a_i at the contact, rolling direction f_i and
+    effective radius r_i, no slip along the roller axis gives ``a_i . (v + omega z x p_i) = r_i (f_i . a_i) u_i``:
+    J1 row ``[a_x, a_y, a . (z x p_i)]`` and ``J2_ii = r_i cos(gamma_i)``, ``cos(gamma_i) = f_i . a_i``.
     """
     index = ChassisIndex(model)
     data = mujoco.MjData(model)
     mujoco.mj_kinematics(model, data)
-    chassis_R = data.xmat[index.body].reshape(3, 3)
-    chassis_p = data.xpos[index.body]
-
-    positions, axles, rolls, roller_axes, radii, ripples = [], [], [], [], [], []
-    for joint in index.wheel_joints:
-        wheel = int(model.jnt_bodyid[joint])
-        centre_world = data.xpos[wheel]
-        axle = chassis_R.T @ data.xaxis[joint]
-        positions.append((chassis_R.T @ (centre_world - chassis_p))[:2])
-        axles.append(axle)
-        roll = np.cross(axle, [0.0, 0.0, 1.0])
-        rolls.append(roll[:2] / np.linalg.norm(roll[:2]))
-
-        rollers = [b for b in range(model.nbody) if model.body_parentid[b] == wheel]
-        centres, sphere_r, axes = [], [], []
-        for body in rollers:
-            for g in range(model.body_geomadr[body], model.body_geomadr[body] + model.body_geomnum[body]):
-                if model.geom_contype[g] == 0 and model.geom_conaffinity[g] == 0:
-                    continue  # visual geom
-                if model.geom_type[g] != mujoco.mjtGeom.mjGEOM_SPHERE:
-                    raise ModelError(
-                        f"Roller geom '{model.geom(g).name}' is a {mujoco.mjtGeom(model.geom_type[g]).name}; "
-                        "the kinematics derivation supports sphere-chain rollers only."
-                    )
-                centres.append(chassis_R.T @ (data.geom_xpos[g] - centre_world))
-                sphere_r.append(model.geom_size[g, 0])
-            hinge = model.body_jntadr[body]
-            if model.body_jntnum[body] != 1 or model.jnt_type[hinge] != mujoco.mjtJoint.mjJNT_HINGE:
-                raise ModelError(f"Roller body '{model.body(body).name}' must have exactly one hinge joint.")
-            # Roller axis turned about the axle back to the bottom of the wheel.
-            rel = chassis_R.T @ (data.xpos[body] - centre_world)
-            rel_plane = rel - axle * (rel @ axle)
-            to_bottom = _rotation_between(rel_plane / np.linalg.norm(rel_plane), np.array([0.0, 0.0, -1.0]), axle)
-            axes.append(to_bottom @ (chassis_R.T @ data.xaxis[hinge]))
-        if not rollers:
-            raise ModelError(f"Wheel body '{model.body(wheel).name}' has no roller bodies.")
-        axes = np.array(axes)
-        axes *= np.sign(axes @ axes[0])[:, None]
-        if np.max(np.linalg.norm(axes - axes[0], axis=1)) > 1e-6:
-            raise ModelError(f"The rollers of '{model.body(wheel).name}' are not all at the same angle.")
-        a = axes.mean(axis=0)[:2]
-        roller_axes.append(a / np.linalg.norm(a))
-        profile = _hull_profile(np.array(centres), np.array(sphere_r), axle)
-        radii.append(profile.mean())
-        ripples.append(profile.max() - profile.min())
-
-    geometry = ModelGeometry(
-        positions=np.array(positions),
-        axles=np.array(axles),
-        rolling_directions=np.array(rolls),
-        roller_axes=np.array(roller_axes),
-        rolling_radius=np.array(radii),
-        hull_ripple=np.array(ripples),
-    )
-    a = geometry.roller_axes
-    p = geometry.positions
+    frame = (data.xmat[index.body].reshape(3, 3), data.xpos[index.body])
+    wheels = [_wheel_geometry(model, data, frame, int(joint)) for joint in index.wheel_joints]
+    geometry = ModelGeometry(*(np.array(v) for v in zip(*wheels)))
+    a, p = geometry.roller_axes, geometry.positions
     J1 = np.column_stack([a[:, 0], a[:, 1], a[:, 1] * p[:, 0] - a[:, 0] * p[:, 1]])
-    cos_gamma = np.sum(geometry.rolling_directions * a, axis=1)
-    J2 = geometry.rolling_radius * cos_gamma
+    J2 = geometry.rolling_radius * np.sum(geometry.rolling_directions * a, axis=1)
     return ChassisKinematics(J1=J1, J2=J2), geometry
+
+
+def _wheel_geometry(model: mujoco.MjModel, data: mujoco.MjData, frame: tuple, joint: int) -> tuple:
+    """The :class:`ModelGeometry` fields of one wheel, in the chassis frame ``(R, p)``."""
+    chassis_R, chassis_p = frame
+    wheel = int(model.jnt_bodyid[joint])
+    centre_world = data.xpos[wheel]
+    axle = chassis_R.T @ data.xaxis[joint]
+    roll = np.cross(axle, [0.0, 0.0, 1.0])
+    rollers = [b for b in range(model.nbody) if model.body_parentid[b] == wheel]
+    if not rollers:
+        raise ModelError(f"Wheel body '{model.body(wheel).name}' has no roller bodies.")
+    centres, sphere_r, axes = [], [], []
+    for body in rollers:
+        for g in range(model.body_geomadr[body], model.body_geomadr[body] + model.body_geomnum[body]):
+            if model.geom_contype[g] == 0 and model.geom_conaffinity[g] == 0:
+                continue  # visual geom
+            if model.geom_type[g] != mujoco.mjtGeom.mjGEOM_SPHERE:
+                raise ModelError(
+                    f"Roller geom '{model.geom(g).name}' is a {mujoco.mjtGeom(model.geom_type[g]).name}; "
+                    "the kinematics derivation supports sphere-chain rollers only."
+                )
+            centres.append(chassis_R.T @ (data.geom_xpos[g] - centre_world))
+            sphere_r.append(model.geom_size[g, 0])
+        hinge = model.body_jntadr[body]
+        if model.body_jntnum[body] != 1 or model.jnt_type[hinge] != mujoco.mjtJoint.mjJNT_HINGE:
+            raise ModelError(f"Roller body '{model.body(body).name}' must have exactly one hinge joint.")
+        # Roller axis turned about the axle back to the bottom of the wheel.
+        rel = chassis_R.T @ (data.xpos[body] - centre_world)
+        rel_plane = rel - axle * (rel @ axle)
+        to_bottom = _rotation_between(rel_plane / np.linalg.norm(rel_plane), np.array([0.0, 0.0, -1.0]), axle)
+        axes.append(to_bottom @ (chassis_R.T @ data.xaxis[hinge]))
+    axes = np.array(axes)
+    axes *= np.sign(axes @ axes[0])[:, None]
+    if np.max(np.linalg.norm(axes - axes[0], axis=1)) > 1e-6:
+        raise ModelError(f"The rollers of '{model.body(wheel).name}' are not all at the same angle.")
+    a = axes.mean(axis=0)[:2]
+    profile = _hull_profile(np.array(centres), np.array(sphere_r), axle)
+    position = (chassis_R.T @ (centre_world - chassis_p))[:2]
+    rolling = roll[:2] / np.linalg.norm(roll[:2])
+    return position, axle, rolling, a / np.linalg.norm(a), profile.mean(), profile.max() - profile.min()
 
 
 def _rotation_between(v_from: np.ndarray, v_to: np.ndarray, axis: np.ndarray) -> np.ndarray:

@@ -1,14 +1,5 @@
-"""A per-process cache of compiled chassis models and the kinematics derived from them.
-
-Compiling the MJCF and deriving the hull kinematics costs ~55 ms per env
-(measured: ``load_model`` 34 ms, ``kinematics_from_model`` 20 ms), about 40 %
-of a whole kinematic-backend rollout; copying a cached model costs 1.5 ms. A
-sweep builds hundreds of envs from a handful of (variant, floor friction,
-file, timestep) combinations, so each process compiles each combination once.
-Callers get private copies (the ``MjModel`` and the kinematics' arrays can be
-mutated), so a cached entry never changes. The cache lives in one process:
-a model file edited while a sweep runs is not re-read by its workers.
-"""
+"""A per-process cache of compiled chassis models and their kinematics, keyed by (variant, floor friction, file,
+timestep) and the model files' modification times; callers get private copies, so an entry never changes."""
 
 from __future__ import annotations
 
@@ -20,19 +11,13 @@ from typing import NamedTuple
 import mujoco
 
 from mecanum_sim.physics.kinematics import ChassisKinematics
-from mecanum_sim.physics.model import ModelGeometry, kinematics_from_model, load_model
+from mecanum_sim.physics.model import ModelGeometry, kinematics_from_model, load_model, model_dir
 
 __all__ = ["Chassis", "load_chassis", "cache_clear", "cache_info"]
 
 
 class Chassis(NamedTuple):
-    """A compiled chassis scene and what :func:`~mecanum_sim.physics.model.kinematics_from_model` derives from it.
-
-    Attributes:
-        model: The compiled scene (a private copy).
-        kinematics: J1, J2 of the paper's Eqs. 6-7 (a private copy).
-        geometry: Wheel geometry read off the model (a private copy).
-    """
+    """A compiled chassis scene, its J1, J2 (Eqs. 6-7) and wheel geometry (private copies)."""
 
     model: mujoco.MjModel
     kinematics: ChassisKinematics
@@ -63,21 +48,9 @@ def load_chassis(
     floor_friction: float | None = None,
     timestep: float | None = None,
 ) -> Chassis:
-    """:func:`~mecanum_sim.physics.model.load_model` plus :func:`~mecanum_sim.physics.model.kinematics_from_model`, compiled once per process.
-
-    Args:
-        variant: One of :data:`mecanum_sim.physics.model.VARIANTS` (ignored when ``xml_path`` is given).
-        xml_path: A scene file of your own that includes the chassis (keyed by its resolved path).
-        floor_friction: Override of the floor's sliding friction coefficient [-].
-        timestep: Override of the physics timestep [s].
-
-    Raises:
-        ModelError: As ``load_model`` (errors are not cached).
-    """
+    """``load_model`` (same arguments and errors, which are not cached) plus ``kinematics_from_model``, once."""
     key_path = None if xml_path is None else str(Path(xml_path).resolve())
     key_variant = None if xml_path is not None else variant
-    from mecanum_sim.physics.model import model_dir
-
     folder = Path(key_path).parent if key_path is not None else model_dir()
     cached = _compiled(
         key_variant,
@@ -90,7 +63,7 @@ def load_chassis(
 
 
 def cache_clear() -> None:
-    """Forget every cached model (benchmarks measure the uncached cost this way)."""
+    """Forget every cached model."""
     _compiled.cache_clear()
 
 
