@@ -46,7 +46,7 @@ def test_summary_fields_and_reproducible_seeding():
     assert s == stats.summarize(x, seed=3)
     y = np.random.default_rng(0).normal(0.0, 1.0, 12)
     assert stats.summarize(y, seed=1).ci != stats.summarize(y, seed=2).ci  # the seed is what fixes the table
-    assert stats.interquartile_mean(np.arange(1.0, 9.0)) == pytest.approx(4.5)  # mean of 3, 4, 5, 6
+    assert stats.summarize(np.arange(1.0, 9.0)).iqm == pytest.approx(4.5)  # mean of 3, 4, 5, 6
     assert s.iqm == pytest.approx(sps.trim_mean(x, 0.25))
 
 
@@ -65,7 +65,7 @@ def test_degenerate_and_tiny_samples():
 
 # ------------------------------------------------------------ paired comparisons
 def _pair(rng, n, shift_sd):
-    """Paired errors: a per-seed difficulty both controllers share, plus noise; candidate lower by shift_sd sd of the differences."""
+    """Paired errors: a shared per-seed difficulty plus noise; the candidate lower by shift_sd sd of the differences."""
     difficulty = rng.normal(10.0, 2.0, n)
     noise_b, noise_c = rng.normal(0.0, 1.0 / math.sqrt(2), (2, n))
     return difficulty + noise_b, difficulty + noise_c - shift_sd

@@ -1,17 +1,11 @@
 """The paper's Tables 4-11 as one typed comparison: fixed-weight MPC against ANFIS-MPC.
 
-:func:`compare` runs, for every backend and paper path, with and without the
-paper's push (a *scenario*), the fixed-weight MPC at the path's q, the
-ANFIS-MPC and optionally a sweep of fixed q over the path's q range. Every run
-of a scenario is scored over one common window: from the later settling time
-of the fixed MPC and the ANFIS-MPC, so both (and every sweep run) are measured
-over the same samples. The result is a :class:`Comparison`; turning it into a
-Markdown table, JSON or figures is the caller's business.
+For every backend, paper path and push or none (a *scenario*), :func:`compare` runs the fixed MPC at the path's q,
+the ANFIS-MPC and optionally a sweep of fixed q, all scored from the later of the two controllers' settling times.
 """
 
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import dataclass
 from typing import NamedTuple
@@ -59,12 +53,7 @@ class Scenario(NamedTuple):
 
 @dataclass(frozen=True)
 class SweepPoint:
-    """One fixed-q MPC run of the sweep, scored over the scenario's window.
-
-    Attributes:
-        q: Weight ratio q [-].
-        metrics: Its metrics over the scenario's common window.
-    """
+    """One fixed-q MPC run of the sweep and its metrics over the scenario's window."""
 
     q: float
     metrics: Metrics
@@ -75,14 +64,10 @@ class ScenarioComparison:
     """Fixed MPC, ANFIS-MPC and the sweep in one scenario, with the paper's values.
 
     Attributes:
-        scenario: Backend, path and push.
         window_start_s: Start of the common evaluation window [s].
-        fixed_q: Weight ratio of the fixed MPC (the path's) [-].
-        fixed: Fixed MPC metrics over the window.
-        anfis: ANFIS-MPC metrics over the window.
-        sweep: Fixed-q runs of the sweep in increasing q (empty without a sweep).
-        fixed_run: The fixed MPC rollout (a :class:`~mecanum_sim.runs.runner.RolloutResult`).
-        anfis_run: The ANFIS-MPC rollout.
+        fixed, anfis: The two controllers' metrics over the window.
+        sweep: Fixed-q runs in increasing q (empty without a sweep).
+        fixed_run, anfis_run: The two rollouts (:class:`~mecanum_sim.runs.runner.RolloutResult`).
         paper: The paper's values: controller -> metric -> value (None: not given).
     """
 
@@ -106,23 +91,10 @@ class ScenarioComparison:
         """Our optimisation ratio P_or (Eq. 32) per table metric; NaN where the fixed MPC's value is 0."""
         return {n: optimisation_ratio(getattr(self.fixed, n), getattr(self.anfis, n)) for n in TABLE_METRICS}
 
-    @property
-    def paper_p_or(self) -> dict[str, float]:
-        """The paper's P_or per table metric; NaN where the paper gives no (or a zero) fixed-MPC value."""
-        mpc, anfis = self.paper["mpc"], self.paper["anfis-mpc"]
-        return {n: optimisation_ratio(mpc[n], anfis[n]) if mpc[n] else math.nan for n in TABLE_METRICS}
-
 
 @dataclass(frozen=True)
 class Comparison:
-    """Every scenario of a comparison, in the order backend, path, push (without, with).
-
-    Attributes:
-        scenarios: One entry per scenario.
-        rollouts: Number of rollouts run.
-        wall_time_s: Wall time of all rollouts [s].
-        workers: Worker processes used.
-    """
+    """Every scenario (in the order backend, path, push), the rollouts run, their wall time [s] and workers."""
 
     scenarios: tuple[ScenarioComparison, ...]
     rollouts: int
@@ -143,21 +115,13 @@ def compare(
     """Run and score the paper's comparison.
 
     Args:
-        backends: Backends to run on, a subset of :data:`BACKENDS`.
-        paths: Paper paths, a subset of ``circle``, ``infinity``.
-        sweep: Fixed-q values per path swept over the path's q range (log grid);
-            0 for no sweep, else >= 2.
-        anfis_tag: ANFIS-MPC uses ``models/anfis_<path>_<tag>.json`` instead of
-            ``models/anfis_<path>.json``.
+        backends: A subset of :data:`BACKENDS`.
+        paths: A subset of the paper paths.
+        sweep: Fixed-q values per path over the path's q range (log grid); 0 for none, else >= 2.
+        anfis_tag: ANFIS-MPC uses ``models/anfis_<path>_<tag>.json``.
         workers: Worker processes, >= 1.
         on_result: Progress callback, see :func:`mecanum_sim.runs.experiments.run_specs`.
-        **overrides: :class:`~mecanum_sim.runs.experiments.RolloutSpec` fields applied
-            to every rollout (``variant``, ``floor_friction``, ``duration``,
-            ``control_period``, ``mpc``).
-
-    Raises:
-        ConfigError: A bad backend, path, sweep size, worker count, or a duration
-            that does not contain the paper's push and its settling.
+        **overrides: :class:`~mecanum_sim.runs.experiments.RolloutSpec` fields for every rollout.
     """
     validate(backends, paths, sweep, workers, overrides.get("duration", RolloutSpec.duration))
     runs, specs = _plan(backends, paths, sweep, anfis_tag, overrides)

@@ -1,25 +1,10 @@
-"""Ensemble comparison: every claim of the paper's tables as a distribution over seeds.
+"""Ensemble comparison: every claim of the paper's tables as a distribution over paired seeds.
 
-One *cell* is a backend, a paper path and whether the paper's push happens.
-In every cell each *arm* (a controller configuration) runs on the same N
-seeds; the seed draws the scenario (start noise, ``mecanum_sim.task.scenario``), so
-arms are compared on paired seeds. The arms:
-
-* ``anfis-mpc``: the paper's ANFIS-MPC (q from the trained ANFIS);
-* ``mpc``: the fixed-weight MPC at the paper's q (25 on Path I, 15 on Path II);
-* ``best fixed q``: the fixed MPC at the q of :data:`Q_GRID` (5-200,
-  log-spaced: wider than the paper's) with the lowest mean dl peak on one half
-  of the seeds, reported on the other half only (no selection bias,
-  :func:`mecanum_sim.runs.stats.split_half_select`);
-* ``best retuned``: the same over every other q of the grid with the slack weight rho
-  raised to :data:`RETUNED_RHO` (a retuned fixed MPC: does the ANFIS verdict
-  survive it?).
-
-Every arm of every cell is scored over one fixed late window,
-``t >= WINDOW_START_S`` (15 s): after the start transient on both backends
-(settled by ~13 s in MuJoCo, far earlier on the kinematic model) and after the
-push at 10 s has been recovered (< 2.5 s), so no number is a transient tail
-and every controller is measured over the same samples.
+A *cell* is a backend, a paper path and whether the paper's push happens; in each, every *arm* runs on the same
+seeds (the seed draws the scenario): ``anfis-mpc``, ``mpc`` at the paper's q, ``best fixed q`` (the q of
+:data:`Q_GRID` with the lowest mean dl peak on half the seeds, reported on the other half) and ``best retuned`` (the
+same with the slack weight rho at :data:`RETUNED_RHO`). All are scored over ``t >= WINDOW_START_S``, after the start
+transient and the push's recovery.
 """
 
 from __future__ import annotations
@@ -118,16 +103,13 @@ def ensemble_jobs(
     Args:
         cells: The cells.
         seeds: Seeds of every arm (paired across arms).
-        duration: Episode length [s]; the window t >= :data:`WINDOW_START_S` must leave >= 5 s.
-        anfis: ANFIS file per path for the ANFIS-MPC arm (default: the path's shipped file);
-            the arm's specs carry the file's sha256 (``RolloutSpec.anfis_sha256``).
-
-    Raises:
-        ConfigError: ``duration`` leaves no evaluation window.
+        duration: Episode length [s], >= :data:`WINDOW_START_S` + 5 s.
+        anfis: ANFIS file per path (default: the shipped one); specs carry its sha256.
     """
     if not duration >= WINDOW_START_S + 5.0:
         raise ConfigError(
-            f"an ensemble comparison scores t >= {WINDOW_START_S:g} s; its duration must be >= {WINDOW_START_S + 5:g} s, got {duration:g} s"
+            f"an ensemble comparison scores t >= {WINDOW_START_S:g} s; its duration must be "
+            f">= {WINDOW_START_S + 5:g} s, got {duration:g} s"
         )
     from mecanum_sim.runs.factories import default_anfis_file, file_sha256
 
@@ -157,11 +139,8 @@ class CellReport:
     """The statistics of one cell.
 
     Attributes:
-        cell: Backend, path, push.
-        n: Seeds per arm.
         summaries: Arm label -> metric -> :class:`~mecanum_sim.runs.stats.Summary`.
-        versus: Baseline label -> metric -> ANFIS-MPC against it, paired
-            (``"mpc"``, ``"best fixed q"``, ``"best retuned"``).
+        versus: Baseline (``"mpc"``, ``"best fixed q"``, ``"best retuned"``) -> metric -> ANFIS-MPC against it.
         best_q, best_retuned: The selected arms' labels.
         failures: Arm label -> episodes that did not reach the end (off path, fault).
     """

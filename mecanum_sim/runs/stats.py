@@ -1,24 +1,10 @@
-"""Statistics for ensembles of rollouts: summaries with bootstrap CIs, paired comparisons, sample sizes, unbiased selection.
+"""Statistics over seeds: summaries with bootstrap CIs, paired comparisons, sample sizes, unbiased selection.
 
-A contact-rich MuJoCo rollout is one draw from a distribution (moving the
-start by 2 mm moves the dl peak by +-20-45 %), so every claim is made over
-seeds: a :func:`summarize` of each metric, a :func:`paired_comparison` of two
-controllers run on the same seeds, :func:`samples_needed` to choose the
-number of seeds, and :func:`split_half_select` to pick a best configuration
-(e.g. a fixed q) without the selection bias of reporting it on the seeds it
-was picked on.
-
-Confidence intervals are bootstrap BCa intervals (``scipy.stats.bootstrap``,
-``method="BCa"``), not percentile intervals: tracking metrics are peaks of
-error series, right-skewed and bounded below, and each end of a percentile
-interval is only first-order accurate (its one-sided coverage error shrinks
-like 1/sqrt(N)) while BCa's correction for the bias and skewness of the
-statistic makes it second-order accurate (like 1/N; Efron & Tibshirani 1993,
-ch. 14), which matters at the 10-30 seeds a cell can afford; the extra cost,
-a jackknife of N evaluations, is negligible here. rliable's stratified
-bootstrap pools many tasks into one score; a cell here is one task, where it
-is the plain bootstrap. Every resampling is seeded
-(``seed`` arguments), so a table computed twice from the same store is the same.
+A MuJoCo rollout is one draw from a distribution, so every claim is made over seeds: :func:`summarize` a metric,
+:func:`paired_comparison` of two controllers on the same seeds, :func:`samples_needed` to choose the number of seeds
+and :func:`split_half_select` to pick a best configuration without selection bias. Intervals are seeded bootstrap
+BCa intervals (``scipy.stats.bootstrap``): second-order accurate for the skewed, bounded error peaks (Efron &
+Tibshirani 1993, ch. 14), where percentile intervals are first-order.
 """
 
 from __future__ import annotations
@@ -41,8 +27,6 @@ __all__ = [
     "SampleSize",
     "Selection",
     "SIGN_TEST_BELOW",
-    "bootstrap_ci",
-    "interquartile_mean",
     "summarize",
     "optimisation_ratio_of_means",
     "paired_comparison",
@@ -50,10 +34,8 @@ __all__ = [
     "split_half_select",
 ]
 
-#: Below this many non-zero paired differences the sign test replaces Wilcoxon's
-#: signed-rank test: there no two-sided test at 5 % can reject (the smallest exact
-#: p of either is 2 / 2**n = 0.0625 at n = 5) and the signed-rank test's symmetry
-#: assumption cannot be checked, so the exact, assumption-free sign test is reported.
+#: Below this many non-zero paired differences the exact, assumption-free sign test replaces Wilcoxon's signed-rank
+#: test (neither can reject at 5 % there, and the symmetry assumption cannot be checked).
 SIGN_TEST_BELOW = 6
 
 _RNG_KEYWORD = (
@@ -69,16 +51,7 @@ class Interval(NamedTuple):
 
 
 class Summary(NamedTuple):
-    """One metric over N seeds.
-
-    Attributes:
-        n: Samples [-].
-        mean: Sample mean.
-        sd: Sample standard deviation (ddof = 1; NaN for N < 2).
-        ci: BCa bootstrap CI of the mean at ``confidence``.
-        iqm: Interquartile mean (mean of the middle 50 %, rliable's robust aggregate).
-        confidence: Level of ``ci`` [-].
-    """
+    """One metric over N seeds: mean, sd (ddof 1, NaN for N < 2), BCa CI of the mean, interquartile mean."""
 
     n: int
     mean: float
@@ -97,17 +70,11 @@ class PairedComparison(NamedTuple):
     """A candidate controller against a baseline on the same seeds, for an error metric (lower is better).
 
     Attributes:
-        n: Seeds (pairs) [-].
-        baseline_mean, candidate_mean: Means of the metric.
-        p_or: The paper's Eq. 32 on the means, (e_baseline - e_candidate) / e_baseline [-];
-            > 0 means the candidate's error is smaller.
-        p_or_ci: Paired BCa bootstrap CI of ``p_or`` (seeds resampled jointly).
+        p_or: The paper's Eq. 32 on the means, (e_baseline - e_candidate) / e_baseline (> 0: the candidate is better).
+        p_or_ci: Paired BCa bootstrap CI of ``p_or``.
         wins, ties, losses: Seeds where the candidate is better, equal, worse.
-        win_rate: (wins + ties / 2) / n, the probability of improvement [-].
-        test: ``"wilcoxon"`` or ``"sign"`` (see :data:`SIGN_TEST_BELOW`).
-        p_value: Two-sided p-value of the paired test.
-        significant: ``p_value < alpha``.
-        alpha: Significance level used [-].
+        win_rate: (wins + ties / 2) / n, the probability of improvement.
+        test: ``"wilcoxon"`` or ``"sign"`` (see :data:`SIGN_TEST_BELOW`), two-sided, ``significant`` if p < alpha.
     """
 
     n: int
@@ -126,15 +93,7 @@ class PairedComparison(NamedTuple):
 
 
 class SampleSize(NamedTuple):
-    """How many seeds make the CI of the mean narrow enough (see :func:`samples_needed`).
-
-    Attributes:
-        n: Seeds needed [-].
-        pilot_n: Pilot samples it was computed from [-].
-        mean, sd: Pilot mean and standard deviation.
-        rel_half_width: Target half-width relative to |mean| [-].
-        pilot_rel_half_width: The pilot's own relative half-width [-].
-    """
+    """Seeds ``n`` needed for the target CI half-width, from a pilot's size, mean and sd, and the pilot's own width."""
 
     n: int
     pilot_n: int
@@ -145,15 +104,7 @@ class SampleSize(NamedTuple):
 
 
 class Selection(NamedTuple):
-    """The outcome of :func:`split_half_select`.
-
-    Attributes:
-        best: The configuration with the best mean on the selection half.
-        selection_seeds, report_seeds: The two disjoint halves of the seeds.
-        selection_means: Mean score of every configuration on the selection half.
-        report_scores: ``best``'s scores on ``report_seeds``, in that order.
-        report: :func:`summarize` of ``report_scores``: the figure to publish.
-    """
+    """The outcome of :func:`split_half_select`: ``best`` on the selection half, its scores and summary on the other."""
 
     best: Hashable
     selection_seeds: tuple
@@ -179,11 +130,6 @@ def _check_confidence(confidence: float) -> None:
         raise ConfigError(f"confidence must be a level in (0, 1), e.g. 0.95; got {confidence!r}")
 
 
-def interquartile_mean(samples: Sequence[float]) -> float:
-    """Mean of the samples between the 25th and 75th percentile (25 % trimmed from each end)."""
-    return float(sps.trim_mean(_samples(samples), 0.25))
-
-
 def _bootstrap(
     data: tuple, statistic: Callable, point: float, *, paired: bool, confidence: float, n_resamples: int, seed: int
 ) -> Interval:
@@ -194,8 +140,7 @@ def _bootstrap(
     if all(np.ptp(d) == 0.0 for d in data):
         return Interval(point, point)  # every resample is the same sample
     with warnings.catch_warnings():
-        # A statistic constant over the resamples (e.g. P_or of identical controllers) makes
-        # BCa's acceleration 0 / 0; that case is answered below, so scipy's warning is noise.
+        # A statistic constant over the resamples makes BCa's acceleration 0 / 0; answered below.
         warnings.simplefilter("ignore", sps.DegenerateDataWarning)
         warnings.simplefilter("ignore", RuntimeWarning)
         res = sps.bootstrap(
@@ -215,39 +160,6 @@ def _bootstrap(
     return Interval(low, high)
 
 
-def bootstrap_ci(
-    samples: Sequence[float],
-    statistic: Callable = np.mean,
-    *,
-    confidence: float = 0.95,
-    n_resamples: int = 9999,
-    seed: int = 0,
-) -> Interval:
-    """BCa bootstrap CI of ``statistic`` (a vectorised ``f(x, axis)``, e.g. ``np.mean``) of one sample.
-
-    Args:
-        samples: One metric over seeds.
-        statistic: Aggregate of a sample along ``axis``.
-        confidence: Level [-].
-        n_resamples: Bootstrap resamples [-].
-        seed: Seed of the resampling (the same seed gives the same interval).
-    """
-    x = _samples(samples)
-    return _bootstrap(
-        (x,),
-        statistic,
-        float(statistic(x, axis=-1)),
-        paired=False,
-        confidence=confidence,
-        n_resamples=n_resamples,
-        seed=seed,
-    )
-
-
-def _iqm_along(x: np.ndarray, axis: int = -1) -> np.ndarray:
-    return sps.trim_mean(x, 0.25, axis=axis)
-
-
 def summarize(samples: Sequence[float], *, confidence: float = 0.95, n_resamples: int = 9999, seed: int = 0) -> Summary:
     """Mean, sd, BCa CI of the mean and interquartile mean of one metric over seeds."""
     x = _samples(samples)
@@ -255,7 +167,7 @@ def summarize(samples: Sequence[float], *, confidence: float = 0.95, n_resamples
         (x,), np.mean, float(x.mean()), paired=False, confidence=confidence, n_resamples=n_resamples, seed=seed
     )
     sd = float(x.std(ddof=1)) if len(x) > 1 else math.nan
-    return Summary(len(x), float(x.mean()), sd, ci, float(_iqm_along(x)), confidence)
+    return Summary(len(x), float(x.mean()), sd, ci, float(sps.trim_mean(x, 0.25)), confidence)
 
 
 def optimisation_ratio_of_means(baseline: np.ndarray, candidate: np.ndarray, axis: int = -1) -> np.ndarray:
@@ -283,19 +195,10 @@ def paired_comparison(
     n_resamples: int = 9999,
     seed: int = 0,
 ) -> PairedComparison:
-    """Compare two controllers' error metric on the same seeds (element i of both = seed i).
-
-    Args:
-        baseline: The reference's errors (e.g. fixed-q MPC), one per seed.
-        candidate: The challenger's errors (e.g. ANFIS-MPC) on the same seeds.
-        alpha: Significance level of the paired test [-].
-        confidence: Level of the P_or interval [-].
-        n_resamples: Bootstrap resamples [-].
-        seed: Seed of the resampling.
+    """Compare two controllers' error metric on the same seeds (element i of both is seed i).
 
     Raises:
-        ConfigError: Different lengths, non-finite values, fewer than 2 pairs,
-            or a baseline mean of zero (P_or undefined).
+        ConfigError: Different lengths, non-finite values, fewer than 2 pairs, or a baseline mean of zero.
     """
     b = _samples(baseline, "baseline", 2)
     c = _samples(candidate, "candidate", 2)
@@ -339,23 +242,10 @@ def paired_comparison(
 def samples_needed(
     pilot: Sequence[float], *, rel_half_width: float = 0.10, confidence: float = 0.95, max_n: int = 100_000
 ) -> SampleSize:
-    """Seeds needed for the CI of the mean to be within ``+-rel_half_width`` of the mean.
+    """Seeds needed for the CI of the mean to be within ``+-rel_half_width`` of the mean, from >= 2 pilot values.
 
-    Uses the t interval, ``t(1 - (1 - confidence) / 2, N - 1) * sd / sqrt(N) <= rel_half_width * |mean|``,
-    with the pilot's mean and sd: the bootstrap CI of a mean tends to it as N
-    grows. The pilot's sd is itself uncertain (with 10 pilot seeds by about
-    +-25 %), so check the half-width of the full ensemble afterwards
-    (:attr:`Summary.half_width`).
-
-    Args:
-        pilot: The metric over a few pilot seeds (>= 2).
-        rel_half_width: Target half-width relative to |mean| [-], e.g. 0.10.
-        confidence: CI level [-].
-        max_n: Largest N considered [-].
-
-    Raises:
-        ConfigError: Fewer than 2 pilot values, a zero pilot mean, a bad
-            target, or more than ``max_n`` seeds needed.
+    Smallest N with ``t(1 - (1 - confidence) / 2, N - 1) sd / sqrt(N) <= rel_half_width |mean|`` (the bootstrap CI
+    tends to the t interval); the pilot's sd is uncertain itself, so check :attr:`Summary.half_width` afterwards.
     """
     x = _samples(pilot, "pilot", 2)
     _check_confidence(confidence)
@@ -376,7 +266,8 @@ def samples_needed(
     ok = np.nonzero(half_width(ns) <= target)[0]
     if not len(ok):
         raise ConfigError(
-            f"more than max_n = {max_n} seeds would be needed (pilot mean {mean:.4g}, sd {sd:.4g}); relax rel_half_width"
+            f"more than max_n = {max_n} seeds would be needed (pilot mean {mean:.4g}, sd {sd:.4g}); "
+            "relax rel_half_width"
         )
     return SampleSize(int(ns[ok[0]]), len(x), mean, sd, rel_half_width, float(half_width(np.array(len(x))) / abs(mean)))
 
@@ -390,26 +281,11 @@ def split_half_select(
     confidence: float = 0.95,
     seed: int = 0,
 ) -> Selection:
-    """Pick the best configuration on one half of the seeds and report it on the other (no selection bias).
+    """Pick the lowest-scoring configuration on a random half of the seeds and report it on the other half.
 
-    The minimum of several noisy means is biased low: reported on the seeds it
-    was chosen on, the "best fixed q" looks better than it is. Here the seeds
-    are split at random (``split_seed``) into a selection half and a report
-    half; ``evaluate`` runs every configuration on the selection half only, and
-    the chosen one on the report half only. Lower scores are better (errors).
-
-    Args:
-        configs: Candidate configurations (e.g. fixed q values), hashable labels.
-        seeds: Distinct seeds, at least 2.
-        evaluate: ``evaluate(configs, seeds) -> scores`` of shape
-            (len(configs), len(seeds)); called twice: all configs on the
-            selection half (one batch for the engine), then the best on the report half.
-        split_seed: Seed of the random split.
-        confidence: CI level of the report [-].
-        seed: Seed of the report's bootstrap.
-
-    Raises:
-        ConfigError: No configs, fewer than 2 or repeated seeds, or scores of the wrong shape.
+    The minimum of noisy means is biased low on the seeds it was chosen on. ``evaluate(configs, seeds)`` returns
+    scores (len(configs), len(seeds)); it is called for every config on the selection half, then for the best one on
+    the report half.
     """
     configs = list(configs)
     seeds = list(seeds)

@@ -1,9 +1,5 @@
-"""The versions a result depends on, recorded with every result, recording and ANFIS file.
-
-A MuJoCo result is byte-reproducible only on the same machine with the same
-versions; :func:`versions` names them (packages from their installed metadata,
-a digest of this project's source and model files, Python and the platform).
-"""
+"""The versions a result depends on (a MuJoCo result repeats bit for bit only with the same ones), recorded with
+every result, recording and ANFIS file."""
 
 from __future__ import annotations
 
@@ -25,11 +21,7 @@ _DISTRIBUTIONS = {
 
 
 def _source_digest() -> str:
-    """sha256 (first 16 hex digits) of this project's code and model files, as installed.
-
-    The package version does not change with every commit; this does, also
-    for uncommitted edits, so a resumed sweep can tell records made by other code.
-    """
+    """sha256 (16 hex digits) of this project's code and model files as installed: it changes with every edit."""
     from importlib.util import find_spec
 
     def folder(package: str) -> Path:  # without importing it (controllers imports osqp, the model module mujoco)
@@ -57,7 +49,7 @@ def _source_digest() -> str:
 
 @functools.lru_cache(maxsize=1)
 def versions() -> dict[str, str]:
-    """Versions that can change a result: the packages (from their installed metadata), a digest of this project's source, python and the platform."""
+    """The packages' installed versions, the source digest, python and the platform."""
     from importlib import metadata
 
     found = {}
