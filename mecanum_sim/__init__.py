@@ -12,8 +12,7 @@ __version__ = "0.1.0"
 
 ENV_ID = "MecanumTrack-v0"
 
-#: The configurable env with today's reward and seeded scenarios (any duration: no fixed step limit,
-#: the env truncates itself at ``duration``).
+#: The configurable env with today's reward and seeded scenarios (it truncates itself at ``duration``).
 ENV_ID_V1 = "MecanumTrack-v1"
 
 if ENV_ID not in gymnasium.registry:

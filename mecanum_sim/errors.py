@@ -6,11 +6,7 @@ __all__ = ["MecanumSimError", "ModelError", "PathError", "ConfigError", "Recordi
 
 
 class MecanumSimError(ValueError):
-    """Base class of every error mecanum-sim raises for bad input.
-
-    It derives from ``ValueError`` so callers that already catch bad values
-    keep working; the message always says what was wrong and what is valid.
-    """
+    """Base class of every error mecanum-sim raises for bad input (a ``ValueError``); says what is wrong and valid."""
 
 
 class ModelError(MecanumSimError):

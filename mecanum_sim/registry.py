@@ -1,13 +1,7 @@
-"""Name -> factory registries: the one place the choices of every extension point live.
+"""Name -> factory registries of the extension points (controllers, paths, backends, model variants).
 
-Controllers, paths, physics backends and model variants are each a registry
-entry plus their own module. The CLI's choices, the env's validation and the
-error messages ("Unknown backend 'mujuco'. Available: kinematic, mujoco.") all
-read the same registry, so adding an entry is the only edit a new extension
-needs::
-
-    from mecanum_sim.registry import BACKENDS
-    BACKENDS.register("my_backend", MyBackend, "what it simulates")
+The CLI's choices, the env's validation and the error messages read the same registry, so registering is the only
+edit an extension needs: ``BACKENDS.register("my_backend", MyBackend, "what it simulates")``.
 """
 
 from __future__ import annotations
@@ -33,22 +27,14 @@ class RegistryEntry(Generic[T]):
 
 
 class Registry(Generic[T]):
-    """An ordered mapping ``name -> factory`` with errors that list the valid names.
-
-    Args:
-        kind: What the entries are, for messages ("backend", "path", ...).
-    """
+    """An ordered mapping ``name -> factory`` of one ``kind`` ("backend", ...) with errors that list the names."""
 
     def __init__(self, kind: str) -> None:
         self.kind = kind
         self._entries: dict[str, RegistryEntry[T]] = {}
 
     def register(self, name: str, factory: T | None = None, description: str = "", *, replace: bool = False):
-        """Register ``factory`` under ``name``; without ``factory`` it is a decorator.
-
-        Raises:
-            ConfigError: ``name`` is empty or already registered (unless ``replace``).
-        """
+        """Register ``factory`` under a new (or with ``replace``, any) ``name``; without ``factory``, a decorator."""
         if factory is None:
             return lambda f: self.register(name, f, description, replace=replace)
         if not isinstance(name, str) or not name:
@@ -64,11 +50,7 @@ class Registry(Generic[T]):
         del self._entries[name]
 
     def entry(self, name: str) -> RegistryEntry[T]:
-        """The entry of ``name``.
-
-        Raises:
-            ConfigError: no such entry; the message lists the available names.
-        """
+        """The entry of ``name`` (ConfigError listing the available names if there is none)."""
         try:
             return self._entries[name]
         except (KeyError, TypeError):

@@ -1,11 +1,5 @@
-"""The paper-style figures of ``mecanum-sim compare --figures DIR`` (its Figs. 9-20), as PNG files.
-
-For every scenario of a :class:`~mecanum_sim.runs.compare.Comparison` (backend,
-path, push): the driven trajectories of the fixed MPC and ANFIS-MPC over the
-reference (Figs. 9/15), dl(t) (Figs. 10/13/16/19) and dphi(t) (Figs.
-11/14/17/20). Needs matplotlib (``pip install 'mecanum-sim[plot]'``); it is
-imported only here.
-"""
+"""The paper-style figures of ``mecanum-sim compare --figures DIR`` (its Figs. 9-20) as PNG files: per scenario the
+trajectories over the reference, dl(t) and dphi(t). Needs matplotlib (``pip install 'mecanum-sim[plot]'``)."""
 
 from __future__ import annotations
 
@@ -20,15 +14,7 @@ _SERIES = (("dl", "dl_signed", "signed dl [cm] (100 x m)"), ("dphi", "dphi", "dp
 
 
 def write_comparison_figures(comparison, folder: FilePath) -> list[FilePath]:
-    """Write three figures per scenario of ``comparison`` into ``folder``.
-
-    Args:
-        comparison: A :class:`~mecanum_sim.runs.compare.Comparison`.
-        folder: Existing, writable folder.
-
-    Returns:
-        The files written.
-    """
+    """Write three figures per scenario of a :class:`~mecanum_sim.runs.compare.Comparison` into ``folder``."""
     import matplotlib
 
     matplotlib.use("Agg")

@@ -1,14 +1,8 @@
 """Choosing and opening an OpenGL backend for offscreen MuJoCo rendering (EGL, OSMesa or GLFW).
 
-MuJoCo's Python package binds its GL backend from ``MUJOCO_GL`` when it is
-imported, and the rest of mecanum-sim imports it early, so this module opens
-the chosen backend's context itself (``mujoco.egl``, ``mujoco.osmesa``,
-``mujoco.glfw``) whatever was imported first. :func:`select_gl_backend`
-honours ``MUJOCO_GL``; otherwise it tries ``egl`` then ``osmesa`` without a
-display (``glfw`` first with one), each in a fresh interpreter: PyOpenGL loads
-one platform per process, so a failed EGL attempt here would rule out OSMesa.
-The probe runs once (~0.5 s); its choice is written to ``MUJOCO_GL``, which
-later calls and subprocesses (vector envs) reuse without probing.
+The chosen backend's context is opened directly (``mujoco.egl``, ...), whatever MuJoCo bound at import.
+:func:`select_gl_backend` honours ``MUJOCO_GL``; otherwise it probes each candidate in a fresh interpreter (PyOpenGL
+loads one platform per process) and writes the first that works to ``MUJOCO_GL`` for later calls and subprocesses.
 """
 
 from __future__ import annotations
@@ -74,17 +68,8 @@ def probe(backend: str) -> str | None:
 
 
 def select_gl_backend() -> str:
-    """The OpenGL backend for offscreen rendering in this process.
-
-    ``MUJOCO_GL`` wins if set. Otherwise ``egl`` then ``osmesa`` are probed
-    (``glfw`` first if a display exists; only ``PYOPENGL_PLATFORM`` if that is
-    set, as PyOpenGL can load no other); the first that opens a context is
-    written to ``MUJOCO_GL``.
-
-    Raises:
-        RenderError: ``MUJOCO_GL`` names no supported backend, or none works
-            (the message lists each one tried, why it failed and the fix).
-    """
+    """The OpenGL backend for offscreen rendering: ``MUJOCO_GL``, else the first of (glfw with a display,) egl,
+    osmesa that opens a context (only ``PYOPENGL_PLATFORM`` if set); RenderError lists each failure and its fix."""
     explicit = os.environ.get("MUJOCO_GL", "").strip().lower()
     if explicit:
         if explicit not in GL_BACKEND_FIXES:
@@ -107,11 +92,7 @@ def select_gl_backend() -> str:
 
 
 def open_gl_context(backend: str, max_width: int, max_height: int) -> Any:
-    """A current OpenGL context of ``backend`` (``mujoco.<backend>.GLContext``); the caller frees it.
-
-    Raises:
-        RenderError: The backend cannot be loaded or gives no context (with the fix).
-    """
+    """A current OpenGL context of ``backend`` (``mujoco.<backend>.GLContext``) the caller frees, or RenderError."""
     try:
         context = importlib.import_module(f"mujoco.{backend}").GLContext(max_width, max_height)
         context.make_current()

@@ -1,13 +1,7 @@
-"""Streaming a recording to a Rerun viewer: connect to a running one, or serve one (gRPC and web viewer).
+"""Streaming a recording to a Rerun viewer (``mecanum-sim rollout --connect [URL]`` / ``--serve [PORT]``).
 
-Rerun's own sinks do the work (``GrpcSink`` connects to a viewer's or a
-server's gRPC proxy, ``GrpcServerSink`` hosts one, ``serve_web_viewer`` serves
-the browser viewer bundled with rerun-sdk). A :class:`LiveViewer` is opened
-before a rollout, so that a bad address or a port in use fails before any
-work, and a viewer can be started or connected while the rollout runs; the
-:class:`~mecanum_sim.io.recording.Recorder` sends it the recording when the
-rollout ends. Used by ``mecanum-sim rollout --connect [URL]`` and ``--serve [PORT]``;
-rerun is imported only when a viewer is opened (the constants serve ``--help``).
+A :class:`LiveViewer` is opened before the rollout, so a bad address or a port in use fails before any work; the
+:class:`~mecanum_sim.io.recording.Recorder` sends it the recording at the end. Rerun's own sinks do the work.
 """
 
 from __future__ import annotations
@@ -37,11 +31,7 @@ _FLUSH_TIMEOUT_S = 30.0
 
 
 def viewer_address(url: str) -> tuple[str, int]:
-    """Host and port of a viewer URL ``rerun+http://HOST:PORT/proxy`` (also ``rerun+https://``, ``rerun://``).
-
-    Raises:
-        RecordingError: The URL has another scheme or path, or no host.
-    """
+    """Host and port of a viewer URL ``rerun+http://HOST:PORT/proxy`` (also ``rerun+https://``, ``rerun://``)."""
     parts = urlsplit(url)
     try:
         port = parts.port
@@ -49,7 +39,8 @@ def viewer_address(url: str) -> tuple[str, int]:
         port = -1
     if parts.scheme not in _DEFAULT_PORTS or parts.path != "/proxy" or not parts.hostname or port == -1:
         raise RecordingError(
-            f"viewer URL must look like {DEFAULT_CONNECT_URL} (scheme rerun+http, rerun+https or rerun; path /proxy), got {url!r}"
+            f"viewer URL must look like {DEFAULT_CONNECT_URL} (scheme rerun+http, rerun+https or rerun; "
+            f"path /proxy), got {url!r}"
         )
     return parts.hostname, port if port is not None else _DEFAULT_PORTS[parts.scheme]
 
@@ -66,13 +57,7 @@ def _check_listening(url: str) -> None:
 
 
 class LiveViewer:
-    """One recording streamed to a viewer; see :meth:`connect` and :meth:`serve`.
-
-    Attributes:
-        url: The gRPC URL the recording goes to (a viewer connects here with ``rerun --connect URL``).
-        web_url: The browser viewer's address when serving one, else None.
-        recording_id: The id of the recording (the file written beside it uses the same).
-    """
+    """One recording streamed to a viewer at the gRPC ``url`` (and the browser viewer's ``web_url`` when serving)."""
 
     def __init__(self, stream: rr.RecordingStream, url: str, web_url: str | None, recording_id: str) -> None:
         self._stream: rr.RecordingStream | None = stream
@@ -82,11 +67,7 @@ class LiveViewer:
 
     @classmethod
     def connect(cls, url: str, application_id: str = "mecanum_sim") -> LiveViewer:
-        """Stream to the viewer (or server) listening at ``url``.
-
-        Raises:
-            RecordingError: The URL is malformed or nothing listens there.
-        """
+        """Stream to the viewer (or server) listening at ``url``; RecordingError if malformed or nothing listens."""
         import rerun as rr
 
         _check_listening(url)
@@ -102,16 +83,8 @@ class LiveViewer:
         web_port: int | None = DEFAULT_WEB_PORT,
         application_id: str = "mecanum_sim",
     ) -> LiveViewer:
-        """Host a gRPC server on 127.0.0.1:``port`` (it keeps the data for viewers that connect later) and a web viewer.
-
-        Args:
-            port: gRPC port.
-            web_port: Port of the web viewer (all interfaces, as Rerun serves it), or None for none.
-            application_id: Rerun application id.
-
-        Raises:
-            RecordingError: A port is in use or cannot be bound.
-        """
+        """Host a gRPC server on 127.0.0.1:``port`` (keeping the data for later viewers) and a web viewer on
+        ``web_port`` (all interfaces; None for none); RecordingError if a port cannot be bound."""
         import rerun as rr
 
         recording_id = str(uuid.uuid4())
@@ -126,22 +99,19 @@ class LiveViewer:
         except (RuntimeError, OSError) as exc:
             stream.disconnect()
             raise RecordingError(
-                f"cannot serve the recording: {str(exc).splitlines()[0]}; choose other ports (--serve PORT, --web-port PORT)"
+                f"cannot serve the recording: {str(exc).splitlines()[0]}; "
+                "choose other ports (--serve PORT, --web-port PORT)"
             ) from None
         return cls(stream, sink.uri, web_url, recording_id)
 
     def stream(self) -> rr.RecordingStream:
-        """The recording stream to log into.
-
-        Raises:
-            RecordingError: The viewer was closed.
-        """
+        """The recording stream to log into (RecordingError once closed)."""
         if self._stream is None:
             raise RecordingError(f"the stream to {self.url} is closed")
         return self._stream
 
     def flush(self) -> None:
-        """Send everything logged so far (waits up to 30 s for a slow viewer)."""
+        """Send everything logged so far (waits for a slow viewer)."""
         self.stream().flush(timeout_sec=_FLUSH_TIMEOUT_S)
 
     def close(self) -> None:

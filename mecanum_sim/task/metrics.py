@@ -1,23 +1,10 @@
-"""The paper's tracking metrics (Sec. 4.2, Eq. 32) and a few a benchmark needs.
+"""The paper's tracking metrics (Sec. 4.2, Eq. 32) over the settled part of the Eq. 29 errors (cm, 0.01 rad).
 
-Paper terms, for the error series dl and dphi of Eq. 29 (100 x metres,
-100 x radians) after the error has settled:
-
-* "maximum fluctuation difference" = peak |e|  (``dl_peak``, ``dphi_peak``);
-* "peak difference between the up and down fluctuations" = max(e) - min(e)
-  (``dl_peak_to_peak``, ``dphi_peak_to_peak``). Eq. 29's dl is a distance
-  (>= 0); the paper's Table 5 has peak-to-peak > peak, so its plotted dl
-  was signed. We use ``dl_signed`` (dl with the sign of the cross-track side)
-  for the peak-to-peak, so both tables are comparable with the paper's;
-* optimisation ratio P_or = (e_t - e_o) / e_t (Eq. 32).
-
-"Settled" (the paper: "when the error curve fluctuated uniformly") is made
-precise by :class:`SettleRule`: the fluctuation level is the peak |e| over the
-last ``tail_fraction`` of the run; the error has settled at the earliest
-sample time after which |e| stays within ``band_factor`` times that level
-(never tighter than ``min_band``), for dl and dphi both. A push and the
-recovery from it therefore fall before the settling time when the controller
-recovers to its steady fluctuation; a fixed ``settle_time_s`` overrides all this.
+"Maximum fluctuation difference" is peak |e| (``dl_peak``, ``dphi_peak``); "peak difference between the up and down
+fluctuations" is max(e) - min(e) (``*_peak_to_peak``), of the signed dl (the paper's Table 5 has peak-to-peak > peak,
+so its dl was signed); P_or = (e_t - e_o) / e_t (Eq. 32). :class:`SettleRule` makes "settled" precise: from the
+earliest sample after which |e| stays within ``band_factor`` times its peak over the last ``tail_fraction`` of the
+run (at least ``min_band``), for dl and dphi both; a fixed ``settle_time_s`` overrides it.
 """
 
 from __future__ import annotations
@@ -33,14 +20,8 @@ __all__ = ["SettleRule", "Metrics", "compute_metrics", "optimisation_ratio", "ME
 
 @dataclass(frozen=True)
 class SettleRule:
-    """When the error counts as settled (see the module docstring).
-
-    Attributes:
-        band_factor: Band around the steady fluctuation level [-], >= 1.
-        tail_fraction: Part of the run that defines the steady level [-], in (0, 1).
-        min_band: Smallest band, in the units of dl and dphi (cm, 0.01 rad).
-        settle_time_s: If set, a fixed settling time [s] instead of the rule.
-    """
+    """When the error counts as settled: ``band_factor`` >= 1, ``tail_fraction`` in (0, 1), ``min_band`` [cm,
+    0.01 rad] >= 0, or a fixed ``settle_time_s`` [s]."""
 
     band_factor: float = 1.5
     tail_fraction: float = 1.0 / 3.0
@@ -136,18 +117,17 @@ def compute_metrics(
     q: np.ndarray | None = None,
     iterations: np.ndarray | None = None,
 ) -> Metrics:
-    """Metrics of one rollout from its time series (samples at the control period).
+    """Metrics of one rollout from its time series at the control period.
 
     Args:
-        t: Sample times [s], shape (K+1,).
-        dl, dl_signed, dphi: Eq. 29 errors at ``t``, shape (K+1,).
-        commands: Applied wheel-speed commands [rad/s], shape (K, 4).
-        slip: Slip twist at ``t`` [m/s, m/s, rad/s], shape (K+1, 3).
-        solver_ok: Whether each control step's solve succeeded, shape (K,).
-        controller_time_s: Wall time of each control step [s], shape (K,).
+        t: Sample times [s], (K+1,).
+        dl, dl_signed, dphi: Eq. 29 errors at ``t``, (K+1,).
+        commands: Applied wheel-speed commands [rad/s], (K, 4).
+        slip: Slip twist at ``t`` [m/s, m/s, rad/s], (K+1, 3).
+        solver_ok: Whether each step's solve succeeded, (K,).
+        controller_time_s: Wall time of each control step [s], (K,).
         rule: When the error counts as settled.
-        q: Weight ratio used per step (NaN where the controller has none), shape (K,).
-        iterations: Solver iterations per step, shape (K,).
+        q, iterations: Weight ratio (NaN without one) and solver iterations per step, (K,).
     """
     i0 = rule.settling_index(t, dl, dphi)
     dl_s, dls_s, dphi_s = dl[i0:], dl_signed[i0:], dphi[i0:]

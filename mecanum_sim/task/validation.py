@@ -22,8 +22,7 @@ __all__ = [
 
 #: Sentinel default of ``disturbance``: the paper's push for the chosen path.
 PAPER_DISTURBANCE = "paper"
-#: Longest episode in control periods: the reference tables of an episode (env and MPC) are
-#: allocated up front, and 20 000 periods (10 000 s at T = 0.5 s) keep them under ~100 MB.
+#: Longest episode in control periods (the env's and the MPC's reference tables are allocated up front).
 MAX_EPISODE_STEPS = 20_000
 
 
@@ -76,8 +75,7 @@ def episode_disturbance(
 ) -> Disturbance | None:
     """The push of an episode: ``"paper"`` is the path's (dropped if the episode ends first); others are parsed.
 
-    A push that starts must complete by ``episode_s`` [s], the end of the last
-    control period (:func:`~mecanum_sim.physics.disturbance.check_push_fits`).
+    A push that starts must complete by ``episode_s`` [s], the end of the last control period.
     """
     paper = isinstance(disturbance, str) and disturbance == PAPER_DISTURBANCE
     if paper:
@@ -95,7 +93,7 @@ def episode_disturbance(
 
 
 def wheel_command(action: Any, n_wheels: int, low: np.ndarray, high: np.ndarray) -> np.ndarray:
-    """``action`` as ``n_wheels`` finite wheel speeds [rad/s] clipped to [low, high]; ValueError naming what is wrong."""
+    """``action`` as ``n_wheels`` finite wheel speeds [rad/s] clipped to [low, high], else a ValueError saying why."""
     if np.iscomplexobj(action):
         raise ValueError(f"Action must be {n_wheels} real wheel speeds [rad/s], got complex values {action!r}.")
     try:

@@ -1,13 +1,7 @@
 """Training the ANFIS on labelled data (:mod:`mecanum_sim.training.labelling`) and writing ``anfis_<path>.json``.
 
-**Training.** 8 generalised-bell MFs per input (64 rules, as the paper),
-hybrid learning with a relative ridge of 1e-3 on the least squares (the
-labels are a rule's output, not noise-free samples of a function: without
-the ridge the 192 consequents fit the training runs and the held-out runs'
-RMSE grew ~40x), 150 epochs (Table 2's epoch count; Table 2 says
-back-propagation, hybrid reaches a far lower error on the same data and is
-MATLAB's default), error goal 0, every fifth run held out as checking data
-(the parameters of the epoch with the lowest checking error are kept).
+By default 8 bell MFs per input (64 rules, as the paper), hybrid learning with a relative ridge of 1e-3, 150 epochs
+(Table 2) and every fifth run held out as checking data; ``docs/anfis.md`` gives the reasons.
 """
 
 from __future__ import annotations
@@ -41,13 +35,9 @@ class TrainConfig:
 
 
 def train_single_threaded(data: TrainingData, cfg: TrainConfig = TrainConfig()) -> tuple[ANFIS, dict]:
-    """:func:`train` in a fresh worker process with exactly one BLAS thread.
+    """:func:`train` in a one-process :class:`~mecanum_sim.runs.engine.LocalEngine` with one BLAS thread.
 
-    The least squares' floating-point sums depend on how many threads BLAS
-    splits them over (measured: 1 vs 2 OpenBLAS threads give files that differ
-    in the last digits), so the committed files are reproducible byte for byte
-    only with the thread count fixed. The worker is a one-process
-    :class:`~mecanum_sim.runs.engine.LocalEngine`, whose workers start with one BLAS thread.
+    The least squares' sums depend on BLAS's thread count, so only this makes the files reproducible byte for byte.
     """
     from mecanum_sim.runs.engine.local import LocalEngine
 
@@ -99,22 +89,10 @@ def train_and_save(
     data_csv: str | os.PathLike | None = None,
     store=None,
 ) -> tuple[FilePath, dict]:
-    """Collect, train and write the ANFIS file ``out`` (and optionally the data as CSV). Same seed, same file.
+    """Collect, train and write the ANFIS file ``out`` atomically (no default: nothing writes into the package).
 
-    Args:
-        path_name: The paper path to label runs on, ``"circle"`` or ``"infinity"``.
-        out: The ANFIS JSON file to write (atomically); there is no default, so
-            that nothing writes into the installed package by accident.
-        label_cfg: The labelling runs.
-        train_cfg: The training.
-        mpc_config: The MPC the runs and the lookahead use.
-        engine: The :class:`~mecanum_sim.runs.engine.Engine` the labelled runs go to (None: this process).
-        progress: Draw a progress bar of the runs (on a terminal).
-        data_csv: Also write the labelled data to this CSV file.
-        store: A :class:`~mecanum_sim.runs.store.ResultStore` of the labelled runs (resumable labelling).
-
-    Returns:
-        The written file and the training summary.
+    Same seed, same file. ``engine``, ``progress`` and ``store`` go to :func:`~mecanum_sim.training.labelling.collect`;
+    ``data_csv`` also writes the labelled data. Returns the written file and the training summary.
     """
     import mecanum_sim
 
@@ -126,7 +104,8 @@ def train_and_save(
         "path": path_name,
         "q_range": list(path.q_range),
         "labelling": {
-            "rule": "geometric mean of the candidate q whose kinematic lookahead error is within tie tolerance of the best (mecanum_sim.training)",
+            "rule": "geometric mean of the candidate q whose kinematic lookahead error is within tie tolerance "
+            "of the best (mecanum_sim.training)",
             **asdict(label_cfg),
         },
         "mpc_config": {k: v for k, v in asdict(mpc_config).items()},

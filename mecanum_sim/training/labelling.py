@@ -1,39 +1,10 @@
-"""ANFIS training data by an automatic labelling rule: (dl, dphi) -> q samples from labelled runs.
+"""ANFIS training data by an automatic labelling rule (replacing the paper's by-hand tuning, Sec. 3.2.2).
 
-:mod:`mecanum_sim.training.fit` trains the ANFIS on them and writes ``anfis_<path>.json``.
-
-The paper (Sec. 3.2.2) ran a fixed-weight MPC on the circle, recorded
-(dl, dphi) every control period and "adjusted q to reduce the error
-significantly" by hand. We replace the hand by a rule that anyone can rerun:
-
-**Labelling rule.** At every control step k of a run, from the current state
-(pose, the MPC's previous input and warm start), try each candidate q of a
-log-spaced grid over the path's q range; for each, run the MPC with that q
-held for ``lookahead_steps`` control periods on the ideal kinematic model and
-sum the paper's errors over them, ``J(q) = sum_i dl_i^2 + heading_weight *
-dphi_i^2`` (Eq. 29 units, so 1 cm of distance counts like 0.01 rad of
-heading, as the paper's q_phi = 1). Every candidate within
-``tie_tolerance`` of the best, ``J(q) <= J_min (1 + rel) + abs``, is equally
-good, and the label is the geometric mean of those candidates. Without this,
-once the error has settled all candidates give the same J to within
-round-off and the argmin picks one at random (measured: label std 9 at
-dl < 0.1 cm), which no fuzzy system can or should fit; with it, "q does not
-matter here" becomes the middle of the range and "only high q helps"
-becomes a high label. The run then continues with the labelled q, so the data
-covers the states an ANFIS-MPC visits, not only those a fixed-q MPC visits.
-
-**Variety.** ``runs`` episodes per path, each from the path's start pose
-shifted by a uniform random offset (up to ``start_offset_m`` in x and y and
-``start_heading_rad`` in phi) and, in half of the runs, a push of uniform
-random size up to ``disturbance_max_m`` in a random direction at a random
-time in [5, 20] s, all drawn from ``numpy.random.default_rng(seed)``.
-
-**Backend: kinematic.** The labels must say which q the *controller*
-prefers, and the ideal model is where the MPC's prediction is exact, so
-the lookahead measures the controller and not a particular floor; it is also
-what the paper trained on (SIMULINK, ideal model) and ~45x cheaper and
-exactly reproducible. Evaluating the trained ANFIS-MPC in MuJoCo then shows
-how the choice carries over to slip.
+At every control step, from the MPC's current state, each candidate q of a log grid over the path's q range is held
+for ``lookahead_steps`` periods (on the ideal model by default) and scored ``J(q) = sum_i dl_i^2 + heading_weight
+dphi_i^2`` (Eq. 29 units); the label is the geometric mean of the candidates with ``J <= J_min (1 + rel) + abs``, and
+the run continues with it. Runs start from random offsets and half get a random push, all from ``seed``.
+``docs/anfis.md`` gives the reasons.
 """
 
 from __future__ import annotations
@@ -87,7 +58,7 @@ class LabelConfig:
     backend: str = "kinematic"
 
     def identity_omits(self) -> tuple[str, ...]:
-        """Not part of a labelled run's identity in a result store: run r's data do not depend on how many runs there are."""
+        """Not part of a labelled run's identity in a store: run r's data do not depend on the number of runs."""
         return ("runs",)
 
     def __post_init__(self) -> None:
@@ -157,13 +128,9 @@ class KinematicPlant:
 
 
 class MuJoCoPlant:
-    """The lookahead plant in MuJoCo: a second backend on the real env's model, set to its physics state per candidate.
+    """The lookahead plant in MuJoCo: a second backend on the real env's model, set to its state per candidate.
 
-    A push in progress continues in the lookahead; one that has not started is never seen (the
-    controller cannot know it is coming). The lookahead stops at the real run's episode end.
-
-    Args:
-        real_env: The labelled run's env (``backend="mujoco"``).
+    A push in progress continues in the lookahead, one not started is never seen; it stops at the episode's end.
     """
 
     def __init__(self, real_env) -> None:
@@ -200,8 +167,7 @@ def label_step(
 ) -> tuple[float, np.ndarray]:
     """The labelling rule at step ``k``: ``(label q, cost per candidate)``; the MPC's state is left unchanged.
 
-    ``plant`` runs the lookahead (default :class:`KinematicPlant`); a candidate whose
-    lookahead ends early (physics fault) costs infinity.
+    ``plant`` runs the lookahead (default :class:`KinematicPlant`); a fault at its first step costs infinity.
     """
     plant = plant if plant is not None else KinematicPlant(wheel_to_body, period)
     state = mpc.snapshot()
@@ -234,7 +200,7 @@ def period_cost(pose: np.ndarray, reference_pose: np.ndarray, heading_weight: fl
 
 
 def tie_label(candidates: np.ndarray, costs: np.ndarray, tie_relative: float, tie_absolute: float) -> float:
-    """The label: geometric mean of the candidates within tie tolerance of the lowest cost (all of them if none is finite)."""
+    """The label: geometric mean of the candidates within tie tolerance of the lowest cost (all if none is finite)."""
     if not np.isfinite(costs.min()):
         return float(np.exp(np.mean(np.log(candidates))))
     tied = costs <= costs.min() * (1.0 + tie_relative) + tie_absolute
@@ -257,14 +223,7 @@ def _run_variation(cfg: LabelConfig, path_name: str, run: int) -> tuple[np.ndarr
 
 @dataclass(frozen=True)
 class LabelJob:
-    """One labelled run, as an engine job (plain values).
-
-    Attributes:
-        config: The labelling settings.
-        path: ``"circle"`` or ``"infinity"``.
-        run: Index of the run (it draws the run's start offset and push).
-        mpc: The MPC of the run and of the lookahead.
-    """
+    """One labelled run as an engine job: settings, paper path, run index (drawing its start offset and push), MPC."""
 
     config: LabelConfig
     path: str
@@ -334,14 +293,9 @@ def collect(
     """Collect labelled (dl, dphi) -> q samples on a paper path (deterministic for a given ``cfg.seed``).
 
     Args:
-        path_name: ``"circle"`` or ``"infinity"``.
-        cfg: The labelling runs.
-        mpc_config: The MPC the runs and the lookahead use.
-        engine: The :class:`~mecanum_sim.runs.engine.Engine` the runs go to, one job
-            per run (None: this process). The data are the same on every engine.
+        engine: The :class:`~mecanum_sim.runs.engine.Engine` of the runs, one job per run (None: this process).
         progress: Draw a progress bar of the runs (on a terminal).
-        store: A :class:`~mecanum_sim.runs.store.ResultStore`: runs it holds are not
-            run again, each finished run is appended (a killed labelling resumes).
+        store: A :class:`~mecanum_sim.runs.store.ResultStore`: runs it holds are not run again (resumable).
     """
     from mecanum_sim.runs.engine.serial import SerialEngine
 
