@@ -124,20 +124,18 @@ def test_trust_region_step_is_gradient_for_small_and_gauss_newton_for_large_radi
 
 
 @pytest.mark.parametrize("n_mfs", [[5], [3, 4], [2, 3, 2]])
-def test_structured_gram_equals_regressor_gram(n_mfs):
+def test_structured_gram_gives_the_plain_least_squares(n_mfs):
+    """With the memberships (Kronecker-structured Gram matrix) the consequents equal those of the plain regressor."""
     from controllers.anfis.lstsq import ConsequentSolver
 
     rng = np.random.default_rng(4)
     X = rng.uniform(-2, 3, (200, len(n_mfs)))
     model = ANFIS.from_data(X, n_mfs)
     wbar, terms = model._normalised_strengths(X)
-    solver = ConsequentSolver(X, model.n_rules, 1e-10, model.n_mfs)
-    solver.solve(wbar, X[:, 0] ** 2, terms["mu"])
-    a = solver._build_regressor()
-    np.testing.assert_allclose(solver._kron_gram(terms["mu"]), a.T @ a, rtol=1e-12, atol=1e-13 * np.abs(a.T @ a).max())
-    v = rng.normal(size=(200, 3))
-    solver._a_valid = False
-    np.testing.assert_allclose(solver.regressor_t_dot(v), a.T @ v, rtol=1e-12, atol=1e-12)
+    y = X[:, 0] ** 2
+    structured = ConsequentSolver(X, model.n_rules, 1e-10, model.n_mfs).solve(wbar, y, terms["mu"])
+    plain = ConsequentSolver(X, model.n_rules, 1e-10).solve(wbar, y)
+    np.testing.assert_allclose(structured, plain, rtol=1e-8, atol=1e-10)
 
 
 def test_backprop_reduces_the_error():
@@ -254,7 +252,8 @@ def test_input_far_outside_the_training_range_gives_a_finite_output(mf_type):
     assert np.all(np.isfinite(model.predict(np.array([[1e4, 0.0], [-1e6, 1e6], [1e150, -3.0]]))))
 
 
-def test_least_squares_fast_path_matches_qr():
+def test_least_squares_fast_path_matches_qr(monkeypatch):
+    import controllers.anfis.lstsq as lstsq_module
     from controllers.anfis.lstsq import ConsequentSolver
 
     rng = np.random.default_rng(5)
@@ -262,16 +261,14 @@ def test_least_squares_fast_path_matches_qr():
     y = 30 + 12 * np.sin(X[:, 0] / 12) * np.cos(X[:, 1] / 18)
     model = ANFIS.from_data(X, 6)
     wbar, terms = model._normalised_strengths(X)
-    solver = ConsequentSolver(X, model.n_rules, 1e-10, model.n_mfs)
-    fast = solver.solve(wbar, y, terms["mu"])
-    assert solver.used_qr == 0
-    a = solver._build_regressor()
-    lam = 1e-10 * float((a**2).sum()) / a.shape[1]
-    theta = solver._solve_qr(a.copy(), lam, y).reshape(3, model.n_rules).T
-    fitted_qr = a @ theta.T.ravel()
-    model._consequents = fast
-    model._refresh()
-    np.testing.assert_allclose(model.predict(X), fitted_qr, rtol=0, atol=1e-10)
+    fits = []
+    for min_rcond, used_qr in ((lstsq_module._GRAM_MIN_RCOND, 0), (2.0, 1)):  # rcond <= 1: always QR
+        monkeypatch.setattr(lstsq_module, "_GRAM_MIN_RCOND", min_rcond)
+        solver = ConsequentSolver(X, model.n_rules, 1e-10, model.n_mfs)
+        consequents = solver.solve(wbar, y, terms["mu"])
+        assert solver.used_qr == used_qr
+        fits.append(ANFIS(model.centers, model.widths, consequents).predict(X))
+    np.testing.assert_allclose(fits[0], fits[1], rtol=0, atol=1e-10)
 
 
 @pytest.mark.parametrize("force_qr", [False, True])

@@ -165,6 +165,7 @@ def test_committed_anfis_files_match_the_current_settings(path):
     assert model.n_rules == 64 and model.n_inputs == 2
 
 
+@pytest.mark.slow
 def test_train_anfis_cli_writes_files(tmp_path, capsys):
     assert (
         main(
@@ -191,6 +192,7 @@ def test_train_anfis_cli_writes_files(tmp_path, capsys):
     assert ANFIS.load(tmp_path / "anfis_infinity.json").n_rules == 64
 
 
+@pytest.mark.slow
 def test_train_anfis_resumes_from_its_store_with_the_same_data(tmp_path, capsys):
     store = tmp_path / "labels.jsonl"
     args = [
@@ -306,6 +308,7 @@ def test_compare_takes_the_anfis_files_of_a_folder(tmp_path, capsys):
     assert "is not a folder" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_compare_runs_the_anfis_files_of_a_folder(tmp_path, capsys):
     import shutil
 

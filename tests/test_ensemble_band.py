@@ -14,6 +14,8 @@ import pytest
 from mecanum_sim.runs.engine import make_engine
 from mecanum_sim.runs.ensemble import Cell, ensemble_jobs, window_metrics
 
+pytestmark = pytest.mark.slow
+
 BANDS = {"dl_peak": (1.365, 0.12), "dl_rms": (0.940, 0.12)}
 
 

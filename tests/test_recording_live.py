@@ -26,13 +26,16 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
-def _wait_listening(port: int, timeout_s: float = 30.0) -> None:
+def _wait_listening(port: int, proc: subprocess.Popen, timeout_s: float = 180.0) -> None:
+    """Wait until ``proc`` listens on ``port``; fail at once if it exits (a loaded machine may start it slowly)."""
     deadline = time.monotonic() + timeout_s
     while True:
         try:
             socket.create_connection(("127.0.0.1", port), timeout=1.0).close()
             return
         except OSError:
+            if proc.poll() is not None:
+                raise AssertionError(f"the process meant to listen on port {port} exited ({proc.returncode})") from None
             if time.monotonic() > deadline:
                 raise AssertionError(f"nothing listens on port {port} after {timeout_s:g} s") from None
             time.sleep(0.1)
@@ -66,7 +69,7 @@ def test_connect_streams_the_recording_to_a_running_viewer(tmp_path, monkeypatch
         stderr=subprocess.DEVNULL,
     )
     try:
-        _wait_listening(port)
+        _wait_listening(port, viewer)
         monkeypatch.chdir(tmp_path)
         url = f"rerun+http://127.0.0.1:{port}/proxy"
         assert main([*ROLLOUT, "--out", "run.rrd", "--connect", url]) == 0
@@ -80,6 +83,7 @@ def test_connect_streams_the_recording_to_a_running_viewer(tmp_path, monkeypatch
     assert RrdReader(saved).blueprints()
 
 
+@pytest.mark.slow
 @pytest.mark.filterwarnings("ignore:RRD file has no footer")
 def test_serve_keeps_serving_after_the_run_until_stopped(tmp_path):
     grpc_port, web_port = _free_port(), _free_port()
@@ -104,8 +108,8 @@ def test_serve_keeps_serving_after_the_run_until_stopped(tmp_path):
     )
     saved = tmp_path / "viewer.rrd"
     try:
-        _wait_listening(grpc_port)
-        _wait_listening(web_port)
+        _wait_listening(grpc_port, cli)
+        _wait_listening(web_port, cli)
         # A viewer that connects after the run still gets the whole recording (the server keeps it).
         viewer = subprocess.Popen(
             [

@@ -12,6 +12,8 @@ import pytest
 
 from mecanum_sim.runs.experiments import RolloutSpec, run_spec
 
+pytestmark = pytest.mark.slow
+
 
 @pytest.fixture(scope="module")
 def circle_runs():
