@@ -23,8 +23,6 @@ from controllers.mpc.controller import MPCSnapshot
 from controllers.se2 import tracking_errors
 from controllers.types import ControllerConfigError, ControllerError
 
-__all__ = ["ANFISMPCController", "ANFISMPCStep", "paper_errors"]
-
 
 def paper_errors(pose: np.ndarray, reference: np.ndarray) -> tuple[float, float]:
     """The paper's Eq. 29 ``(dl, dphi)``: 100 x :func:`controllers.se2.tracking_errors` of pose against reference."""

@@ -15,8 +15,6 @@ from controllers import paper
 from controllers.chassis import wheel_to_body_matrix
 from controllers.types import BasicStep, ControllerConfigError, ControllerError
 
-__all__ = ["ReferenceTracker", "check_gain"]
-
 
 def check_gain(name: str, value: float) -> float:
     """``value`` as a float if it is a finite number >= 0, else a ControllerConfigError naming ``name``."""

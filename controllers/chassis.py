@@ -7,8 +7,6 @@ from numpy.typing import ArrayLike
 
 from controllers.types import ControllerConfigError
 
-__all__ = ["wheel_to_body_matrix"]
-
 
 def wheel_to_body_matrix(wheel_to_body: ArrayLike) -> np.ndarray:
     """M as a float (3, n) array; ControllerConfigError unless it is finite, n >= 3 and of rank 3."""

@@ -15,8 +15,6 @@ from controllers.baseline import ReferenceTracker
 from controllers.se2 import chord_twists
 from controllers.types import BasicStep
 
-__all__ = ["FeedForwardController", "FeedForwardStep"]
-
 
 @dataclass(frozen=True)
 class FeedForwardStep(BasicStep):

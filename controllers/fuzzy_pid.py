@@ -19,8 +19,6 @@ from controllers.pid import TUNABLE as PID_TUNABLE
 from controllers.pid import PIDController
 from controllers.types import ControllerConfigError
 
-__all__ = ["FuzzyPIDController", "TUNABLE"]
-
 #: Search ranges ``keyword: (low, high, log)`` for a tuner; kp [1/s], ki [1/s^2], kd [-], scales in their units.
 TUNABLE: dict[str, tuple[float, float, bool]] = {
     **PID_TUNABLE,

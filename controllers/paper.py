@@ -2,14 +2,6 @@
 
 from __future__ import annotations
 
-__all__ = [
-    "CONTROL_PERIOD_S",
-    "WHEEL_SPEED_LIMIT_RAD_S",
-    "WHEEL_SPEED_STEP_LIMIT_RAD_S",
-    "SLACK_LIMIT",
-    "FIXED_WEIGHT_RATIO_Q",
-]
-
 #: Sampling period T of the paper's simulations [s] (Sec. 4).
 CONTROL_PERIOD_S = 0.5
 #: Wheel-speed limit, |u| <= 7 [rad/s] (Eq. 31).

@@ -17,8 +17,6 @@ from controllers.baseline import ReferenceTracker, check_gain
 from controllers.se2 import body_frame_error, chord_deltas
 from controllers.types import BasicStep
 
-__all__ = ["PIDController", "TUNABLE"]
-
 #: Search ranges ``keyword: (low, high, log)`` for a tuner; kp [1/s], ki [1/s^2], kd [-].
 TUNABLE: dict[str, tuple[float, float, bool]] = {
     "kp_xy": (0.05, 2.0, True),

@@ -15,8 +15,6 @@ from controllers.baseline import ReferenceTracker, check_gain
 from controllers.se2 import body_frame_error
 from controllers.types import BasicStep, ControllerConfigError
 
-__all__ = ["PreviewPointController", "TUNABLE"]
-
 #: Search ranges ``keyword: (low, high, log)`` for a tuner; integer bounds mark an integer parameter.
 TUNABLE: dict[str, tuple[float, float, bool]] = {
     "gain": (0.1, 1.5, False),

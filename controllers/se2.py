@@ -10,8 +10,6 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["wrap_angle", "tracking_errors", "chord_deltas", "chord_twists", "body_frame_error"]
-
 
 def wrap_angle(angle: Any) -> Any:
     """An angle or array of angles [rad] wrapped to [-pi, pi) (a Python float stays a float, same bits)."""

@@ -8,8 +8,6 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-__all__ = ["ControllerError", "ControllerConfigError", "StepReport", "BasicStep", "Controller"]
-
 
 class ControllerError(ValueError):
     """Base class of every error a controller raises for bad input or misuse."""

@@ -7,8 +7,6 @@ import numpy as np
 from controllers import paper
 from controllers.types import BasicStep
 
-__all__ = ["ZeroController"]
-
 
 class ZeroController:
     """Commands 0 rad/s to each of ``n_wheels`` wheels every control period T [s]."""

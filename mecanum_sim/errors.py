@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-__all__ = ["MecanumSimError", "ModelError", "PathError", "ConfigError", "RecordingError"]
-
 
 class MecanumSimError(ValueError):
     """Base class of every error mecanum-sim raises for bad input (a ``ValueError``); says what is wrong and valid."""

@@ -12,8 +12,6 @@ from typing import Generic, TypeVar
 
 from mecanum_sim.errors import ConfigError
 
-__all__ = ["Registry", "RegistryEntry", "BACKENDS", "CONTROLLERS", "PATHS", "VARIANTS"]
-
 T = TypeVar("T")
 
 

@@ -16,8 +16,6 @@ import numpy as np
 from controllers.anfis.parameters import MF_TYPES, check_input_range, short_repr
 from controllers.types import ControllerError
 
-__all__ = ["ANFISFormatError", "FORMAT_NAME", "FORMAT_VERSION", "to_dict", "save", "from_dict", "load"]
-
 FORMAT_NAME = "mecanum-sim-anfis"
 FORMAT_VERSION = 1
 

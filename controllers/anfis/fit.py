@@ -20,8 +20,6 @@ from controllers.anfis.lstsq import ConsequentSolver
 from controllers.anfis.parameters import check_inputs, check_number, check_targets
 from controllers.types import ControllerConfigError
 
-__all__ = ["FIT_METHODS", "DIRECTIONS", "FitHistory", "FitSettings", "fit_anfis"]
-
 FIT_METHODS = ("hybrid", "backprop")
 
 #: Step directions of :meth:`ANFIS.fit`: the trust-region Gauss-Newton step (default) or MATLAB's gradient step.

@@ -9,8 +9,6 @@ import numpy as np
 
 from controllers.anfis.parameters import check_targets
 
-__all__ = ["sse_gradient", "premise_jacobian", "consequent_gradient"]
-
 
 def sse_gradient(model: Any, X: np.ndarray, y: Any) -> tuple[float, np.ndarray, np.ndarray]:
     """``(E, premise_gradient, consequent_gradient)`` of ``model`` on (X, y), E = 0.5 sum (yhat - y)^2.

@@ -13,8 +13,6 @@ import numpy as np
 
 # scipy.linalg is imported where a fit needs it: evaluating a trained ANFIS never loads it.
 
-__all__ = ["ConsequentSolver"]
-
 _QR_BLOCK = 32  # block size of LAPACK dgeqrt
 # The normal equations are used only when the scaled Gram matrix's reciprocal condition estimate is at least this
 # (cond(A) <~ 3e6) and one refinement step changes the solution by at most _GRAM_MAX_CORRECTION relative.

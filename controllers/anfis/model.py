@@ -32,8 +32,6 @@ from controllers.anfis.parameters import (
 )
 from controllers.types import ControllerConfigError
 
-__all__ = ["ANFIS"]
-
 # Below this sum of firing strengths the single-sample path rescales in the log domain.
 _TINY_STRENGTH_SUM = 1e-250
 

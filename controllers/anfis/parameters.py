@@ -10,26 +10,6 @@ import numpy as np
 
 from controllers.types import ControllerConfigError
 
-__all__ = [
-    "MF_TYPES",
-    "check_mf_type",
-    "as_finite_vector",
-    "n_mfs_per_input",
-    "centres_and_widths",
-    "bell_slopes",
-    "consequent_array",
-    "rule_incidence",
-    "initial_mfs",
-    "check_inputs",
-    "check_targets",
-    "check_number",
-    "check_input_range",
-    "PARAMETER_LIMIT",
-    "MIN_WIDTH",
-    "MAX_RULES",
-    "short_repr",
-]
-
 #: Largest magnitude of any parameter: keeps (x - c) / width and p . x + s finite for inputs up to 1e200.
 PARAMETER_LIMIT = 1e100
 #: Smallest MF width: 1 / width must stay finite.

@@ -14,16 +14,6 @@ import numpy as np
 from controllers import paper
 from controllers.types import ControllerConfigError
 
-__all__ = [
-    "MPCConfig",
-    "REFERENCE_SELECTIONS",
-    "MAX_PREDICTION_HORIZON",
-    "MAX_CONTROL_HORIZON",
-    "WEIGHT_RATIO_Q_RANGE",
-    "MAX_COST_WEIGHT",
-    "ADMM_RHO_RANGE",
-]
-
 #: Valid values of :attr:`MPCConfig.reference_selection`.
 REFERENCE_SELECTIONS = ("time", "nearest")
 #: Largest N_p: the dense condensed tables grow with it per reference sample.

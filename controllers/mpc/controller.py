@@ -18,8 +18,6 @@ from controllers.mpc.step_qp import QPValues, assemble_qp
 from controllers.mpc.tables import MAX_TABLE_BYTES, ReferenceTables, table_bytes
 from controllers.types import ControllerConfigError, ControllerError
 
-__all__ = ["MPCController", "MPCStep", "MPCSnapshot"]
-
 _Q_LOW, _Q_HIGH = WEIGHT_RATIO_Q_RANGE
 
 

@@ -13,8 +13,6 @@ import scipy.sparse as sp
 
 from controllers.mpc.config import MPCConfig
 
-__all__ = ["QPLayout", "upper_csc_order"]
-
 
 def upper_csc_order(n: int) -> tuple[np.ndarray, np.ndarray]:
     """Row and column indices of the upper triangle of an n x n matrix in CSC order."""

@@ -15,8 +15,6 @@ import osqp
 
 from controllers.mpc.layout import QPLayout
 
-__all__ = ["STATUS_OK", "STATUS_INTERRUPTED", "OSQPOutput", "setup_solver", "admm_step_size"]
-
 #: OSQP statuses whose solution the controller uses.
 STATUS_OK = (osqp.SolverStatus.OSQP_SOLVED, osqp.SolverStatus.OSQP_SOLVED_INACCURATE)
 

@@ -10,8 +10,6 @@ from controllers.mpc.layout import QPLayout
 from controllers.mpc.tables import ReferenceTables
 from controllers.se2 import wrap_angle
 
-__all__ = ["QPValues", "assemble_qp"]
-
 
 class QPValues(NamedTuple):
     """One step's QP values (OSQP's q, l, u and the values of P and A in CSC order) and what reads its solution.

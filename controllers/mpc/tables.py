@@ -14,8 +14,6 @@ from controllers.mpc.config import MPCConfig
 from controllers.mpc.layout import QPLayout, upper_csc_order
 from controllers.se2 import chord_deltas, chord_twists, wrap_angle
 
-__all__ = ["ReferenceTables", "table_bytes", "MAX_TABLE_BYTES"]
-
 #: Most memory the tables of one reference may take [bytes].
 MAX_TABLE_BYTES = 2**30
 

@@ -7,8 +7,6 @@ from pathlib import Path as FilePath
 
 from mecanum_sim.io.files import atomic_output
 
-__all__ = ["write_comparison_figures"]
-
 _STYLES = {"fixed_run": ("tab:blue", "traditional MPC"), "anfis_run": ("tab:red", "MPC based on ANFIS")}
 _SERIES = (("dl", "dl_signed", "signed dl [cm] (100 x m)"), ("dphi", "dphi", "dphi [0.01 rad]"))
 

@@ -15,8 +15,6 @@ from typing import Any
 
 from mecanum_sim.errors import MecanumSimError
 
-__all__ = ["GL_BACKEND_FIXES", "RenderError", "has_display", "open_gl_context", "select_gl_backend"]
-
 #: OpenGL backends MuJoCo's Python package can open on Linux, and how to get each one working.
 GL_BACKEND_FIXES: dict[str, str] = {
     "egl": "install an EGL driver (Debian/Ubuntu: apt-get install libegl1 libegl-mesa0, or the NVIDIA driver)",

@@ -16,8 +16,6 @@ from mecanum_sim.errors import RecordingError
 if TYPE_CHECKING:
     import rerun as rr
 
-__all__ = ["DEFAULT_CONNECT_URL", "DEFAULT_SERVE_PORT", "DEFAULT_WEB_PORT", "LiveViewer", "viewer_address"]
-
 #: Where a viewer started with plain ``rerun`` listens.
 DEFAULT_CONNECT_URL = "rerun+http://127.0.0.1:9876/proxy"
 #: gRPC port of ``--serve`` without a value (Rerun's default).

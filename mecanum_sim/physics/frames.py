@@ -9,8 +9,6 @@ import numpy as np
 
 from mecanum_sim.errors import ConfigError
 
-__all__ = ["Frames", "FrameSampler"]
-
 
 @dataclass
 class Frames:

@@ -16,17 +16,6 @@ import numpy as np
 from controllers.se2 import wrap_angle
 from mecanum_sim.errors import MecanumSimError
 
-__all__ = [
-    "WheelGeometry",
-    "ChassisKinematics",
-    "rotation",
-    "paper_table",
-    "default_chassis_table",
-    "integrate_pose",
-    "twist_between",
-    "wrap_angle",
-]
-
 
 def rotation(phi: float) -> np.ndarray:
     """The paper's Eq. 2, ``R(theta)``: maps a world-frame twist into the body frame."""

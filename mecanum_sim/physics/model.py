@@ -17,18 +17,6 @@ from mecanum_sim.errors import ModelError
 from mecanum_sim.physics.kinematics import ChassisKinematics
 from mecanum_sim.registry import VARIANTS as _VARIANTS
 
-__all__ = [
-    "anfis_file",
-    "VARIANTS",
-    "FLOOR_FRICTION_RANGE",
-    "WHEEL_NAMES",
-    "ChassisIndex",
-    "ModelGeometry",
-    "model_dir",
-    "load_model",
-    "kinematics_from_model",
-]
-
 #: Scene files shipped in ``models/``, by variant name.
 VARIANTS = _VARIANTS
 if "default" not in VARIANTS:

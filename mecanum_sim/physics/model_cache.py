@@ -13,8 +13,6 @@ import mujoco
 from mecanum_sim.physics.kinematics import ChassisKinematics
 from mecanum_sim.physics.model import ModelGeometry, kinematics_from_model, load_model, model_dir
 
-__all__ = ["Chassis", "load_chassis", "cache_clear", "cache_info"]
-
 
 class Chassis(NamedTuple):
     """A compiled chassis scene, its J1, J2 (Eqs. 6-7) and wheel geometry (private copies)."""

@@ -24,17 +24,6 @@ from mecanum_sim.runs.experiments import (
 from mecanum_sim.task.metrics import Metrics, optimisation_ratio
 from mecanum_sim.task.paths import PAPER_PATHS, get_path
 
-__all__ = [
-    "BACKENDS",
-    "TABLE_METRICS",
-    "Comparison",
-    "Scenario",
-    "ScenarioComparison",
-    "SweepPoint",
-    "compare",
-    "validate",
-]
-
 #: Backends a comparison can run on.
 BACKENDS = ("mujoco", "kinematic")
 #: The paper's table columns (dl in cm, dphi in 0.01 rad).

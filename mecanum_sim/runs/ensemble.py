@@ -20,22 +20,6 @@ from mecanum_sim.runs.stats import PairedComparison, Summary, paired_comparison,
 from mecanum_sim.runs.store import job
 from mecanum_sim.task.paths import get_path
 
-__all__ = [
-    "ENSEMBLE_METRICS",
-    "Q_GRID",
-    "RETUNED_Q_GRID",
-    "RETUNED_RHO",
-    "WINDOW_START_S",
-    "Arm",
-    "Cell",
-    "CellReport",
-    "EnsembleReport",
-    "analyse",
-    "arms_for",
-    "ensemble_jobs",
-    "window_metrics",
-]
-
 #: Start of the common evaluation window of every arm and cell [s].
 WINDOW_START_S = 15.0
 #: Fixed weight ratios q of the sweep: 5 to 200, log-spaced [-] (wider than the paper's ranges).

@@ -20,20 +20,6 @@ from scipy import stats as sps
 
 from mecanum_sim.errors import ConfigError
 
-__all__ = [
-    "Interval",
-    "Summary",
-    "PairedComparison",
-    "SampleSize",
-    "Selection",
-    "SIGN_TEST_BELOW",
-    "summarize",
-    "optimisation_ratio_of_means",
-    "paired_comparison",
-    "samples_needed",
-    "split_half_select",
-]
-
 #: Below this many non-zero paired differences the exact, assumption-free sign test replaces Wilcoxon's signed-rank
 #: test (neither can reject at 5 % there, and the symmetry assumption cannot be checked).
 SIGN_TEST_BELOW = 6

@@ -8,8 +8,6 @@ import hashlib
 import platform
 from pathlib import Path
 
-__all__ = ["versions"]
-
 _DISTRIBUTIONS = {
     "mecanum_sim": "mecanum-sim",
     "mujoco": "mujoco",

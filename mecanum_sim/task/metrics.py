@@ -15,8 +15,6 @@ import numpy as np
 
 from mecanum_sim.errors import ConfigError
 
-__all__ = ["SettleRule", "Metrics", "compute_metrics", "optimisation_ratio", "METRIC_LABELS"]
-
 
 @dataclass(frozen=True)
 class SettleRule:

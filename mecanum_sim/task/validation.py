@@ -10,16 +10,6 @@ from mecanum_sim.errors import ConfigError
 from mecanum_sim.physics.disturbance import Disturbance, check_push_fits, parse_disturbance
 from mecanum_sim.task.paths import Path
 
-__all__ = [
-    "MAX_EPISODE_STEPS",
-    "PAPER_DISTURBANCE",
-    "episode_disturbance",
-    "episode_duration",
-    "pose3",
-    "real_number",
-    "wheel_command",
-]
-
 #: Sentinel default of ``disturbance``: the paper's push for the chosen path.
 PAPER_DISTURBANCE = "paper"
 #: Longest episode in control periods (the env's and the MPC's reference tables are allocated up front).

@@ -19,8 +19,6 @@ from mecanum_sim.runs.versions import versions
 from mecanum_sim.task.paths import get_path
 from mecanum_sim.training.labelling import LabelConfig, TrainingData, collect
 
-__all__ = ["TrainConfig", "train", "train_and_save", "train_single_threaded"]
-
 
 @dataclass(frozen=True)
 class TrainConfig:

@@ -24,20 +24,6 @@ from mecanum_sim.physics.kinematics import integrate_pose
 from mecanum_sim.runs.store import job
 from mecanum_sim.task.paths import PAPER_PATHS, get_path
 
-__all__ = [
-    "MuJoCoPlant",
-    "KinematicPlant",
-    "LabelConfig",
-    "LabelJob",
-    "TrainingData",
-    "candidate_grid",
-    "collect",
-    "label_run",
-    "label_step",
-    "period_cost",
-    "tie_label",
-]
-
 
 @dataclass(frozen=True)
 class LabelConfig:
