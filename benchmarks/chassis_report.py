@@ -260,12 +260,14 @@ def main() -> None:
     models = {"default": load_model(args.variant), "low_friction": load_model(args.variant, floor_friction=0.3)}
     m = models["default"]
     print(
-        f"variant {args.variant}: timestep {m.opt.timestep * 1e3:g} ms, {m.nbody - 6} rollers, mujoco {mujoco.__version__}"
+        f"variant {args.variant}: timestep {m.opt.timestep * 1e3:g} ms, {m.nbody - 6} rollers, "
+        f"mujoco {mujoco.__version__}"
     )
     kin = {v: kinematics_from_model(m) for v, m in models.items()}
     geo = kin["default"][1]
     print(
-        f"effective rolling radius {np.mean(geo.rolling_radius):.5f} m, hull ripple {np.max(geo.hull_ripple) * 1e3:.2f} mm"
+        f"effective rolling radius {np.mean(geo.rolling_radius):.5f} m, "
+        f"hull ripple {np.max(geo.hull_ripple) * 1e3:.2f} mm"
     )
     rest = drive_twist(models["default"], kin["default"][0], [0.0, 0.0, 0.0])
     print(f"at rest (2 s settle + 2 s): P at height {rest.mean_height:.5f} m (static sink = rolling radius - height)")
@@ -276,13 +278,14 @@ def main() -> None:
         r = drive_twist(models["default"], kin["default"][0], twist)
         low = drive_twist(models["low_friction"], kin["low_friction"][0], twist)
         ratio = " ".join("  -  " if np.isnan(x) else f"{x:.3f}" for x in r.ratio)
-        print(
-            f"{name:18s} {np.array2string(np.array(twist), precision=2):>22s} {np.array2string(r.measured, precision=4, suppress_small=True):>26s} "
-            f"{ratio:>22s} {np.sum(r.transient_slip):13.4f} {np.sum(low.transient_slip):12.4f}"
-        )
+        commanded = np.array2string(np.array(twist), precision=2)
+        measured = np.array2string(r.measured, precision=4, suppress_small=True)
+        slips = f"{np.sum(r.transient_slip):13.4f} {np.sum(low.transient_slip):12.4f}"
+        print(f"{name:18s} {commanded:>22s} {measured:>26s} {ratio:>22s} {slips}")
     r = drive_twist(models["default"], kin["default"][0], [0.0, 0.3, 0.0])
     print(
-        f"strafe 0.3 m/s ride: height ripple {r.height_ripple * 1e3:.3f} mm, yaw-rate ripple {r.yaw_rate_ripple:.4f} rad/s"
+        f"strafe 0.3 m/s ride: height ripple {r.height_ripple * 1e3:.3f} mm, "
+        f"yaw-rate ripple {r.yaw_rate_ripple:.4f} rad/s"
     )
 
 

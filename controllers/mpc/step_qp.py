@@ -42,17 +42,9 @@ def assemble_qp(
     q: float,
     slack_max: float,
 ) -> QPValues:
-    """The QP at linearisation sample j.
+    """The QP at linearisation sample j from the measured pose [m, m, rad], u(k-1) [rad/s], q and eps_max [m].
 
-    Args:
-        tab: Tables of the current reference.
-        layout: The QP's index structure.
-        j: Linearisation sample.
-        target: Time-indexed reference minus the linearisation trajectory, (3 N_p,), or None where it is zero.
-        pose: Measured pose [x, y, phi] [m, m, rad], float64 (3,).
-        u_prev: u(k-1) [rad/s], (n,).
-        q: Weight ratio of Q_i = diag(q, q, 1).
-        slack_max: eps_max [m] (Eq. 31).
+    ``target`` is the time-indexed reference minus the linearisation trajectory, (3 N_p,), or None where it is zero.
     """
     chi_e = pose - tab.ref[j]
     chi_e[2] = wrap_angle(float(chi_e[2]))
