@@ -176,7 +176,8 @@ def main() -> None:
         print("MPC step: controllers.mpc.MPCController not importable, ratio skipped")
     else:
         print(
-            f"MPC step (circle, default config, median): {mpc * 1e3:.3f} ms -> ANFIS evaluation = {per_call / mpc:.1%} of it"
+            f"MPC step (circle, default config, median): {mpc * 1e3:.3f} ms -> ANFIS evaluation = "
+            f"{per_call / mpc:.1%} of it"
         )
 
 

@@ -77,7 +77,7 @@ def bench_job(job: tuple[RolloutSpec, bool]) -> dict:
 
 
 def timed(engine, jobs: list) -> tuple[float, list[dict], np.ndarray]:
-    """Wall time of the jobs on a started engine [s], their results in job order, and each job's CPU time in its worker [s]."""
+    """Wall time of the jobs on a started engine [s], their results in job order, each job's worker CPU time [s]."""
     engine.start()
     results, job_cpu = [None] * len(jobs), np.zeros(len(jobs))
     t0 = time.perf_counter()
@@ -109,7 +109,8 @@ def run(specs: list[RolloutSpec], use_ray: bool) -> None:
     def line(label: str, name: str) -> None:
         wall, _, cpu, start = runs[label]
         print(
-            f"  {name:<34} wall {wall:6.1f} s  {n / wall:5.2f} rollouts/s  cores used {cpu.sum() / wall:4.2f}  (start cost {start:.2f} s, not in the wall)"
+            f"  {name:<34} wall {wall:6.1f} s  {n / wall:5.2f} rollouts/s  cores used {cpu.sum() / wall:4.2f}  "
+            f"(start cost {start:.2f} s, not in the wall)"
         )
 
     print(f"rollouts: {n}")
@@ -119,16 +120,19 @@ def run(specs: list[RolloutSpec], use_ray: bool) -> None:
     if use_ray:
         line("ray2", "ray, num_cpus=2")
         print(
-            f"  -> ray wall / pool wall: {runs['ray2'][0] / runs['pool2'][0]:.2f}x   (target <= 1.15); ray start cost {runs['ray2'][3]:.2f} s"
+            f"  -> ray wall / pool wall: {runs['ray2'][0] / runs['pool2'][0]:.2f}x   (target <= 1.15); ray start "
+            f"cost {runs['ray2'][3]:.2f} s"
         )
     line("pool2_nocache", "local pool, 2, no cache (before)")
     line("pool2_fast", "local pool, 2, cache + fast variant")
     before = runs["pool2_nocache"][0]
     print(
-        f"  -> model cache: {before / runs['pool2'][0]:.2f}x rollouts/s ({n / before:.2f} -> {n / runs['pool2'][0]:.2f})"
+        f"  -> model cache: {before / runs['pool2'][0]:.2f}x rollouts/s ({n / before:.2f} -> "
+        f"{n / runs['pool2'][0]:.2f})"
     )
     print(
-        f"  -> model cache + fast variant: {before / runs['pool2_fast'][0]:.2f}x rollouts/s ({n / before:.2f} -> {n / runs['pool2_fast'][0]:.2f})   (target >= 2)"
+        f"  -> model cache + fast variant: {before / runs['pool2_fast'][0]:.2f}x rollouts/s ({n / before:.2f} -> "
+        f"{n / runs['pool2_fast'][0]:.2f})   (target >= 2)"
     )
     print("     CPU time per rollout in the workers, no cache -> cache -> cache + fast (independent of other load):")
     kinematic = np.array([s.backend == "kinematic" for s in specs])
@@ -146,7 +150,8 @@ def run(specs: list[RolloutSpec], use_ray: bool) -> None:
         if label != "pool2_fast"
     }
     print(
-        f"bit-identical metrics (wall-clock metrics aside) across {', '.join(same)}: {'yes' if all(same.values()) else same}"
+        f"bit-identical metrics (wall-clock metrics aside) across {', '.join(same)}: "
+        f"{'yes' if all(same.values()) else same}"
     )
 
 
@@ -173,12 +178,14 @@ def main() -> None:
     except OSError:
         autogroup = "n/a"
     print(
-        f"bench_engine: {n} scenarios of {duration:g} s, {os.cpu_count()} cores, 1-min load average before: {load:.2f}, sched_autogroup {autogroup}"
+        f"bench_engine: {n} scenarios of {duration:g} s, {os.cpu_count()} cores, 1-min load average before: "
+        f"{load:.2f}, sched_autogroup {autogroup}"
     )
     run(scenarios(n, duration), use_ray)
     if hasattr(os, "getloadavg"):
         print(
-            f"1-min load average after: {os.getloadavg()[0]:.2f} (ratios of wall times need a machine without other load)"
+            f"1-min load average after: {os.getloadavg()[0]:.2f} (ratios of wall times need a machine without other "
+            "load)"
         )
 
 

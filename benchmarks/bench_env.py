@@ -114,7 +114,8 @@ def main() -> None:
     print(f"env steps/s, mujoco backend        {1 / e:8.0f}")
     print(f"env steps/s, kinematic backend     {1 / ke:8.0f}")
     print(
-        f"kinematic env.step / bare integration {ke / kb:5.1f}   (observation, reward, info around a ~{kb * 1e6:.0f} us integration)"
+        f"kinematic env.step / bare integration {ke / kb:5.1f}   (observation, reward, info around a ~{kb * 1e6:.0f} "
+        "us integration)"
     )
 
     one = vec_throughput(1, args.episodes)

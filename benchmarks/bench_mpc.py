@@ -85,7 +85,7 @@ def time_controller(M, cfg, ref, poses):
 
 
 def time_bare(solver, qps, warm=True):
-    """Wall time of ``update`` (+ ``warm_start``) + ``solve`` of the same QPs on ``solver`` [s], and the iteration counts.
+    """Wall time of ``update`` (+ ``warm_start``) + ``solve`` of the same QPs on ``solver`` [s] and the iterations.
 
     With ``warm`` the solver is warm-started from the same point as the controller's step
     (its stored last solution), so both run the same ADMM iterations; without it, OSQP
@@ -178,9 +178,11 @@ def main(argv=None) -> None:
             f"{path:9s} step {mm['step'] * 1e3:.3f} ms | bare OSQP update+warm_start+solve {mm['bare'] * 1e3:.3f} ms "
             f"(medians of per-round medians) | ratio {q50:.2f} (median of per-round ratios; target <= 2, step < 1 ms)\n"
             f"{'':9s} ratio of the medians of medians {mm['step'] / mm['bare']:.2f}, of the pooled medians "
-            f"{pooled['step'] / pooled['bare']:.2f} (step {pooled['step'] * 1e3:.3f} / bare {pooled['bare'] * 1e3:.3f} ms) | "
+            f"{pooled['step'] / pooled['bare']:.2f} (step {pooled['step'] * 1e3:.3f} / bare "
+            f"{pooled['bare'] * 1e3:.3f} ms) | "
             f"per-round ratio quartiles {q25:.2f} / {q75:.2f}\n"
-            f"{'':9s} ADMM iterations per solve: step {it['step'].mean():.1f}, bare {it['bare'].mean():.1f} ({same_iters}) | "
+            f"{'':9s} ADMM iterations per solve: step {it['step'].mean():.1f}, bare {it['bare'].mean():.1f} "
+            f"({same_iters}) | "
             f"without warm_start (OSQP's own iterate): {mm['bare_own'] * 1e3:.3f} ms, "
             f"{it['bare_own'].mean():.1f} iterations | reset {np.median(resets) * 1e3:.2f} ms"
         )

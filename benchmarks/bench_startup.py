@@ -133,7 +133,7 @@ def child_env(pycache: Path) -> dict[str, str]:
 
 
 def run_child(argv: list[str], cwd: Path, env: dict[str, str]) -> tuple[float, float, str, str]:
-    """Run ``argv`` to its end: wall [s], CPU user + sys [s] (``os.wait4``), stdout, stderr. Raises on a non-zero exit."""
+    """Run ``argv`` to its end: wall [s], CPU user + sys [s] (``os.wait4``), stdout, stderr; raises on failure."""
     out, err = cwd / "child.out", cwd / "child.err"
     with open(out, "wb") as fo, open(err, "wb") as fe:
         t0 = time.perf_counter()
@@ -246,10 +246,12 @@ def main() -> None:
     for label, (wall, cpu) in lines:
         print(f"{label:50s} {wall * 1e3:9.0f} {cpu * 1e3:9.0f}")
     print(
-        f"{'rollout over floor':50s} {(med['rollout'][0] - floor_wall) * 1e3:9.0f} {(med['rollout'][1] - floor_cpu) * 1e3:9.0f}"
+        f"{'rollout over floor':50s} {(med['rollout'][0] - floor_wall) * 1e3:9.0f} "
+        f"{(med['rollout'][1] - floor_cpu) * 1e3:9.0f}"
     )
     print(
-        f"{'ratio rollout / floor (of the medians)':50s} {med['rollout'][0] / floor_wall:9.2f} {med['rollout'][1] / floor_cpu:9.2f}   (target <= 1.3 wall)"
+        f"{'ratio rollout / floor (of the medians)':50s} {med['rollout'][0] / floor_wall:9.2f} "
+        f"{med['rollout'][1] / floor_cpu:9.2f}   (target <= 1.3 wall)"
     )
     serial = floor_wall + med["D"][0]
     print(f"{'wall ratio over A+B+C+D (D not overlapped)':50s} {med['rollout'][0] / serial:9.2f}")

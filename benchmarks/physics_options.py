@@ -208,7 +208,8 @@ def print_open_loop(rounds: int, random_seconds: float, seeds: int) -> None:
             f"{o.label:44s} {s.sim_per_cpu:11.1f} {s.ratio:7.2f}x [{s.q25:.2f}-{s.q75:.2f}] "
             f"{worst['ratios']:9.3f} {worst['long_ratios']:6.3f} {vs_ref['ratios']:7.3f} {vs_ref['long_ratios']:6.3f} "
             f"{r['slip']:6.3f} {r['slip_low']:6.3f} {r['hull_ripple'] * 1e3:4.2f} mm "
-            f"{r['strafe_ripple'] * 1e3:5.2f} mm {r['rest_penetration'] * 1e3:4.2f} mm {r['penetration'] * 1e3:4.2f} mm {warn:8d}"
+            f"{r['strafe_ripple'] * 1e3:5.2f} mm {r['rest_penetration'] * 1e3:4.2f} mm {r['penetration'] * 1e3:4.2f} "
+            f"mm {warn:8d}"
         )
     print("  |twist-1|: worst |measured/commanded - 1| over the five twists (2 s window as in the tests; 'long': 6 s);")
     print(
@@ -235,7 +236,8 @@ def print_open_loop(rounds: int, random_seconds: float, seeds: int) -> None:
                 warn[k] = warn.get(k, 0) + v
         print(
             f"  {variant:14s} {scene:24s} warnings {warn or 0}, finite {all(r.finite for r in reps)}, "
-            f"min up {min(r.min_up for r in reps):.5f}, deepest penetration {max(r.max_penetration for r in reps) * 1e3:.2f} mm"
+            f"min up {min(r.min_up for r in reps):.5f}, deepest penetration "
+            f"{max(r.max_penetration for r in reps) * 1e3:.2f} mm"
         )
 
 
@@ -601,8 +603,10 @@ def print_ensemble(store: Path, variants: list[str], threshold: float) -> None:
                 m0 = a.mean()
                 matters = (ld > 0 or hd < 0) and abs(d.mean()) >= threshold * abs(m0)
                 print(
-                    f"{cell:34s} {metric:9s} {len(d):3d} {a.mean():7.3f} [{la:6.3f},{ha:6.3f}] {b.mean():7.3f} [{lb:6.3f},{hb:6.3f}] "
-                    f"{d.mean():+8.3f} [{ld:+7.3f},{hd:+7.3f}] {d.mean() / m0:+6.1%} [{ld / m0:+6.1%},{hd / m0:+6.1%}]  "
+                    f"{cell:34s} {metric:9s} {len(d):3d} {a.mean():7.3f} [{la:6.3f},{ha:6.3f}] {b.mean():7.3f} "
+                    f"[{lb:6.3f},{hb:6.3f}] "
+                    f"{d.mean():+8.3f} [{ld:+7.3f},{hd:+7.3f}] {d.mean() / m0:+6.1%} "
+                    f"[{ld / m0:+6.1%},{hd / m0:+6.1%}]  "
                     f"{'YES' if matters else 'no'}"
                 )
         # The paper's verdict on each model: ANFIS-MPC vs fixed-q MPC, optimisation ratio of the means.
@@ -625,7 +629,8 @@ def print_ensemble(store: Path, variants: list[str], threshold: float) -> None:
                         ]
                         por.append((np.mean(mp) - np.mean(an)) / np.mean(mp) if an and mp else np.nan)
                     print(
-                        f"{path + (' push' if dist == 'paper' else ' no push'):22s} {metric:9s} {por[0]:+8.1%} {por[1]:+8.1%}"
+                        f"{path + (' push' if dist == 'paper' else ' no push'):22s} {metric:9s} {por[0]:+8.1%} "
+                        f"{por[1]:+8.1%}"
                     )
         cpu = {v: np.array([r["cpu_s"] for r in rows.values() if r["variant"] == v]) for v in (base, other)}
         paired = [
@@ -638,8 +643,10 @@ def print_ensemble(store: Path, variants: list[str], threshold: float) -> None:
         if other in SENSITIVITY:
             continue  # in-process runs: no CLI CPU time, and the worst cases are the shipped models' business
         print(
-            f"\nCPU per rollout (whole CLI process): {base} {cpu[base].mean():.2f} s, {other} {cpu[other].mean():.2f} s; "
-            f"paired ratio {base}/{other} median {np.median(ratio):.2f} [IQR {np.percentile(ratio, 25):.2f}-{np.percentile(ratio, 75):.2f}]"
+            f"\nCPU per rollout (whole CLI process): {base} {cpu[base].mean():.2f} s, {other} "
+            f"{cpu[other].mean():.2f} s; "
+            f"paired ratio {base}/{other} median {np.median(ratio):.2f} [IQR "
+            f"{np.percentile(ratio, 25):.2f}-{np.percentile(ratio, 75):.2f}]"
         )
         print("tests/test_tracking.py bounds (single runs) against the ensembles: share of seeds beyond the bound")
         for (path, controller, dist), bounds in {
@@ -659,7 +666,8 @@ def print_ensemble(store: Path, variants: list[str], threshold: float) -> None:
                     )
                     share.append(f"{v} {np.mean(x > bound):.0%} (max {x.max():.2f})" if len(x) else f"{v} -")
                 print(
-                    f"  {path} {controller} {'push' if dist == 'paper' else 'no push'} {metric} < {bound}: {', '.join(share)}"
+                    f"  {path} {controller} {'push' if dist == 'paper' else 'no push'} {metric} < {bound}: "
+                    f"{', '.join(share)}"
                 )
         print(f"worst case over the ensemble (for the test bounds), {other}:")
         for path, controller, dist in cells():
@@ -678,7 +686,8 @@ def print_ensemble(store: Path, variants: list[str], threshold: float) -> None:
                 return " ".join(f"{m} {max(v[m] for v in vs):.2f}" for m in METRICS)
 
             print(
-                f"  {path} {controller} {'push' if dist == 'paper' else 'no push'}: max {other}: {fmt(vals)} | max {base}: {fmt(base_vals)}"
+                f"  {path} {controller} {'push' if dist == 'paper' else 'no push'}: max {other}: {fmt(vals)} | max "
+                f"{base}: {fmt(base_vals)}"
             )
 
 
@@ -688,7 +697,8 @@ def print_summary(store: Path, variants: list[str], threshold: float) -> None:
     base, others = variants[0], [v for v in variants[1:] if any(r["variant"] == v for r in rows.values())]
     seeds = sorted({r["seed"] for r in rows.values()})
     print(
-        f"\nsummary: paired (variant - {base}) / {base} mean, 95 % BCa CI; * = matters (CI excludes 0 and >= {threshold:.0%})"
+        f"\nsummary: paired (variant - {base}) / {base} mean, 95 % BCa CI; * = matters (CI excludes 0 and >= "
+        f"{threshold:.0%})"
     )
     print(f"{'cell':28s} {'metric':9s} {base + ' mean':>10s} " + " ".join(f"{v:>24s}" for v in others))
     for path, controller, dist in cells():

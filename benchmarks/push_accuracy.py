@@ -91,7 +91,8 @@ def one_push(env, dist: Disturbance) -> dict:
 
 def accuracy_table(magnitudes, directions) -> list[str]:
     lines = [
-        "| floor | requested [m] | err end | err +0.2 s | kick [mrad] | pure err end | pure err +0.2 s | pure kick [mrad] | tilt [deg] | cpu [ms] |",
+        "| floor | requested [m] | err end | err +0.2 s | kick [mrad] | pure err end | pure err +0.2 s | pure kick "
+        "[mrad] | tilt [deg] | cpu [ms] |",
         "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for variant in FLOORS:
@@ -118,7 +119,8 @@ def accuracy_table(magnitudes, directions) -> list[str]:
             note = f" ({refused} of {len(envs) * len(directions)} refused)" if refused else ""
             lines.append(
                 f"| {variant} | {size:g}{note} | {worst(free, 'err'):.2%} | {worst(free, 'err_later'):.2%} | "
-                f"{1e3 * worst(free, 'kick'):.0f} | {worst(pure, 'err'):.2%} | {worst(pure, 'err_later'):.2%} | {1e3 * worst(pure, 'kick'):.2f} | "
+                f"{1e3 * worst(free, 'kick'):.0f} | {worst(pure, 'err'):.2%} | {worst(pure, 'err_later'):.2%} | "
+                f"{1e3 * worst(pure, 'kick'):.2f} | "
                 f"{max(worst(free, 'tilt'), worst(pure, 'tilt')):.1f} | {cpu:.0f} |"
             )
     return lines
@@ -169,7 +171,8 @@ def main() -> None:
     )
     print("\n".join(accuracy_table(magnitudes, directions)))
     print(
-        "\nHeading kick vs push direction in the chassis frame, from an exactly symmetric rest (kick = 0 by mirror symmetry at 0 and 90 deg):\n"
+        "\nHeading kick vs push direction in the chassis frame, from an exactly symmetric rest (kick = 0 by mirror "
+        "symmetry at 0 and 90 deg):\n"
     )
     print("\n".join(kick_mechanism_table((0, 15, 30, 45, 60, 75, 90))))
     print(f"\n({time.perf_counter() - t0:.0f} s)")

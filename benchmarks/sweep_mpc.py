@@ -103,12 +103,14 @@ def fmt_row(params, res):
     return (
         f"| {params[0]:3d} | {params[1]:3d} | {params[2]:6g} | {params[3]:6g} | {res['settle_s']:5.1f} | "
         f"{res['dl_pk_mm']:8.3f} | {res['dphi_pk_mrad']:8.3f} | {res['rec_s']:5.1f} | {res['iae_push']:6.3f} | "
-        f"{res['iae_q'][0]:6.3f} / {res['iae_q'][1]:6.3f} | {res['step_ms'][0]:5.3f} / {res['step_ms'][1]:5.3f} | {res['it_max']:5d} | {res['fails']} |"
+        f"{res['iae_q'][0]:6.3f} / {res['iae_q'][1]:6.3f} | {res['step_ms'][0]:5.3f} / {res['step_ms'][1]:5.3f} | "
+        f"{res['it_max']:5d} | {res['fails']} |"
     )
 
 
 HEADER = (
-    "| N_p | N_c | R | rho | settle_s | dl_pk_mm | dphi_pk_mrad | rec_s | iae_push | iae_qlo / qhi | step_ms med / max | it_max | fails |\n"
+    "| N_p | N_c | R | rho | settle_s | dl_pk_mm | dphi_pk_mrad | rec_s | iae_push | iae_qlo / qhi | step_ms med / "
+    "max | it_max | fails |\n"
     "|---|---|---|---|---|---|---|---|---|---|---|---|---|"
 )
 
