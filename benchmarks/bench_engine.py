@@ -90,7 +90,6 @@ def run(specs: list[RolloutSpec], use_ray: bool) -> None:
     cached = [(s, True) for s in specs]
     uncached = [(s, False) for s in specs]
     fast = [(replace(s, variant="fast"), True) for s in specs]
-    n = len(specs)
     runs = {}
     for label, workers, jobs in (
         ("pool2", 2, cached),
@@ -105,6 +104,12 @@ def run(specs: list[RolloutSpec], use_ray: bool) -> None:
         with make_engine("ray", workers=2) as engine:
             wall, results, job_cpu = timed(engine, cached)
             runs["ray2"] = (wall, results, job_cpu, engine.start_cost_s)
+    report(runs, specs, use_ray)
+
+
+def report(runs: dict, specs: list[RolloutSpec], use_ray: bool) -> None:
+    """Print the rates, the speed-ups, the CPU time per rollout and whether the metrics are the same everywhere."""
+    n = len(specs)
 
     def line(label: str, name: str) -> None:
         wall, _, cpu, start = runs[label]

@@ -160,32 +160,36 @@ def main(argv=None) -> None:
                     times[path][side].append(t)
                 iters[path, side] = it
     for path in PATHS:
-        arr = {side: np.array(times[path][side]) for side in sides}  # (rounds, STEPS)
-        per_round = {side: np.median(a, axis=1) for side, a in arr.items()}
-        mm = {side: float(np.median(v)) for side, v in per_round.items()}  # median of per-round medians
-        pooled = {side: float(np.median(a)) for side, a in arr.items()}
-        round_ratio = per_round["step"] / per_round["bare"]
-        q25, q50, q75 = np.percentile(round_ratio, [25, 50, 75])
-        it = {side: iters[path, side] for side in sides}
-        resets = []
-        ctrl = MPCController(M, cfg)
-        for _ in range(5):
-            t0 = time.perf_counter()
-            ctrl.reset(recorded[path][0])
-            resets.append(time.perf_counter() - t0)
-        same_iters = "identical" if np.array_equal(it["step"], it["bare"]) else "DIFFERENT"
-        print(
-            f"{path:9s} step {mm['step'] * 1e3:.3f} ms | bare OSQP update+warm_start+solve {mm['bare'] * 1e3:.3f} ms "
-            f"(medians of per-round medians) | ratio {q50:.2f} (median of per-round ratios; target <= 2, step < 1 ms)\n"
-            f"{'':9s} ratio of the medians of medians {mm['step'] / mm['bare']:.2f}, of the pooled medians "
-            f"{pooled['step'] / pooled['bare']:.2f} (step {pooled['step'] * 1e3:.3f} / bare "
-            f"{pooled['bare'] * 1e3:.3f} ms) | "
-            f"per-round ratio quartiles {q25:.2f} / {q75:.2f}\n"
-            f"{'':9s} ADMM iterations per solve: step {it['step'].mean():.1f}, bare {it['bare'].mean():.1f} "
-            f"({same_iters}) | "
-            f"without warm_start (OSQP's own iterate): {mm['bare_own'] * 1e3:.3f} ms, "
-            f"{it['bare_own'].mean():.1f} iterations | reset {np.median(resets) * 1e3:.2f} ms"
-        )
+        report(path, times[path], {side: iters[path, side] for side in sides}, M, cfg, recorded[path][0])
+
+
+def report(path: str, times: dict, it: dict, M: np.ndarray, cfg: MPCConfig, ref: np.ndarray) -> None:
+    """Print one path's step and bare-solver times, their ratios, iterations and the reset time."""
+    arr = {side: np.array(t) for side, t in times.items()}  # (rounds, STEPS)
+    per_round = {side: np.median(a, axis=1) for side, a in arr.items()}
+    mm = {side: float(np.median(v)) for side, v in per_round.items()}  # median of per-round medians
+    pooled = {side: float(np.median(a)) for side, a in arr.items()}
+    round_ratio = per_round["step"] / per_round["bare"]
+    q25, q50, q75 = np.percentile(round_ratio, [25, 50, 75])
+    resets = []
+    ctrl = MPCController(M, cfg)
+    for _ in range(5):
+        t0 = time.perf_counter()
+        ctrl.reset(ref)
+        resets.append(time.perf_counter() - t0)
+    same_iters = "identical" if np.array_equal(it["step"], it["bare"]) else "DIFFERENT"
+    print(
+        f"{path:9s} step {mm['step'] * 1e3:.3f} ms | bare OSQP update+warm_start+solve {mm['bare'] * 1e3:.3f} ms "
+        f"(medians of per-round medians) | ratio {q50:.2f} (median of per-round ratios; target <= 2, step < 1 ms)\n"
+        f"{'':9s} ratio of the medians of medians {mm['step'] / mm['bare']:.2f}, of the pooled medians "
+        f"{pooled['step'] / pooled['bare']:.2f} (step {pooled['step'] * 1e3:.3f} / bare "
+        f"{pooled['bare'] * 1e3:.3f} ms) | "
+        f"per-round ratio quartiles {q25:.2f} / {q75:.2f}\n"
+        f"{'':9s} ADMM iterations per solve: step {it['step'].mean():.1f}, bare {it['bare'].mean():.1f} "
+        f"({same_iters}) | "
+        f"without warm_start (OSQP's own iterate): {mm['bare_own'] * 1e3:.3f} ms, "
+        f"{it['bare_own'].mean():.1f} iterations | reset {np.median(resets) * 1e3:.2f} ms"
+    )
 
 
 if __name__ == "__main__":

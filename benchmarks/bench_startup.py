@@ -184,53 +184,46 @@ def top_new_packages(modules: list[str]) -> list[str]:
     return [f"{top} ({n})" for top, n in sorted(counts.items())]
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument(
-        "--repeats", type=int, default=7, help="runs of the command and of each floor part, interleaved (default 7)"
-    )
-    args = parser.parse_args()
+def measure(folder: Path, env: dict, repeats: int) -> tuple[dict, list[str], list]:
+    """Wall and CPU time of every part per repeat, what floor A imports beyond the packages, and the import times."""
+    # Warm-up (fills the bytecode cache) and the same-rollout check.
+    run_child(rollout_argv(folder) + ["--metrics-json", str(folder / "metrics.json")], folder, env)
+    command_metrics = json.loads((folder / "metrics.json").read_text())
+    extra = run_child([sys.executable, "-c", _FLOOR_A], folder, env)[2].split()
+    floor_metrics = json.loads(
+        run_child([sys.executable, "-c", _FLOOR_BDC, str(folder / "floor.rrd")], folder, env)[2]
+    )["metrics"]
+    same = {k: v for k, v in command_metrics.items() if k in floor_metrics and k not in TIMING_METRICS}
+    if not same or any(floor_metrics[k] != v for k, v in same.items()):
+        raise SystemExit(f"floor B ran another rollout than the command:\n{floor_metrics}\n{command_metrics}")
+    rows: dict[str, list[tuple[float, float]]] = defaultdict(list)
+    for _ in range(repeats):
+        wall, cpu, _, _ = run_child(rollout_argv(folder), folder, env)
+        if not (folder / "rollout.rrd").is_file():
+            raise SystemExit("the command wrote no recording")
+        rows["rollout"].append((wall, cpu))
+        wall, cpu, _, _ = run_child([sys.executable, "-c", _FLOOR_A], folder, env)
+        rows["A"].append((wall, cpu))
+        parts = json.loads(run_child([sys.executable, "-c", _FLOOR_BDC, str(folder / "floor.rrd")], folder, env)[2])[
+            "parts"
+        ]
+        rows["B build"].append(tuple(parts["build"]))
+        rows["B run"].append(tuple(parts["run"]))
+        rows["D"].append(tuple(parts["rerun_import"]))
+        rows["C"].append(tuple(parts["write"]))
+        rows["B"].append(tuple(a + b for a, b in zip(parts["build"], parts["run"])))
+        wall_floor = rows["A"][-1][0] + rows["B"][-1][0] + rows["C"][-1][0]
+        cpu_floor = rows["A"][-1][1] + rows["B"][-1][1] + rows["C"][-1][1] + rows["D"][-1][1]
+        rows["ratio"].append((rows["rollout"][-1][0] / wall_floor, rows["rollout"][-1][1] / cpu_floor))
+    return rows, extra, beyond_floor(folder, env)
 
-    load_before = os.getloadavg()
-    with tempfile.TemporaryDirectory() as tmp:
-        folder = Path(tmp)
-        env = child_env(folder / "pycache")
-        # Warm-up (fills the bytecode cache) and the same-rollout check.
-        run_child(rollout_argv(folder) + ["--metrics-json", str(folder / "metrics.json")], folder, env)
-        command_metrics = json.loads((folder / "metrics.json").read_text())
-        extra = run_child([sys.executable, "-c", _FLOOR_A], folder, env)[2].split()
-        floor_metrics = json.loads(
-            run_child([sys.executable, "-c", _FLOOR_BDC, str(folder / "floor.rrd")], folder, env)[2]
-        )["metrics"]
-        same = {k: v for k, v in command_metrics.items() if k in floor_metrics and k not in TIMING_METRICS}
-        if not same or any(floor_metrics[k] != v for k, v in same.items()):
-            raise SystemExit(f"floor B ran another rollout than the command:\n{floor_metrics}\n{command_metrics}")
 
-        rows: dict[str, list[tuple[float, float]]] = defaultdict(list)
-        for _ in range(args.repeats):
-            wall, cpu, _, _ = run_child(rollout_argv(folder), folder, env)
-            if not (folder / "rollout.rrd").is_file():
-                raise SystemExit("the command wrote no recording")
-            rows["rollout"].append((wall, cpu))
-            wall, cpu, _, _ = run_child([sys.executable, "-c", _FLOOR_A], folder, env)
-            rows["A"].append((wall, cpu))
-            parts = json.loads(
-                run_child([sys.executable, "-c", _FLOOR_BDC, str(folder / "floor.rrd")], folder, env)[2]
-            )["parts"]
-            rows["B build"].append(tuple(parts["build"]))
-            rows["B run"].append(tuple(parts["run"]))
-            rows["D"].append(tuple(parts["rerun_import"]))
-            rows["C"].append(tuple(parts["write"]))
-            rows["B"].append(tuple(a + b for a, b in zip(parts["build"], parts["run"])))
-            wall_floor = rows["A"][-1][0] + rows["B"][-1][0] + rows["C"][-1][0]
-            cpu_floor = rows["A"][-1][1] + rows["B"][-1][1] + rows["C"][-1][1] + rows["D"][-1][1]
-            rows["ratio"].append((rows["rollout"][-1][0] / wall_floor, rows["rollout"][-1][1] / cpu_floor))
-        beyond = beyond_floor(folder, env)
-
+def report(rows: dict, extra: list[str], beyond: list, load_before: tuple) -> None:
+    """Print the medians, the ratios to the floor and what the command imports beyond it."""
     med = {name: (statistics.median(w for w, _ in v), statistics.median(c for _, c in v)) for name, v in rows.items()}
     floor_wall = med["A"][0] + med["B"][0] + med["C"][0]
     floor_cpu = med["A"][1] + med["B"][1] + med["C"][1] + med["D"][1]
-    n = args.repeats
+    n = len(rows["rollout"])
     lines = [
         ("mecanum-sim rollout (default, fresh interpreter)", med["rollout"]),
         ("floor: A imports (python, 4 packages, project)", med["A"]),
@@ -268,6 +261,19 @@ def main() -> None:
     print(
         "the command imports beyond floor A (-X importtime self times): " + ("; ".join(shown) if shown else "nothing")
     )
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument(
+        "--repeats", type=int, default=7, help="runs of the command and of each floor part, interleaved (default 7)"
+    )
+    args = parser.parse_args()
+    load_before = os.getloadavg()
+    with tempfile.TemporaryDirectory() as tmp:
+        folder = Path(tmp)
+        rows, extra, beyond = measure(folder, child_env(folder / "pycache"), args.repeats)
+    report(rows, extra, beyond, load_before)
 
 
 if __name__ == "__main__":

@@ -52,10 +52,10 @@ def assemble_qp(
     e_lin = np.dot(tab.F[j], np.concatenate([chi_e, chi_u]))  # w.r.t. the linearisation trajectory at dU = 0
     E = e_lin if target is None else e_lin - target  # ... and w.r.t. the time-indexed reference
     n_p = E.size // 3
-    qdiag = np.ones(3 * n_p)
-    qdiag.reshape(-1, 3)[:, :2] = q
+    QE = E.copy()  # Q_i E_i with Q_i = diag(q, q, 1)
+    QE.reshape(n_p, 3)[:, :2] *= q
     qvec = np.zeros(layout.n)
-    qvec[:-1] = np.dot(tab.theta_t[j], E * qdiag)
+    np.dot(tab.theta_t[j], QE, out=qvec[:-1])
     px = tab.p_q[j] * q  # P = q P_q + P_c
     px += tab.p_c[j]
     bounds = tab.bounds[j].copy()
