@@ -66,6 +66,28 @@ def _cli() -> str:
     return str(local) if local.exists() else (shutil.which("mecanum-sim") or "mecanum-sim")
 
 
+def _row(variant: str, path: str, controller: str, disturbance: str, i: int, pose: np.ndarray) -> dict:
+    """The identity fields of a stored rollout (its metrics, times and stamp follow, in the stored key order)."""
+    key = job_key(variant, path, controller, disturbance, i)
+    return dict(
+        key=key,
+        variant=variant,
+        path=path,
+        controller=controller,
+        disturbance=disturbance,
+        seed=i,
+        initial_pose=pose.tolist(),
+    )
+
+
+def _stamp(cmd: list[str] | None, reference: str = "") -> dict:
+    """What ran (the CLI command, or the in-process sensitivity reference) and on which versions and commit."""
+    command = " ".join(cmd[1:]) if cmd is not None else f"in-process run_spec: {reference}"
+    return dict(
+        command=command, mujoco=mujoco.__version__, python=platform.python_version(), names=NAMES, commit=_commit()
+    )
+
+
 def run_one(variant: str, path: str, controller: str, disturbance: str, i: int) -> dict:
     pose = start_pose(path, i)
     # --randomization none: the start is exactly the perturbed pose (no seeded start noise on top).
@@ -100,23 +122,8 @@ def run_one(variant: str, path: str, controller: str, disturbance: str, i: int) 
         if proc.returncode != 0:
             err.seek(0)
             raise RuntimeError(f"{' '.join(cmd)} failed ({proc.returncode}): {err.read().decode()[-2000:]}")
-    return dict(
-        key=job_key(variant, path, controller, disturbance, i),
-        variant=variant,
-        path=path,
-        controller=controller,
-        disturbance=disturbance,
-        seed=i,
-        initial_pose=pose.tolist(),
-        metrics=json.loads(out),
-        cpu_s=usage.ru_utime + usage.ru_stime,
-        wall_s=wall,
-        command=" ".join(cmd[1:]),
-        mujoco=mujoco.__version__,
-        python=platform.python_version(),
-        names=NAMES,
-        commit=_commit(),
-    )
+    row = _row(variant, path, controller, disturbance, i, pose)
+    return dict(row, metrics=json.loads(out), cpu_s=usage.ru_utime + usage.ru_stime, wall_s=wall, **_stamp(cmd))
 
 
 # References for the closed-loop differences, run in-process (the CLI knows only the shipped
@@ -227,23 +234,9 @@ def _sensitivity_one(job: tuple) -> dict:
     metrics = {
         k: float(v) if isinstance(v, (int, float, np.floating, np.integer)) else v for k, v in vars(r.metrics).items()
     }
-    return dict(
-        key=job_key(name, path, controller, disturbance, i),
-        variant=name,
-        path=path,
-        controller=controller,
-        disturbance=disturbance,
-        seed=i,
-        initial_pose=pose.tolist(),
-        metrics=metrics,
-        cpu_s=time.process_time() - c0,
-        wall_s=float("nan"),
-        command=f"in-process run_spec: {SENSITIVITY[name]}",
-        mujoco=mujoco.__version__,
-        python=platform.python_version(),
-        names=NAMES,
-        commit=_commit(),
-    )
+    row = _row(name, path, controller, disturbance, i, pose)
+    cpu_s = time.process_time() - c0
+    return dict(row, metrics=metrics, cpu_s=cpu_s, wall_s=float("nan"), **_stamp(None, SENSITIVITY[name]))
 
 
 def _refuse_legacy(store: Path) -> None:
