@@ -437,7 +437,8 @@ def test_a_failed_step_reports_what_osqp_printed(M, capfd):
     )
     r = ctrl.step(0, [0.0, 0.0, 0.0])
     assert not r.ok and r.status == (
-        "OSQP: maximum iterations reached (OSQP printed: ERROR in osqp_update_data_mat: new KKT matrix is not quasidefinite)"
+        "OSQP: maximum iterations reached (OSQP printed: ERROR in osqp_update_data_mat: "
+        "new KKT matrix is not quasidefinite)"
     )
     assert capfd.readouterr().out == ""
 
