@@ -86,6 +86,8 @@ class RolloutSpec:
         randomization: What the seed draws (``mecanum_sim.task.scenario``): ``"default"``
             (start noise), ``"none"`` (the paper's exact start) or a dict of ranges.
         mpc: Overrides of :class:`controllers.MPCConfig` fields.
+        params: The controller's keyword parameters (e.g. a parameter file of ``mecanum-sim tune``);
+            its factory refuses names it does not take.
         anfis_sha256: sha256 (hex) of the ANFIS file's bytes, or None. When set,
             the rollout refuses to run if the file now holds something else, and
             the spec's identity in a result store is the file's content, not
@@ -110,6 +112,7 @@ class RolloutSpec:
     mpc: dict = field(default_factory=dict)
     randomization: Any = "default"
     anfis_sha256: str | None = None
+    params: dict = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if self.controller not in CONTROLLERS:
@@ -134,9 +137,10 @@ class RolloutSpec:
         The ANFIS file's path once its sha256 stands for it, so the same file
         gives the same key from a source checkout, an installed package or
         another machine, and a changed file a new key; the unset digest
-        otherwise, so records made before the field existed keep their keys.
+        otherwise, and empty ``params``, so records made before the fields existed keep their keys.
         """
-        return ("anfis",) if self.anfis_sha256 is not None else ("anfis_sha256",)
+        digest = ("anfis",) if self.anfis_sha256 is not None else ("anfis_sha256",)
+        return digest + (() if self.params else ("params",))
 
     def label(self) -> str:
         if self.controller == "mpc":

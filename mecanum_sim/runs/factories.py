@@ -66,7 +66,7 @@ class ControllerFactory:
     space: Callable[[], Mapping[str, tuple[float, float, bool]]] = dict
 
     def __call__(self, spec, env):
-        params = dict(getattr(spec, "params", None) or {})
+        params = dict(spec.params)
         check_names(spec.controller, params, self.parameters())
         try:
             return self.build(spec, env, params)
