@@ -74,6 +74,16 @@ def add_parser(sub) -> None:
         metavar="DIR",
         help="folder of the ANFIS files, e.g. anfis_out for the files `mecanum-sim train-anfis` writes (default: the shipped models/ folder)",
     )
+    c.add_argument(
+        "--params",
+        action="append",
+        type=file_name,
+        default=None,
+        metavar="FILE",
+        help="also run the controller of this parameter file (from `mecanum-sim tune`) as an extra arm "
+        "'<controller>@<file stem>' in every cell, on every seed, compared with ANFIS-MPC; "
+        "the other arms stay (repeatable)",
+    )
     add_engine_options(c, "rollouts")
     c.add_argument(
         "--store",
@@ -129,12 +139,16 @@ def _jobs(args: argparse.Namespace):
     from mecanum_sim.runs.compare import validate
     from mecanum_sim.runs.ensemble import Cell, ensemble_jobs
     from mecanum_sim.runs.experiments import make_env
+    from mecanum_sim.runs.params import tuned_arms
 
     backends, paths = _names(args.backend), _names(args.paths)
     validate(backends, paths, 0, 1, args.duration)
     cells = [Cell(b, p, pushed) for b in backends for p in paths for pushed in (False, True)]
+    tuned, notes = tuned_arms(args.params or (), list(range(args.seeds)))
+    for note in notes:
+        print(note)
     jobs = ensemble_jobs(
-        cells, list(range(args.seeds)), args.duration, _anfis_files(paths, args.anfis_tag, args.anfis_dir)
+        cells, list(range(args.seeds)), args.duration, _anfis_files(paths, args.anfis_tag, args.anfis_dir), tuned
     )
     extra = dict(variant=args.variant, floor_friction=args.floor_friction, control_period=args.control_period)
     overrides = mpc_overrides(args)
@@ -265,7 +279,9 @@ def markdown_table(report) -> str:
         }
         for label, summaries in cell.summaries.items():
             cols = " | ".join(_summary(summaries[m]) for m in _METRIC_COLUMNS)
-            lines.append(f"| {c.backend} | {c.path} | {push} | {names[label]} | {summaries['dl_peak'].n} | {cols} |")
+            lines.append(
+                f"| {c.backend} | {c.path} | {push} | {names.get(label, label)} | {summaries['dl_peak'].n} | {cols} |"
+            )
         for baseline, verdicts in cell.versus.items():
             cols = " | ".join(_versus(verdicts[m]) for m in _METRIC_COLUMNS)
             lines.append(

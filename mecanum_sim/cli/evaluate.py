@@ -23,7 +23,8 @@ def add_parser(sub) -> None:
             "Run every AGENT on every task for N seeds on the rollout engine and print a leaderboard: per task the "
             "mean [95 % BCa CI] of the return, success rate, dl peak and RMS [cm], dphi peak [0.01 rad] (after the "
             "first quarter of each episode) and the controller time. AGENT: a registered controller (mpc, anfis-mpc, "
-            "feedforward, zero), 'package.module:factory' (factory(env) -> controller), 'policy:package.module:function' "
+            "pid, fuzzy-pid, preview, feedforward, zero), 'CONTROLLER@FILE' (with a parameter file of `mecanum-sim tune`), "
+            "'package.module:factory' (factory(env) -> controller), 'policy:package.module:function' "
             "(obs -> action) or 'sb3:model.zip' (stable-baselines3, pip install 'mecanum-sim[rl]')."
         ),
     )

@@ -158,6 +158,7 @@ def _default_recording(args: argparse.Namespace, env) -> FilePath:
         ("q", args.q, lambda q: f"{q:g}"),
         ("qrange", args.q_range, lambda r: f"{r[0]:g}-{r[1]:g}"),
         ("anfis-", args.anfis, lambda f: FilePath(f).stem),
+        ("params-", args.params, lambda f: FilePath(f).stem),
         ("start", args.initial_pose, lambda p: ",".join(f"{v:g}" for v in p)),
         ("dur", None if args.duration == RolloutSpec.duration else args.duration, lambda d: f"{d:g}s"),
         ("T", None if args.control_period == RolloutSpec.control_period else args.control_period, lambda t: f"{t:g}s"),

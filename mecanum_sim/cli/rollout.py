@@ -58,9 +58,17 @@ def add_parser(sub) -> None:
     add_scenario_options(r, single=True)
     r.add_argument(
         "--controller",
-        default="anfis-mpc",
+        default=None,
         choices=CONTROLLERS.names(),
-        help="; ".join(f"'{n}': {CONTROLLERS.entry(n).description}" for n in CONTROLLERS) + " (default: anfis-mpc)",
+        help="; ".join(f"'{n}': {CONTROLLERS.entry(n).description}" for n in CONTROLLERS)
+        + " (default: anfis-mpc, or the controller of --params)",
+    )
+    r.add_argument(
+        "--params",
+        type=file_name,
+        default=None,
+        metavar="FILE",
+        help="the controller's parameters from a parameter file of `mecanum-sim tune` (it names its controller)",
     )
     r.add_argument(
         "--q",
@@ -123,11 +131,14 @@ def add_parser(sub) -> None:
 def _spec(args: argparse.Namespace):
     from mecanum_sim.physics.disturbance import parse_disturbance
     from mecanum_sim.runs.experiments import RolloutSpec
+    from mecanum_sim.runs.params import controller_and_params
 
     disturbance = "paper" if args.disturbance.strip().lower() == "paper" else parse_disturbance(args.disturbance)
+    args.controller, params = controller_and_params(args.controller, args.params, "anfis-mpc")
     return RolloutSpec(
         path=args.path,
         controller=args.controller,
+        params=params,
         q=args.q,
         anfis=args.anfis,
         q_range=args.q_range,

@@ -13,7 +13,9 @@ arms are compared on paired seeds. The arms:
   :func:`mecanum_sim.runs.stats.split_half_select`);
 * ``best retuned``: the same over every other q of the grid with the slack weight rho
   raised to :data:`RETUNED_RHO` (a retuned fixed MPC: does the ANFIS verdict
-  survive it?).
+  survive it?);
+* extra arms given to :func:`ensemble_jobs` (e.g. a tuned controller's parameter
+  file, ``<controller>@<file>``): reported on every seed and compared with ANFIS-MPC.
 
 Every arm of every cell is scored over one fixed late window,
 ``t >= WINDOW_START_S`` (15 s): after the start transient on both backends
@@ -74,12 +76,13 @@ class Cell:
 
 @dataclass(frozen=True)
 class Arm:
-    """One controller configuration: a label, the controller and its settings."""
+    """One controller configuration: a label, the controller and its settings (MPC overrides, keyword parameters)."""
 
     label: str
     controller: str
     q: float | None = None
     mpc: tuple[tuple[str, Any], ...] = ()
+    params: tuple[tuple[str, Any], ...] = ()
 
 
 def arms_for(path: str) -> list[Arm]:
@@ -107,11 +110,16 @@ def _spec(
         duration=duration,
         seed=seed,
         mpc=dict(arm.mpc),
+        params=dict(arm.params),
     )
 
 
 def ensemble_jobs(
-    cells: list[Cell], seeds: list[int], duration: float = 30.0, anfis: dict[str, str] | None = None
+    cells: list[Cell],
+    seeds: list[int],
+    duration: float = 30.0,
+    anfis: dict[str, str] | None = None,
+    extra_arms: tuple[Arm, ...] = (),
 ) -> list[tuple[Cell, Arm, int, RolloutSpec]]:
     """Every (cell, arm, seed) with its rollout spec, in a fixed order.
 
@@ -121,6 +129,7 @@ def ensemble_jobs(
         duration: Episode length [s]; the window t >= :data:`WINDOW_START_S` must leave >= 5 s.
         anfis: ANFIS file per path for the ANFIS-MPC arm (default: the path's shipped file);
             the arm's specs carry the file's sha256 (``RolloutSpec.anfis_sha256``).
+        extra_arms: Arms run in every cell after :func:`arms_for`'s (e.g. :func:`mecanum_sim.runs.params.tuned_arms`).
 
     Raises:
         ConfigError: ``duration`` leaves no evaluation window.
@@ -134,7 +143,12 @@ def ensemble_jobs(
     anfis = anfis or {}
     # The ANFIS arm's identity is its file's content: a retrained file never reuses stored results.
     digests = {p: file_sha256(anfis.get(p) or default_anfis_file(p)) for p in {c.path for c in cells}}
-    return [(c, a, s, _spec(c, a, s, duration, anfis, digests)) for c in cells for a in arms_for(c.path) for s in seeds]
+    return [
+        (c, a, s, _spec(c, a, s, duration, anfis, digests))
+        for c in cells
+        for a in [*arms_for(c.path), *extra_arms]
+        for s in seeds
+    ]
 
 
 @job("mecanum_sim.ensemble.window_metrics")
@@ -197,6 +211,7 @@ def _select(results: dict, cell: Cell, labels: list[str], seeds: list[int]):
 
 def _cell_report(results: dict, cell: Cell, seeds: list[int]) -> CellReport:
     labels = [a.label for a in arms_for(cell.path)]
+    extra = [l for l in dict.fromkeys(l for c, l, _ in results if c == cell) if l not in labels]
     grid = [l for l in labels if l.startswith("q=") and ",rho=" not in l]
     retuned = [l for l in labels if ",rho=" in l]
     best_q, best_rt = _select(results, cell, grid, seeds), _select(results, cell, retuned, seeds)
@@ -206,13 +221,15 @@ def _cell_report(results: dict, cell: Cell, seeds: list[int]) -> CellReport:
         "mpc": seeds,
         best_q.best: list(best_q.report_seeds),
         best_rt.best: list(best_rt.report_seeds),
+        **{l: seeds for l in extra},
     }
     summaries = {l: {m: summarize(_values(results, cell, l, s, m)) for m in ENSEMBLE_METRICS} for l, s in shown.items()}
     versus = {
-        "mpc": {
-            m: paired_comparison(_values(results, cell, "mpc", seeds, m), _values(results, cell, "anfis-mpc", seeds, m))
+        name: {
+            m: paired_comparison(_values(results, cell, name, seeds, m), _values(results, cell, "anfis-mpc", seeds, m))
             for m in ENSEMBLE_METRICS
         }
+        for name in ("mpc", *extra)
     }
     for name, sel in (("best fixed q", best_q), ("best retuned", best_rt)):
         report = list(sel.report_seeds)  # the selected arm is compared on the seeds it was not chosen on
@@ -222,7 +239,9 @@ def _cell_report(results: dict, cell: Cell, seeds: list[int]) -> CellReport:
             )
             for m in ENSEMBLE_METRICS
         }
-    failures = {l: sum(results[(cell, l, s)]["termination_reason"] != "duration" for s in seeds) for l in labels}
+    failures = {
+        l: sum(results[(cell, l, s)]["termination_reason"] != "duration" for s in seeds) for l in labels + extra
+    }
     return CellReport(
         cell, len(seeds), summaries, versus, best_q.best, best_rt.best, {k: v for k, v in failures.items() if v}
     )

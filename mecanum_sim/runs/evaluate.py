@@ -3,8 +3,10 @@
 An *agent* is named by a string, so an evaluation is a list of plain-value
 jobs the rollout engine can farm out (local pool or Ray):
 
-* ``mpc``, ``anfis-mpc``, ``feedforward``, ``zero``: a controller of
+* ``mpc``, ``anfis-mpc``, ``pid``, ...: a controller of
   :data:`~mecanum_sim.registry.CONTROLLERS` (the path's q and ANFIS file);
+* ``CONTROLLER@FILE`` (e.g. ``mpc@tuned.json``): that controller with the
+  parameters of a parameter file (:mod:`mecanum_sim.runs.params`);
 * ``package.module:factory``: your controller, ``factory(env)`` returning an
   object with ``reset(reference_poses)``, ``step(k, pose)`` and
   ``control_period_s`` / ``name`` (see ``controllers.types.Controller``; build it
@@ -117,7 +119,11 @@ def make_agent(agent: str, env) -> Any:
     """The controller for ``agent`` (see the module docstring) on ``env`` (a ``MecanumTrackEnv``)."""
     from mecanum_sim.registry import CONTROLLERS
     from mecanum_sim.runs.experiments import RolloutSpec, make_controller
+    from mecanum_sim.runs.params import agent_params
 
+    tuned = agent_params(agent)
+    if tuned is not None:
+        return make_controller(RolloutSpec(path=env.path.name, controller=tuned.controller, params=tuned.params), env)
     if agent in CONTROLLERS:
         # The spec names the path only for the defaults it implies (q, q range, ANFIS file: the circle's off the paper's paths).
         return make_controller(RolloutSpec(path=env.path.name, controller=agent), env)
@@ -129,7 +135,8 @@ def make_agent(agent: str, env) -> Any:
     if ":" in agent:
         return _load(agent, "controller factory")(env)
     raise ConfigError(
-        f"Unknown agent {agent!r}. Valid: {', '.join(CONTROLLERS.names())}, 'package.module:factory', "
+        f"Unknown agent {agent!r}. Valid: {', '.join(CONTROLLERS.names())}, 'CONTROLLER@params.json', "
+        "'package.module:factory', "
         "'policy:package.module:function' or 'sb3:model.zip'."
     )
 
