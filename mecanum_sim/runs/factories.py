@@ -84,12 +84,11 @@ def _controller_error():
 
 def check_names(controller: str, params: Mapping[str, Any], valid: tuple[str, ...]) -> None:
     """Raise :class:`ConfigError` naming the valid parameters if ``params`` has a name outside ``valid``."""
-    unknown = sorted(set(params) - set(valid))
+    unknown = ", ".join(map(repr, sorted(set(params) - set(valid))))
+    if unknown and not valid:
+        raise ConfigError(f"controller {controller!r} takes no parameters, got {unknown}")
     if unknown:
-        listed = ", ".join(valid) if valid else "none"
-        raise ConfigError(
-            f"unknown parameter {', '.join(map(repr, unknown))} for controller {controller!r}; valid: {listed}"
-        )
+        raise ConfigError(f"unknown parameter {unknown} for controller {controller!r}; valid: {', '.join(valid)}")
 
 
 def controller_parameters(name: str) -> tuple[str, ...]:

@@ -1,4 +1,4 @@
-"""Parameter files: a controller's keyword parameters as plain JSON, written by ``mecanum-sim tune``.
+"""Controller parameters as plain values: parameter files (written by ``mecanum-sim tune``) and tuner ranges.
 
 The format is one JSON object::
 
@@ -12,7 +12,8 @@ The format is one JSON object::
 parameter file too. Reading a file checks its names and builds the controller
 once on the kinematic Path I, so an out-of-range value fails before any run.
 ``rollout --params FILE``, ``compare --params FILE`` (an extra arm) and
-``evaluate CONTROLLER@FILE`` read them through this module.
+``evaluate CONTROLLER@FILE`` read them through this module. :func:`search_space`
+gives a controller's tuner ranges with a user's overrides checked.
 """
 
 from __future__ import annotations
@@ -28,13 +29,15 @@ from typing import Any
 from mecanum_sim.errors import ConfigError
 from mecanum_sim.io.files import write_json_atomic
 from mecanum_sim.runs.experiments import RolloutSpec, make_controller, make_env
-from mecanum_sim.runs.factories import CONTROLLERS, check_names, controller_parameters
+from mecanum_sim.runs.factories import CONTROLLERS, check_names, controller_parameters, tunable
 
 __all__ = [
     "ParamFile",
     "agent_params",
     "controller_and_params",
+    "integer_range",
     "read_params",
+    "search_space",
     "tuned_arms",
     "write_params",
 ]
@@ -119,6 +122,36 @@ def write_params(file: str | os.PathLike, controller: str, params: Mapping[str, 
     check_params(controller, params)
     doc = {"controller": controller, "params": dict(params), **({"tuned": tuned} if tuned is not None else {})}
     write_json_atomic(file, doc, "parameter file")
+
+
+def search_space(controller: str, overrides: Mapping[str, tuple[float, float]] | None = None) -> dict:
+    """The tuner's ranges of ``controller`` with ``overrides`` ``name -> (low, high)`` (log scale and kind kept).
+
+    Raises:
+        ConfigError: No tuner ranges, an unknown name, or an empty or invalid range.
+    """
+    space = tunable(controller)
+    if not space:
+        have = [n for n in CONTROLLERS if tunable(n)]
+        raise ConfigError(f"controller {controller!r} has no tunable parameters; tunable: {', '.join(have)}")
+    for name, (low, high) in (overrides or {}).items():
+        if name not in space:
+            raise ConfigError(f"unknown parameter {name!r} of {controller!r} in the space; valid: {', '.join(space)}")
+        if integer_range(*space[name][:2]):
+            if not float(low).isinteger_range() or not float(high).isinteger_range():
+                raise ConfigError(f"{name} is an integer parameter: its range needs integers, got {low:g}:{high:g}")
+            low, high = int(low), int(high)
+        space[name] = (low, high, space[name][2])
+    for name, (low, high, log) in space.items():
+        if not (math.isfinite(low) and math.isfinite(high) and low < high) or (log and low <= 0):
+            need = "0 < low < high (log scale)" if log else "low < high"
+            raise ConfigError(f"empty or invalid range {low:g}:{high:g} of {name}; it needs {need}")
+    return space
+
+
+def integer_range(*bounds) -> bool:
+    """Whether a tuner range's bounds are integers (an integer parameter)."""
+    return all(isinstance(v, int) and not isinstance(v, bool) for v in bounds)
 
 
 def controller_and_params(controller: str | None, file: str | None, default: str) -> tuple[str, dict]:
