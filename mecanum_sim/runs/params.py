@@ -138,7 +138,7 @@ def search_space(controller: str, overrides: Mapping[str, tuple[float, float]] |
         if name not in space:
             raise ConfigError(f"unknown parameter {name!r} of {controller!r} in the space; valid: {', '.join(space)}")
         if integer_range(*space[name][:2]):
-            if not float(low).isinteger_range() or not float(high).isinteger_range():
+            if not float(low).is_integer() or not float(high).is_integer():
                 raise ConfigError(f"{name} is an integer parameter: its range needs integers, got {low:g}:{high:g}")
             low, high = int(low), int(high)
         space[name] = (low, high, space[name][2])
