@@ -20,7 +20,7 @@ from mecanum_sim.runs.factories import tunable
 from mecanum_sim.runs.params import read_params, search_space, tuned_arms, write_params
 from mecanum_sim.runs.runner import REFERENCE_MARGIN_STEPS
 from mecanum_sim.runs.store import spec_hash
-from mecanum_sim.runs.tune import TuneSetup, _one_writer, trial_count, tune
+from mecanum_sim.runs.tune import ScoreJob, TuneSetup, _one_writer, score, trial_count, tune
 
 TASK = "paper_circle_nopush_kinematic"
 #: Short kinematic episodes: 6 s, scored from 2 s.
@@ -133,6 +133,13 @@ def test_the_budget_counts_rollouts_the_same_for_every_controller(tmp_path, budg
             assert result.rollouts_run == trials * 2 == len(_trials(tmp_path / f"{controller}.journal")) * 2
     with pytest.raises(ConfigError, match=r"one trial's 2 \(1 task\(s\) x 2 seed\(s\)\), got 1"):
         trial_count(1, _setup())
+
+
+def test_a_summed_objective_is_the_sum_of_its_metrics():
+    spec = RolloutSpec(path="circle", controller="pid", backend="kinematic", disturbance=None, duration=6.0)
+    scores = {o: score(ScoreJob(spec, o, 2.0))["score"] for o in ("dl_peak", "dphi_peak", "dl_peak+dphi_peak")}
+    assert scores["dl_peak+dphi_peak"] == pytest.approx(scores["dl_peak"] + scores["dphi_peak"], rel=1e-12)
+    assert scores["dphi_peak"] > 0
 
 
 def test_a_space_override_bounds_the_study(tmp_path):

@@ -95,7 +95,7 @@ def add_parser(sub) -> None:
         choices=OBJECTIVES,
         default="dl_peak",
         help="metric minimised, mean over tasks x seeds, over t >= --window-start (dl in cm, dphi in 0.01 rad; "
-        "default: dl_peak, the peak distance error)",
+        "a+b: their sum; default: dl_peak, the peak distance error)",
     )
     t.add_argument(
         "--window-start",

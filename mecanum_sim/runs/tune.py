@@ -40,8 +40,11 @@ __all__ = [
     "tune",
 ]
 
-#: Metrics a study can minimise (dl in cm, dphi in 0.01 rad, over the window).
-OBJECTIVES = ("dl_peak", "dl_rms", "dl_peak_to_peak", "dphi_peak", "dphi_rms", "dphi_peak_to_peak")
+#: Metrics a study can minimise over the window (dl in cm, dphi in 0.01 rad; ``a+b``: their sum, equal weights).
+OBJECTIVES = (
+    *("dl_peak", "dl_rms", "dl_peak_to_peak", "dphi_peak", "dphi_rms", "dphi_peak_to_peak"),
+    *("dl_peak+dphi_peak", "dl_rms+dphi_rms"),
+)
 #: Score of a rollout that ends early: above any finished run's (dl < 200 cm before off-path, |dphi| <= 100 pi).
 FAILED_SCORE = 1000.0
 _STUDY = "mecanum-sim-tune"
@@ -133,7 +136,8 @@ class ScoreJob:
 def score(item: ScoreJob) -> dict:
     """Engine job: the rollout's metric over the window, and its score (:data:`FAILED_SCORE` if it ended early)."""
     result = run_spec(item.spec)
-    value = float(rescore(result, item.window_start_s).to_dict()[item.objective])
+    metrics = rescore(result, item.window_start_s).to_dict()
+    value = float(sum(metrics[name] for name in item.objective.split("+")))
     finished = result.termination_reason == "duration" and math.isfinite(value)
     return {"metric": value, "score": value if finished else FAILED_SCORE, "termination": result.termination_reason}
 
