@@ -86,10 +86,11 @@ def test_the_same_seed_gives_the_same_study(tmp_path):
 
 
 @pytest.mark.slow
-def test_a_study_does_not_depend_on_the_engine(tmp_path):
+@pytest.mark.parametrize("name", ["local", "ray"])
+def test_a_study_does_not_depend_on_the_engine(tmp_path, name):
     with SerialEngine() as engine:
         a = tune(_setup(), 8, tmp_path / "a.journal", engine, progress=False)
-    with make_engine("local", workers=2) as engine:
+    with make_engine(name, workers=2) as engine:
         b = tune(_setup(), 8, tmp_path / "b.journal", engine, progress=False)
     assert a.params == b.params and a.value == b.value
     assert [t.values for t in _trials(tmp_path / "a.journal")] == [t.values for t in _trials(tmp_path / "b.journal")]

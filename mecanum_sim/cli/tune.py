@@ -54,9 +54,6 @@ def _space(text: str) -> tuple[str, float, float]:
 
 def add_parser(sub) -> None:
     """Add the ``tune`` command to the subparsers ``sub``."""
-    from mecanum_sim.runs.ensemble import WINDOW_START_S
-    from mecanum_sim.runs.tune import OBJECTIVES
-
     t = sub.add_parser(
         "tune",
         help="tune a controller's parameters (Optuna TPE, seeded) for a budget of rollouts; write a parameter file",
@@ -70,6 +67,34 @@ def add_parser(sub) -> None:
     t.add_argument(
         "controller", metavar="CONTROLLER", help="a registered controller with tuner ranges (mpc, anfis-mpc, pid, ...)"
     )
+    _add_study_options(t)
+    t.add_argument(
+        "--out",
+        type=file_name,
+        default=None,
+        metavar="FILE.json",
+        help="parameter file to write (default: tuned/<controller>.json; folder created)",
+    )
+    t.add_argument(
+        "--study",
+        type=file_name,
+        default=None,
+        metavar="FILE",
+        help="Optuna JournalStorage file of the study (default: --out with .journal instead of .json; folder created)",
+    )
+    t.add_argument(
+        "--resume", action="store_true", help="continue the study in --study (the same setup) up to --budget"
+    )
+    add_engine_options(t, "rollouts of a trial")
+    t.add_argument("--quiet", action="store_true", help="no progress bar and no line per trial")
+    t.set_defaults(run=run)
+
+
+def _add_study_options(t: argparse.ArgumentParser) -> None:
+    """The options that define the study: budget, tasks, seeds, objective and window, space, sampler."""
+    from mecanum_sim.runs.ensemble import WINDOW_START_S
+    from mecanum_sim.runs.tune import OBJECTIVES
+
     t.add_argument(
         "--budget",
         type=count("budget", MAX_BUDGET),
@@ -123,26 +148,6 @@ def add_parser(sub) -> None:
         metavar="K",
         help="random trials before TPE models the history (default: 5)",
     )
-    t.add_argument(
-        "--out",
-        type=file_name,
-        default=None,
-        metavar="FILE.json",
-        help="parameter file to write (default: tuned/<controller>.json; folder created)",
-    )
-    t.add_argument(
-        "--study",
-        type=file_name,
-        default=None,
-        metavar="FILE",
-        help="Optuna JournalStorage file of the study (default: --out with .journal instead of .json; folder created)",
-    )
-    t.add_argument(
-        "--resume", action="store_true", help="continue the study in --study (the same setup) up to --budget"
-    )
-    add_engine_options(t, "rollouts of a trial")
-    t.add_argument("--quiet", action="store_true", help="no progress bar and no line per trial")
-    t.set_defaults(run=run)
 
 
 def _setup(args: argparse.Namespace):
