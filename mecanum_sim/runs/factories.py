@@ -28,6 +28,7 @@ __all__ = [
     "CONTROLLERS",
     "MPC_TUNABLE",
     "ControllerFactory",
+    "check_names",
     "controller_parameters",
     "default_anfis_file",
     "file_sha256",
@@ -70,8 +71,6 @@ class ControllerFactory:
         check_names(spec.controller, params, self.parameters())
         try:
             return self.build(spec, env, params)
-        except TypeError as exc:  # a value of the wrong kind reaching a constructor
-            raise ConfigError(f"bad parameter for controller {spec.controller!r}: {exc}") from None
         except _controller_error() as exc:
             raise ConfigError(str(exc)) from None
 
