@@ -4,7 +4,8 @@ A *cell* is a backend, a paper path and whether the paper's push happens; in eac
 seeds (the seed draws the scenario): ``anfis-mpc``, ``mpc`` at the paper's q, ``best fixed q`` (the q of
 :data:`Q_GRID` with the lowest mean dl peak on half the seeds, reported on the other half) and ``best retuned`` (the
 same with the slack weight rho at :data:`RETUNED_RHO`). All are scored over ``t >= WINDOW_START_S``, after the start
-transient and the push's recovery.
+transient and the push's recovery. Extra arms (e.g. a tuned controller's parameter file, ``<controller>@<file>``)
+are reported on every seed and compared with ANFIS-MPC.
 """
 
 from __future__ import annotations
@@ -43,12 +44,13 @@ class Cell:
 
 @dataclass(frozen=True)
 class Arm:
-    """One controller configuration: a label, the controller and its settings."""
+    """One controller configuration: a label, the controller and its settings (MPC overrides, keyword parameters)."""
 
     label: str
     controller: str
     q: float | None = None
     mpc: tuple[tuple[str, Any], ...] = ()
+    params: tuple[tuple[str, Any], ...] = ()
 
 
 def arms_for(path: str) -> list[Arm]:
@@ -76,11 +78,16 @@ def _spec(
         duration=duration,
         seed=seed,
         mpc=dict(arm.mpc),
+        params=dict(arm.params),
     )
 
 
 def ensemble_jobs(
-    cells: list[Cell], seeds: list[int], duration: float = 30.0, anfis: dict[str, str] | None = None
+    cells: list[Cell],
+    seeds: list[int],
+    duration: float = 30.0,
+    anfis: dict[str, str] | None = None,
+    extra_arms: tuple[Arm, ...] = (),
 ) -> list[tuple[Cell, Arm, int, RolloutSpec]]:
     """Every (cell, arm, seed) with its rollout spec, in a fixed order.
 
@@ -89,6 +96,7 @@ def ensemble_jobs(
         seeds: Seeds of every arm (paired across arms).
         duration: Episode length [s], >= :data:`WINDOW_START_S` + 5 s.
         anfis: ANFIS file per path (default: the shipped one); specs carry its sha256.
+        extra_arms: Arms run in every cell after :func:`arms_for`'s (e.g. :func:`mecanum_sim.runs.params.tuned_arms`).
     """
     if not duration >= WINDOW_START_S + 5.0:
         raise ConfigError(
@@ -100,7 +108,12 @@ def ensemble_jobs(
     anfis = anfis or {}
     # The ANFIS arm's identity is its file's content: a retrained file never reuses stored results.
     digests = {p: file_sha256(anfis.get(p) or default_anfis_file(p)) for p in {c.path for c in cells}}
-    return [(c, a, s, _spec(c, a, s, duration, anfis, digests)) for c in cells for a in arms_for(c.path) for s in seeds]
+    return [
+        (c, a, s, _spec(c, a, s, duration, anfis, digests))
+        for c in cells
+        for a in [*arms_for(c.path), *extra_arms]
+        for s in seeds
+    ]
 
 
 @job("mecanum_sim.ensemble.window_metrics")
@@ -160,6 +173,7 @@ def _select(results: dict, cell: Cell, labels: list[str], seeds: list[int]):
 
 def _cell_report(results: dict, cell: Cell, seeds: list[int]) -> CellReport:
     labels = [a.label for a in arms_for(cell.path)]
+    extra = [l for l in dict.fromkeys(l for c, l, _ in results if c == cell) if l not in labels]
     grid = [l for l in labels if l.startswith("q=") and ",rho=" not in l]
     retuned = [l for l in labels if ",rho=" in l]
     best_q, best_rt = _select(results, cell, grid, seeds), _select(results, cell, retuned, seeds)
@@ -169,13 +183,15 @@ def _cell_report(results: dict, cell: Cell, seeds: list[int]) -> CellReport:
         "mpc": seeds,
         best_q.best: list(best_q.report_seeds),
         best_rt.best: list(best_rt.report_seeds),
+        **{l: seeds for l in extra},
     }
     summaries = {l: {m: summarize(_values(results, cell, l, s, m)) for m in ENSEMBLE_METRICS} for l, s in shown.items()}
     versus = {
-        "mpc": {
-            m: paired_comparison(_values(results, cell, "mpc", seeds, m), _values(results, cell, "anfis-mpc", seeds, m))
+        name: {
+            m: paired_comparison(_values(results, cell, name, seeds, m), _values(results, cell, "anfis-mpc", seeds, m))
             for m in ENSEMBLE_METRICS
         }
+        for name in ("mpc", *extra)
     }
     for name, sel in (("best fixed q", best_q), ("best retuned", best_rt)):
         report = list(sel.report_seeds)  # the selected arm is compared on the seeds it was not chosen on
@@ -185,7 +201,9 @@ def _cell_report(results: dict, cell: Cell, seeds: list[int]) -> CellReport:
             )
             for m in ENSEMBLE_METRICS
         }
-    failures = {l: sum(results[(cell, l, s)]["termination_reason"] != "duration" for s in seeds) for l in labels}
+    failures = {
+        l: sum(results[(cell, l, s)]["termination_reason"] != "duration" for s in seeds) for l in labels + extra
+    }
     return CellReport(
         cell, len(seeds), summaries, versus, best_q.best, best_rt.best, {k: v for k, v in failures.items() if v}
     )
