@@ -52,6 +52,8 @@
       <freejoint name="chassis"/>
       <inertial pos="0 0 0.06" mass="32" diaginertia="0.62 1.02 1.45"/>
       <site name="P" pos="0 0 0" size="0.01" rgba="1 0 0 1" group="2"/>
+      <!-- IMU at P, axes along the chassis's (mecanum_sim.physics.robot.SensorIndex reads it). -->
+      <site name="imu" pos="0 0 0" size="0.012" rgba="0 0.6 1 1" group="2"/>
       <geom name="chassis_visual" class="visual" type="box" size="0.30 0.14 0.06" pos="0 0 0.06" rgba="0.75 0.78 0.82 1"/>
       <geom name="chassis_collision" class="collision" type="box" size="0.30 0.14 0.06" pos="0 0 0.06"/>
       <geom name="heading_marker" class="visual" type="box" size="0.05 0.02 0.005" pos="0.22 0 0.125" rgba="0.9 0.2 0.2 1"/>
@@ -141,5 +143,11 @@
     <jointvel name="wheel_fr_speed" joint="wheel_fr"/>
     <framepos name="P_pos" objtype="site" objname="P"/>
     <framequat name="P_quat" objtype="site" objname="P"/>
+    <jointpos name="wheel_fl_angle" joint="wheel_fl"/>
+    <jointpos name="wheel_rl_angle" joint="wheel_rl"/>
+    <jointpos name="wheel_rr_angle" joint="wheel_rr"/>
+    <jointpos name="wheel_fr_angle" joint="wheel_fr"/>
+    <gyro name="imu_gyro" site="imu"/>
+    <accelerometer name="imu_accel" site="imu"/>
   </sensor>
 </mujoco>

@@ -28,13 +28,17 @@ def jobs(n: int = 6) -> list[dict]:
 
 
 # ------------------------------------------------------------ hashes
+#: RolloutSpec fields added after records existed: hashed only when set.
+NEW_FIELDS = ("anfis_sha256", "feedback", "sensors", "actuation_delay")
+
+
 def test_spec_hash_is_stable_and_canonical():
     # The canonical form itself: a change to it would orphan every stored sweep.
     assert spec_hash({"b": (1, 2.5), "a": None}) == hashlib.sha256(b'{"a":null,"b":[1,2.5]}').hexdigest()
     assert spec_hash({"q": 25}) == spec_hash({"q": 25.0})
     assert spec_hash({"q": 25.0}) != spec_hash({"q": 25.000001})
     spec = RolloutSpec(controller="mpc", q=25.0, initial_pose=(0.0, 0.001, 0.0))
-    without_new_fields = {k: v for k, v in asdict(spec).items() if k != "anfis_sha256"}
+    without_new_fields = {k: v for k, v in asdict(spec).items() if k not in NEW_FIELDS}
     assert spec_hash(spec) == spec_hash(without_new_fields)
     assert spec_hash(spec) != spec_hash(RolloutSpec(controller="mpc", q=25.0, initial_pose=(0.0, 0.002, 0.0)))
 
@@ -42,7 +46,7 @@ def test_spec_hash_is_stable_and_canonical():
 def test_an_optional_identity_field_keeps_old_records_and_tells_files_apart():
     """RolloutSpec.anfis_sha256 is hashed only when set: records made before it existed keep their keys."""
     old = RolloutSpec(path="circle", anfis="models/anfis_circle_mujoco.json")
-    assert spec_hash(old) == spec_hash({k: v for k, v in asdict(old).items() if k != "anfis_sha256"})
+    assert spec_hash(old) == spec_hash({k: v for k, v in asdict(old).items() if k not in NEW_FIELDS})
     a, b = (
         RolloutSpec(path="circle", anfis="models/anfis_circle_mujoco.json", anfis_sha256=d)
         for d in ("a" * 64, "b" * 64)

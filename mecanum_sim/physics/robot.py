@@ -5,7 +5,8 @@
 Eq. 8 (from the roller hulls, see :func:`mecanum_sim.physics.model.kinematics_from_model`),
 the wheel-speed limits (the actuators' ``ctrlrange``) and the physics timestep.
 Controllers are handed its plain arrays and values, never the spec itself, so
-``controllers`` stays free of any ``mecanum_sim`` import.
+``controllers`` stays free of any ``mecanum_sim`` import. :class:`SensorIndex`
+finds the chassis' sensors in ``data.sensordata``.
 """
 
 from __future__ import annotations
@@ -15,10 +16,12 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from mecanum_sim.physics.kinematics import ChassisKinematics
+from mecanum_sim.errors import ModelError
+from mecanum_sim.physics.kinematics import ChassisKinematics, wrap_angle
 from mecanum_sim.physics.model import ChassisIndex, ModelGeometry, kinematics_from_model
+from mecanum_sim.physics.samples import RawStream
 
-__all__ = ["RobotSpec", "ChassisState", "read_state"]
+__all__ = ["RobotSpec", "ChassisState", "SensorIndex", "read_state"]
 
 
 def _frozen(a: np.ndarray) -> np.ndarray:
@@ -59,7 +62,7 @@ class RobotSpec:
 
     @classmethod
     def from_derived(cls, model: mujoco.MjModel, kinematics: ChassisKinematics, geometry: ModelGeometry) -> RobotSpec:
-        """The spec of ``model`` from kinematics already derived from it (e.g. by ``mecanum_sim.physics.model_cache``)."""
+        """The spec of ``model`` from kinematics already derived from it (``mecanum_sim.physics.model_cache``)."""
         index = ChassisIndex(model)
         return cls(
             name=model.names[: model.names.index(b"\0")].decode() if model.names else "",
@@ -118,3 +121,81 @@ def read_state(index: ChassisIndex, data: mujoco.MjData) -> ChassisState:
         height=float(data.qpos[index.qpos + 2]),
         up=float(R[2, 2]),
     )
+
+
+def _quat_matrix(quat: np.ndarray) -> np.ndarray:
+    m = np.empty(9)
+    mujoco.mju_quat2Mat(m, np.asarray(quat, dtype=float))
+    return m.reshape(3, 3)
+
+
+@dataclass(frozen=True)
+class SensorIndex:
+    """Where the chassis' sensors sit in ``data.sensordata``, found by type and attachment.
+
+    The model declares a ``jointpos`` on every wheel hinge (encoders), a ``gyro`` and an
+    ``accelerometer`` at one site of the chassis (the IMU; its axes may be rotated against the chassis'),
+    and a ``framepos`` and ``framequat`` of a site at the chassis origin P (ground truth).
+
+    Attributes:
+        columns: sensordata addresses: W wheel angles, gyro (3), accelerometer (3), position (3), quaternion (4).
+        n_wheels: W.
+        imu_rotation: IMU site axes in the chassis frame, (3, 3).
+        imu_position: IMU site position in the chassis frame [m], (3,).
+    """
+
+    columns: np.ndarray
+    n_wheels: int
+    imu_rotation: np.ndarray
+    imu_position: np.ndarray
+
+    @classmethod
+    def from_model(cls, model: mujoco.MjModel, index: ChassisIndex) -> SensorIndex:
+        """Find the sensors; ModelError naming the missing ones (models/mecanum.xml shows how to declare them)."""
+        types = mujoco.mjtSensor
+        site = int(mujoco.mjtObj.mjOBJ_SITE)
+
+        def find(kind, ok) -> int | None:
+            hits = [i for i in range(model.nsensor) if model.sensor_type[i] == kind and ok(i)]
+            return hits[0] if hits else None
+
+        def chassis_site(i) -> bool:
+            return model.sensor_objtype[i] == site and model.site_bodyid[model.sensor_objid[i]] == index.body
+
+        def at_origin(i) -> bool:
+            j = model.sensor_objid[i]
+            return chassis_site(i) and model.sensor_reftype[i] == 0 and not np.any(model.site_pos[j])
+
+        wheels = [find(types.mjSENS_JOINTPOS, lambda i, j=j: model.sensor_objid[i] == j) for j in index.wheel_joints]
+        gyro = find(types.mjSENS_GYRO, chassis_site)
+        accel = find(types.mjSENS_ACCELEROMETER, chassis_site)
+        pos = find(types.mjSENS_FRAMEPOS, at_origin)
+        quat = find(
+            types.mjSENS_FRAMEQUAT, lambda i: at_origin(i) and not np.any(model.site_quat[model.sensor_objid[i]][1:])
+        )
+        named = {f"jointpos on wheel hinge {n}": w for n, w in zip(index.wheel_names, wheels)}
+        named.update({"gyro at a chassis site": gyro, "accelerometer at a chassis site": accel})
+        named.update({"framepos of a site at the chassis origin": pos, "framequat of that site": quat})
+        missing = [name for name, found in named.items() if found is None]
+        if missing:
+            raise ModelError(
+                f"the model lacks the sensors {', '.join(missing)}; declare them as models/mecanum.xml does"
+            )
+        if model.sensor_objid[gyro] != model.sensor_objid[accel]:
+            raise ModelError("the gyro and the accelerometer must sit at the same site (the IMU)")
+        adr = [int(model.sensor_adr[i]) for i in (*wheels, gyro, accel, pos, quat)]
+        width = [1] * len(wheels) + [3, 3, 3, 4]
+        columns = np.concatenate([np.arange(a, a + w) for a, w in zip(adr, width)])
+        imu = int(model.sensor_objid[gyro])
+        return cls(columns, len(wheels), _quat_matrix(model.site_quat[imu]), model.site_pos[imu].copy())
+
+    def stream(self, t: np.ndarray, rows: np.ndarray, phi0: float) -> RawStream:
+        """The :class:`RawStream` of sensordata ``rows`` (n, nsensordata) at times ``t``; phi continues phi0."""
+        x = rows[:, self.columns]
+        w = self.n_wheels
+        qw, qx, qy, qz = x[:, w + 9 :].T
+        yaw = np.arctan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+        steps = wrap_angle(np.diff(np.concatenate(([phi0], yaw))))
+        pose = np.column_stack((x[:, w + 6], x[:, w + 7], phi0 + np.cumsum(steps)))
+        rot = self.imu_rotation.T
+        return RawStream(t, x[:, :w], x[:, w : w + 3] @ rot, x[:, w + 3 : w + 6] @ rot, pose)

@@ -91,6 +91,9 @@ class RolloutSpec:
             the spec's identity in a result store is the file's content, not
             its path: a retrained file never reuses the old file's results, and
             the same file gives the same key wherever it lies.
+        feedback: What the controller sees: ``"truth"``, ``"odometry"``, ``"odometry_gyro"`` or ``"ekf"``.
+        sensors: Overrides of :class:`mecanum_sim.sensing.SensorSpec` fields (plain values), or None.
+        actuation_delay: Time from a command to the wheels [s].
     """
 
     path: str = "circle"
@@ -110,6 +113,9 @@ class RolloutSpec:
     mpc: dict = field(default_factory=dict)
     randomization: Any = "default"
     anfis_sha256: str | None = None
+    feedback: str = "truth"
+    sensors: dict | None = None
+    actuation_delay: float = 0.0
 
     def __post_init__(self) -> None:
         if self.controller not in CONTROLLERS:
@@ -134,9 +140,12 @@ class RolloutSpec:
         The ANFIS file's path once its sha256 stands for it, so the same file
         gives the same key from a source checkout, an installed package or
         another machine, and a changed file a new key; the unset digest
-        otherwise, so records made before the field existed keep their keys.
+        otherwise; and the sensing fields at their defaults, so records made
+        before those fields existed keep their keys.
         """
-        return ("anfis",) if self.anfis_sha256 is not None else ("anfis_sha256",)
+        omits = ("anfis",) if self.anfis_sha256 is not None else ("anfis_sha256",)
+        defaults = {"feedback": "truth", "sensors": None, "actuation_delay": 0.0}
+        return omits + tuple(name for name, value in defaults.items() if getattr(self, name) == value)
 
     def label(self) -> str:
         if self.controller == "mpc":
@@ -164,6 +173,9 @@ def make_env(spec: RolloutSpec):
         frame_rate=spec.frame_rate,
         initial_pose=None if spec.initial_pose is None else np.asarray(spec.initial_pose, dtype=float),
         randomization=spec.randomization,
+        feedback=spec.feedback,
+        sensors=spec.sensors,
+        actuation_delay=spec.actuation_delay,
     )
     check_push_completes(env)
     return env

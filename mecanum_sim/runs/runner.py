@@ -1,8 +1,8 @@
 """The rollout runner: joins an env, a controller and an optional recorder.
 
-The env never sees the controller. The runner hands the controller what it
-needs as plain arrays (the reference sampled every control period, the
-measured pose), applies its command, and keeps every time series and the
+The env never sees the controller. The runner hands the controller what it needs as plain arrays (the
+reference sampled every control period, the robot's pose estimate: the truth only with
+``feedback="truth"``), applies its command, and keeps every time series (truth and estimate) and the
 controller's per-step report in a :class:`RolloutResult`.
 """
 
@@ -18,6 +18,7 @@ from controllers.types import Controller, StepReport
 from mecanum_sim.errors import ConfigError
 from mecanum_sim.physics.disturbance import PushReport
 from mecanum_sim.runs.versions import versions
+from mecanum_sim.task.belief_metrics import BeliefMetrics, compute_belief_metrics
 from mecanum_sim.task.env import Frames, MecanumTrackEnv
 from mecanum_sim.task.metrics import Metrics, SettleRule, compute_metrics
 
@@ -51,7 +52,7 @@ class RolloutResult:
 
     Attributes:
         t: Sample times [s], (K+1,).
-        pose, reference: Measured and reference poses [m, m, rad], (K+1, 3).
+        pose, reference: True and reference poses [m, m, rad], (K+1, 3).
         dl, dl_signed, dphi: The paper's Eq. 29 errors (cm, cm, 0.01 rad), (K+1,).
         wheel_speeds: Measured wheel speeds [rad/s], (K+1, 4).
         body_twist, slip: Measured body twist and slip [m/s, m/s, rad/s], (K+1, 3).
@@ -64,8 +65,14 @@ class RolloutResult:
         push: The realised disturbance, or None.
         frames: Body poses for visualisation (if the env samples them), or None.
         termination_reason: "duration", "off_path" or "physics_fault: ...".
-        metrics: The paper's metrics of this run.
+        metrics: The paper's metrics of this run (true errors).
         metadata: Path, controller, backend, parameters and versions.
+        estimate: The pose estimate the controller acted on [m, m, rad], (K+1, 3).
+        estimate_cov: Its covariance, (K+1, 3, 3).
+        belief_dl, belief_dphi: The estimate's Eq. 29 errors (cm, 0.01 rad), (K+1,).
+        measurements: Each period's sensor readings (``mecanum_sim.sensing.Measurements``), (K,), or None
+            with ``feedback="truth"``.
+        belief_metrics: Belief metrics (``mecanum_sim.task.belief_metrics``), None with ``feedback="truth"``.
     """
 
     t: np.ndarray
@@ -91,6 +98,17 @@ class RolloutResult:
     termination_reason: str
     metrics: Metrics
     metadata: dict = field(default_factory=dict)
+    estimate: np.ndarray | None = None
+    estimate_cov: np.ndarray | None = None
+    belief_dl: np.ndarray | None = None
+    belief_dphi: np.ndarray | None = None
+    measurements: list | None = None
+    belief_metrics: BeliefMetrics | None = None
+
+    def all_metrics(self) -> dict:
+        """The true metrics, then the belief metrics when the robot estimated its pose."""
+        belief = {} if self.belief_metrics is None else self.belief_metrics.to_dict()
+        return {**self.metrics.to_dict(), **belief}
 
 
 def _config_dict(controller) -> dict:
@@ -143,12 +161,12 @@ def _loop(env, controller, seed):
         t0 = time.perf_counter()
         if wants_obs:
             controller.observe(obs)
-        report = controller.step(k, info["pose"])
+        report = controller.step(k, info["estimate"])
         ctimes.append(time.perf_counter() - t0)
         if k == 0:
             check_report(report, controller)
         reports.append(report)
-        obs, reward, terminated, truncated, info = env.step(np.asarray(report.u, dtype=float))
+        obs, reward, terminated, truncated, info = env.step(base.action_of_command(np.asarray(report.u, dtype=float)))
         infos.append(info)
         commands.append(info["command"])
         rewards.append(reward)
@@ -209,21 +227,6 @@ def assemble_result(
     ctime_arr = np.array(ctimes)
     predicted = [r.predicted_poses for r in reports]
     predicted_arr = np.array(predicted) if predicted and all(p is not None for p in predicted) else None
-    meta = {
-        "path": base.path.name,
-        "controller": controller.name,
-        "controller_config": _config_dict(controller),
-        "backend": base.backend,
-        "control_period_s": base.control_period,
-        "duration_s": base.duration,
-        "disturbance": base.disturbance.describe() if base.disturbance else "none",
-        "model_variant": base.variant,
-        "floor_friction": base.floor_friction,
-        "initial_pose": infos[0]["pose"].tolist(),
-        "seed": seed,
-        "scenario": infos[0].get("scenario"),
-        "versions": versions(),
-    }
     return RolloutResult(
         t=t,
         pose=series("pose"),
@@ -249,5 +252,43 @@ def assemble_result(
         metrics=compute_metrics(
             t, dl, dl_signed, dphi, commands_arr, slip, solver_ok, ctime_arr, settle, q=q, iterations=iterations
         ),
-        metadata=meta,
+        metadata=_metadata(base, controller, seed, infos),
+        **_belief(base, infos, t, dl, dphi, settle),
     )
+
+
+def _metadata(base, controller, seed, infos: list[dict]) -> dict:
+    """Path, controller, backend, scenario, sensing and versions of a result."""
+    return {
+        "path": base.path.name,
+        "controller": controller.name,
+        "controller_config": _config_dict(controller),
+        "backend": base.backend,
+        "control_period_s": base.control_period,
+        "duration_s": base.duration,
+        "disturbance": base.disturbance.describe() if base.disturbance else "none",
+        "model_variant": base.variant,
+        "floor_friction": base.floor_friction,
+        "initial_pose": infos[0]["pose"].tolist(),
+        "seed": seed,
+        "scenario": infos[0].get("scenario"),
+        "feedback": base.feedback,
+        "sensors": base.sensors.to_dict() if base.perception.simulated else None,
+        "actuation_delay_s": base.actuation_delay,
+        "versions": versions(),
+    }
+
+
+def _belief(base, infos: list[dict], t, dl, dphi, settle: SettleRule) -> dict:
+    """The estimate series of a result and, when the pose was estimated, its measurements and belief metrics."""
+    out = {
+        "estimate": np.array([i["estimate"] for i in infos]),
+        "estimate_cov": np.array([i["estimate_cov"] for i in infos]),
+        "belief_dl": np.array([i["belief_dl"] for i in infos]),
+        "belief_dphi": np.array([i["belief_dphi"] for i in infos]),
+    }
+    if base.perception.simulated:
+        error = np.array([i["estimate_error"] for i in infos])
+        out["measurements"] = [i["measurements"] for i in infos[1:] if "measurements" in i]
+        out["belief_metrics"] = compute_belief_metrics(t, dl, dphi, out["belief_dl"], out["belief_dphi"], error, settle)
+    return out

@@ -1,15 +1,12 @@
-"""``MecanumTrack-v0``: path tracking of the Mecanum chassis as a Gymnasium environment.
+"""``MecanumTrack-v1``: path tracking of the Mecanum chassis as a Gymnasium environment.
 
-The env is the task: reference path, errors, observation, reward and
-termination. The physics is a backend from :data:`mecanum_sim.registry.BACKENDS`
-(:mod:`mecanum_sim.physics.backends`) and the chassis a :class:`~mecanum_sim.physics.robot.RobotSpec`
-read from the model; recordings attach a :class:`~mecanum_sim.physics.frames.FrameSampler`.
+The env is the task: reference path, errors, observation, reward and termination. The physics is a backend
+from :data:`mecanum_sim.registry.BACKENDS`, the chassis a :class:`~mecanum_sim.physics.robot.RobotSpec` read
+from the model, what the robot knows a :class:`~mecanum_sim.task.perception.Perception`; recordings attach
+a :class:`~mecanum_sim.physics.frames.FrameSampler`.
 """
 
 from __future__ import annotations
-
-from dataclasses import dataclass
-from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -23,10 +20,15 @@ from mecanum_sim.physics.frames import Frames, FrameSampler
 from mecanum_sim.physics.model_cache import load_chassis
 from mecanum_sim.physics.robot import RobotSpec
 from mecanum_sim.registry import BACKENDS
+from mecanum_sim.task import env_options as opts
+from mecanum_sim.task.env_views import ViewsMixin
+from mecanum_sim.task.episode import EpisodeJudge
 from mecanum_sim.task.paths import Path, get_path
+from mecanum_sim.task.perception import Perception
 from mecanum_sim.task.reference import ReferenceWindow
 from mecanum_sim.task.reward import TrackingReward
 from mecanum_sim.task.scenario import Randomization, Scenario, draw_scenario, parse_randomization
+from mecanum_sim.task.snapshot import EnvState, SnapshotMixin
 from mecanum_sim.task.validation import (
     MAX_EPISODE_STEPS,
     PAPER_DISTURBANCE,
@@ -43,131 +45,97 @@ __all__ = ["MecanumTrackEnv", "EnvState", "Frames", "MAX_EPISODE_STEPS", "PAPER_
 RESET_OPTIONS = ("initial_pose",)
 
 
-@dataclass(frozen=True)
-class EnvState:
-    """What :meth:`MecanumTrackEnv.get_state` returns: control step, episode flag, the backend's snapshot."""
-
-    k: int
-    done: bool
-    physics: Any
-    scenario: tuple
-
-
-class MecanumTrackEnv(gym.Env):
+class MecanumTrackEnv(SnapshotMixin, ViewsMixin, gym.Env):
     """Track a reference path with a Mecanum chassis: the task (errors, observation, reward, termination).
 
     ## Description
-    The chassis of ``models/mecanum.xml`` (four Mecanum wheels with passive
-    rollers, alpha = 45/135/-135/-45 deg, l = 0.291 m) must follow a
-    time-parametrised reference pose ``[x, y, phi](t)``: the paper's circle
-    (Path I, Eq. 33), its infinity figure (Path II, Eq. 34), a callable or a CSV
-    file. One step is one control period of physics at a constant wheel-speed
-    command. The physics is a backend (``mecanum_sim.physics.backends``): ``"mujoco"``
-    (contact physics, roller slip) or ``"kinematic"`` (the paper's ideal model,
-    Eq. 8 integrated exactly); the env itself holds only the task.
+    The chassis of ``models/mecanum.xml`` (four Mecanum wheels with passive rollers, alpha = 45/135/-135/-45
+    deg, l = 0.291 m) must follow a time-parametrised reference pose ``[x, y, phi](t)``: the paper's circle
+    (Path I, Eq. 33), its infinity figure (Path II, Eq. 34), a callable or a CSV file. One step is one
+    control period of physics at a constant wheel-speed command. The physics is a backend
+    (``mecanum_sim.physics.backends``): ``"mujoco"`` (contact physics, roller slip) or ``"kinematic"`` (the
+    paper's ideal model, Eq. 8 integrated exactly). What the robot knows of its pose is ``feedback``: the
+    truth, or an estimate from simulated encoders, gyro and absolute fixes (:mod:`mecanum_sim.task.perception`).
 
     ## Action Space
-    ``Box(low, high, (n_wheels,), float32)`` with the bounds of the wheel
-    actuators' ``ctrlrange`` (shipped chassis: 4 wheels, +-7 rad/s, the paper's
-    Eq. 31): wheel-speed commands [rad/s] in the model's actuator order (shipped
-    chassis: alpha = 45, 135, -135, -45 deg). Non-finite values or a wrong shape
-    raise ``ValueError``; finite values outside the actuator range are clipped
-    to it (the clipped command is ``info["command"]``).
+    ``action_space="wheel_speed"`` (default): ``Box(low, high, (n_wheels,), float32)`` with the bounds of the
+    wheel actuators' ``ctrlrange`` (shipped chassis: +-7 rad/s, the paper's Eq. 31), wheel-speed commands
+    [rad/s] in the model's actuator order. ``action_space="normalized"``: ``Box(-1, 1, (n_wheels,))``, mapped
+    linearly onto the ctrlrange (-1 -> low, 1 -> high), as Gymnasium recommends for learning. Non-finite
+    values or a wrong shape raise ``ValueError``; finite values outside the space are clipped (the applied
+    wheel speeds are ``info["command"]``).
 
     ## Observation Space
-    ``Box(-inf, inf, (6 + n_wheels + 3 * preview_steps,), float32)``:
+    ``Box(-inf, inf, (6 + n_wheels + 3 * preview_steps,), float32)``, built from what the robot knows (the
+    estimate; with ``feedback="truth"`` the true pose, twist and mean wheel speeds):
 
     | index | meaning | unit |
     |---|---|---|
     | 0-1 | reference position minus P, in the chassis frame | m |
     | 2 | reference heading minus phi, wrapped | rad |
-    | 3-5 | measured body twist vx, vy, omega | m/s, rad/s |
-    | 6 .. 5+n | measured wheel speeds (n = n_wheels, 4 for the shipped chassis) | rad/s |
-    | 6+n+3i .. 8+n+3i | reference at t + (i+1) control periods relative to the robot (x, y in the chassis frame, wrapped heading) | m, rad |
+    | 3-5 | body twist vx, vy, omega (estimated: the estimate's mean over the period) | m/s, rad/s |
+    | 6 .. 5+n | wheel speeds (estimated: from the encoder counts) | rad/s |
+    | 6+n+3i .. 8+n+3i | reference at t + (i+1) control periods relative to the robot | m, rad |
 
     ## Rewards
-    ``reward = reward_distance + reward_heading`` (both in ``info``). With
-    ``reward="tracking"`` (default) each step earns a bounded score in [0, 1]:
-    the weighted mean of dm_control-style tolerances of the distance error
-    (1 within 1 cm, 0.1 at 51 cm) and of the heading error (1 within 0.01 rad,
-    0.1 at 0.51 rad), weights ``distance_weight`` and ``heading_weight``; ending
-    an episode early is never better than staying (see :mod:`mecanum_sim.task.reward`).
-    ``reward="error_penalty"`` is the ``-v0`` reward ``-w_d |p_ref - p| - w_h
-    |phi_ref - phi|`` [m, rad].
+    ``reward = reward_distance + reward_heading`` (both in ``info``), judged on the true pose. With
+    ``reward="tracking"`` (default) each step earns a bounded score in [0, 1] (dm_control-style tolerances of
+    the distance and heading errors, :mod:`mecanum_sim.task.reward`); ending early is never better than
+    staying. ``reward="error_penalty"`` is the ``-v0`` reward ``-w_d |p_ref - p| - w_h |phi_ref - phi|``.
 
     ## Starting State
-    At rest at the nominal start pose (the path's: the paper's [0, 0, 0] on
-    Path I, [1.1, 0.6, 0] on Path II; or ``initial_pose``; or
-    ``reset(options={"initial_pose": ...})`` for one episode) plus the seed's
-    start noise: by default uniform +-2 mm on x, y and +-2 mrad on phi. The
-    seed draws the whole scenario (``randomization``, see
-    :mod:`mecanum_sim.task.scenario`): same seed, bit-identical episode; what was
-    drawn is ``info["scenario"]`` at reset. ``randomization="none"`` gives the
-    paper's exact start for every seed.
+    At rest at the nominal start pose (the path's, ``initial_pose`` or ``reset(options={"initial_pose": ...})``)
+    plus the seed's start noise (default uniform +-2 mm on x, y and +-2 mrad on phi). The seed draws the
+    whole scenario (``randomization``, :mod:`mecanum_sim.task.scenario`) and the sensor noise: same seed,
+    bit-identical episode; what was drawn is ``info["scenario"]`` at reset.
 
     ## Episode End
-    Truncated when ``duration`` is reached (the env's own time limit, so it is
-    right for any ``duration``). Terminated when the distance error exceeds
-    ``max_distance_error`` [m] (``info["termination_reason"] = "off_path"``) or
-    the physics faults: ``"physics_fault: <kind>"`` with ``kind`` one of
-    ``mujoco_warning``, ``non_finite``, ``below_floor``, ``airborne``,
-    ``tilted``, ``overspeed`` (see ``mecanum_sim.physics.backends.faults``) and the
-    measured values in ``info["fault"]``.
+    Truncated at ``duration``. Terminated when the true distance error exceeds ``max_distance_error`` [m]
+    (``info["termination_reason"] = "off_path"``) or the physics faults (``"physics_fault: <kind>"``, kinds
+    in ``mecanum_sim.physics.backends.faults``, the measured values in ``info["fault"]``).
 
     ## Info
-    ``is_success`` at the episode's end (it reached ``duration`` and over its last
-    quarter the distance error stayed <= ``success_distance_m`` and the heading
-    error <= ``success_heading_rad``), ``scenario`` at reset, ``time`` [s], ``pose``, ``reference`` (pose at this time), ``dl`` and
-    ``dphi`` (the paper's Eq. 29: 100 x distance error [m], 100 x heading error
-    [rad]), ``dl_signed`` (dl with the sign of the cross-track side, left of the
-    reference direction positive), ``wheel_speeds`` (measured, mean over the
-    period on the mujoco backend), ``body_twist`` (mean over the period),
-    ``slip`` (body twist implied by the mean wheel speeds through the no-slip
-    kinematics minus the measured mean body twist), ``command``, ``reward_*``,
-    and ``push`` (a :class:`~mecanum_sim.physics.disturbance.PushReport`) and
-    ``push_heading_kick_rad`` in the step where the disturbance starts.
+    True values: ``time`` [s], ``pose``, ``reference``, ``dl``, ``dphi`` (Eq. 29: 100 x distance error [m],
+    100 x heading error [rad]), ``dl_signed`` (signed by the cross-track side, left positive),
+    ``wheel_speeds`` and ``body_twist`` (means over the period), ``slip`` (wheel-implied minus true twist),
+    ``command``, ``reward_*``; the robot's view: ``estimate`` (pose), ``estimate_cov`` (3 x 3),
+    ``estimate_error`` (estimate minus truth, heading wrapped), ``belief_dl``, ``belief_dphi`` (the errors
+    of the estimate), ``measurements`` (the period's sensor readings, when simulated); ``is_success`` at the
+    end (the last quarter within ``success_distance_m`` / ``success_heading_rad``), ``scenario`` at reset,
+    ``push`` and ``push_heading_kick_rad`` in the step where a push starts.
 
     ## Arguments
     - ``path``: ``"circle"`` | ``"infinity"`` | callable ``t -> pose`` | CSV file | ``Path``.
-    - ``backend``: a name registered in ``mecanum_sim.registry.BACKENDS``:
-      ``"mujoco"`` (default) or ``"kinematic"``.
-    - ``control_period``: seconds per step [s], default 0.5 (the paper's T);
-      a multiple of the physics timestep.
-    - ``duration``: episode length [s], default 30.
-    - ``disturbance``: ``"paper"`` (default: the path's push, 0.2 m / 0.1 m in X
-      at 10 s; none on user paths or episodes that end before 10 s), ``None``
-      for none, metres in X at 10 s, a dict of
-      :class:`~mecanum_sim.physics.disturbance.Disturbance` fields or a ``Disturbance``
-      (it must complete within the episode: a pulse must end by its end).
-    - ``variant``: model variant registered in ``mecanum_sim.registry.VARIANTS``
-      (``"default"``, ``"low_friction"``, ``"fast"``: 8 rollers at a 4 ms step,
-      2.4x cheaper, for throughput; its control period must be a multiple of
-      4 ms and its tracking numbers differ from the default's, models/README.md).
-    - ``xml_file``: a scene file of your own (a chassis body and free joint
-      named ``chassis`` with wheel actuators); overrides ``variant``.
-    - ``floor_friction``: override of the floor's sliding friction [-].
-    - ``initial_pose``: start pose ``[x, y, phi]``; default the path's.
-    - ``max_distance_error``: termination threshold [m], default 2.0; None disables.
-    - ``preview_steps``: reference poses ahead in the observation, default 5.
-    - ``reward``: ``"tracking"`` (default) or ``"error_penalty"`` (``-v0``).
-    - ``distance_weight``, ``heading_weight``: reward weights, default 1.0 and 0.5.
-    - ``success_distance_m``, ``success_heading_rad``: success thresholds, default 0.05 m and 0.05 rad.
-    - ``randomization``: ``"default"`` (start noise only), ``"none"``, or a
-      dict / :class:`~mecanum_sim.task.scenario.Randomization` of ranges (start
-      noise, push magnitude / direction / time, floor friction, payload and
-      centre of mass, wheel-speed limits).
-    - ``render_mode``: None, ``"rgb_array"``, ``"depth_array"`` or ``"human"``;
-      ``width``, ``height``: frame size [px], default 480 x 480 (``render_fps`` =
-      1 / control period). Headless via EGL, else OSMesa (``mecanum_sim.io.gl_backend``).
-    - ``frame_rate``: if set [Hz], body poses are sampled for recordings
-      (``env.unwrapped.frames``); default None.
+    - ``backend``: a name in ``mecanum_sim.registry.BACKENDS``: ``"mujoco"`` (default) or ``"kinematic"``.
+    - ``control_period``: seconds per step [s], default 0.5 (the paper's T); a multiple of the physics
+      timestep. Every controller supports faster periods, e.g. 0.05 (the reference is then sampled every
+      0.05 s and an MPC horizon of N_p periods looks N_p x 0.05 s ahead).
+    - ``duration``: episode length [s], default 30 (whole control periods; a remainder is dropped with a warning).
+    - ``disturbance``: ``"paper"`` (default: the path's push at 10 s), ``None``, metres in X at 10 s, a dict
+      of :class:`~mecanum_sim.physics.disturbance.Disturbance` fields or a ``Disturbance``.
+    - ``variant``: model variant in ``mecanum_sim.registry.VARIANTS`` (``"default"``, ``"low_friction"``,
+      ``"fast"``: 8 rollers at a 4 ms step, models/README.md); ``xml_file``: a scene file of your own.
+    - ``floor_friction``: floor sliding friction [-]; ``initial_pose``: start pose ``[x, y, phi]``.
+    - ``max_distance_error``: termination threshold [m], default 2.0 (None: none); ``preview_steps``: 5.
+    - ``reward``, ``distance_weight``, ``heading_weight`` (1.0, 0.5): see Rewards; ``success_distance_m``,
+      ``success_heading_rad``: success thresholds, default 0.05 m and 0.05 rad.
+    - ``randomization``: ``"default"`` (start noise only), ``"none"``, ``"physical"`` (friction, payload,
+      push direction) or a dict / :class:`~mecanum_sim.task.scenario.Randomization` of ranges.
+    - ``feedback``: ``"truth"`` (default), ``"odometry"``, ``"odometry_gyro"`` or ``"ekf"`` (docs/sensing.md).
+    - ``sensors``: a :class:`~mecanum_sim.sensing.SensorSpec`, a dict of its fields or a JSON file; default
+      ``SensorSpec()``; only with a feedback other than ``"truth"``.
+    - ``actuation_delay``: time from a command to the wheels [s], 0 to 0.1, a multiple of the physics step.
+    - ``action_space``: ``"wheel_speed"`` (default) or ``"normalized"``.
+    - ``render_mode``: None, ``"rgb_array"``, ``"depth_array"`` or (with a display) ``"human"``; ``width``,
+      ``height``: frame size [px], default 480 x 480.
+    - ``frame_rate``: if set [Hz], body poses are sampled for recordings (``env.unwrapped.frames``).
 
     ## Version History
-    - v1: bounded tracking reward, ``is_success``, seeded scenarios, ``dt``.
+    - v1: bounded tracking reward, ``is_success``, seeded scenarios, ``dt``; feedback, sensors, delay.
     - v0: initial version (reward ``error_penalty`` with heading weight 0.1).
     """
 
-    metadata = {"render_modes": ["rgb_array", "depth_array", "human"], "render_fps": 2}
+    metadata = {"render_modes": opts.render_modes(), "render_fps": 2}
 
     def __init__(
         self,
@@ -192,52 +160,28 @@ class MecanumTrackEnv(gym.Env):
         render_mode: str | None = None,
         width: int = 480,
         height: int = 480,
+        feedback: str = "truth",
+        sensors: object = None,
+        actuation_delay: float = 0.0,
+        action_space: str = "wheel_speed",
     ):
         self.path = get_path(path)
         self._build_physics(backend, variant, floor_friction, xml_file, control_period)
-        control_period = self.control_period
-        self.duration = episode_duration(real_number(duration, "duration", "s"), control_period, self.path)
-        self.n_steps = int(np.floor(self.duration / control_period + 1e-9))
-        self.nominal_disturbance = episode_disturbance(
-            disturbance, self.path, self.duration, self.n_steps * control_period, self.robot.timestep_s, control_period
-        )
-        self.disturbance = self.nominal_disturbance
-        self.randomization = parse_randomization(randomization)
-        self.randomization.check_push_window(
-            self.n_steps * control_period,
-            (self.nominal_disturbance or Disturbance(0.2)).duration_s,  # drawn pushes keep the nominal pulse_s
-        )
-        self.scenario: Scenario | None = None
-
-        self._initial_pose = pose3(self.path.start_pose if initial_pose is None else initial_pose, "initial_pose")
-        if max_distance_error is not None and not real_number(max_distance_error, "max_distance_error", "m") > 0:
-            raise ConfigError(
-                f"max_distance_error must be a positive distance [m] or None, got {max_distance_error!r}."
-            )
-        self.max_distance_error = max_distance_error
-        if not isinstance(preview_steps, (int, np.integer)) or preview_steps < 0:
-            raise ConfigError(f"preview_steps must be an integer >= 0, got {preview_steps!r}.")
-        self.preview_steps = int(preview_steps)
+        self._build_episode(duration, disturbance, randomization, initial_pose, max_distance_error, preview_steps)
         self._build_reward(reward, distance_weight, heading_weight, success_distance_m, success_heading_rad)
+        self._build_sensing(feedback, sensors, actuation_delay)
         self._sampler = FrameSampler.for_rate(frame_rate, self.robot.timestep_s)
-
-        self.action_space = spaces.Box(
-            low=self.ctrl_low.astype(np.float32), high=self.ctrl_high.astype(np.float32), dtype=np.float32
-        )
+        self.action_space = opts.action_box(action_space, self.ctrl_low, self.ctrl_high)
+        self.action_kind = action_space
         n_obs = 6 + self.robot.n_wheels + 3 * self.preview_steps
         self.observation_space = spaces.Box(-np.inf, np.inf, shape=(n_obs,), dtype=np.float32)
-
         self.reference = ReferenceWindow(self.path, self.control_period, self.n_steps, self.preview_steps)
         self._k = 0
         self._done = True  # until reset(): gymnasium's API starts every episode with reset()
         self.frames: Frames | None = None
         self._limits = (self.ctrl_low, self.ctrl_high)
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ConfigError(
-                f"Unknown render_mode {render_mode!r}. Available: None, {', '.join(self.metadata['render_modes'])}."
-            )
-        self.render_mode = render_mode
-        self.metadata = {**self.metadata, "render_fps": 1.0 / self.control_period}
+        self.render_mode = opts.check_render_mode(render_mode)
+        self.metadata = {**self.metadata, "render_modes": opts.render_modes(), "render_fps": 1.0 / self.control_period}
         self._render_size = (width, height)
         self._renderer = None
         self.physics.reset(self._initial_pose)
@@ -264,6 +208,29 @@ class MecanumTrackEnv(gym.Env):
         self.control_period = control_period
         self._n_sub = self.physics.n_sub
 
+    def _build_episode(self, duration, disturbance, randomization, initial_pose, max_distance_error, preview_steps):
+        """Duration, push, randomisation, start pose, termination threshold and preview of an episode."""
+        T = self.control_period
+        self.duration = episode_duration(real_number(duration, "duration", "s"), T, self.path)
+        self.n_steps = opts.episode_steps(self.duration, T)
+        self.nominal_disturbance = episode_disturbance(
+            disturbance, self.path, self.duration, self.n_steps * T, self.robot.timestep_s, T
+        )
+        self.disturbance = self.nominal_disturbance
+        self.randomization = parse_randomization(randomization)
+        pulse_s = (self.nominal_disturbance or Disturbance(0.2)).duration_s  # drawn pushes keep the nominal pulse_s
+        self.randomization.check_push_window(self.n_steps * T, pulse_s)
+        self.scenario: Scenario | None = None
+        self._initial_pose = pose3(self.path.start_pose if initial_pose is None else initial_pose, "initial_pose")
+        if max_distance_error is not None and not real_number(max_distance_error, "max_distance_error", "m") > 0:
+            raise ConfigError(
+                f"max_distance_error must be a positive distance [m] or None, got {max_distance_error!r}."
+            )
+        self.max_distance_error = max_distance_error
+        if not isinstance(preview_steps, (int, np.integer)) or preview_steps < 0:
+            raise ConfigError(f"preview_steps must be an integer >= 0, got {preview_steps!r}.")
+        self.preview_steps = int(preview_steps)
+
     def _build_reward(self, reward, distance_weight, heading_weight, success_distance_m, success_heading_rad) -> None:
         self.reward = TrackingReward(
             reward,
@@ -273,9 +240,27 @@ class MecanumTrackEnv(gym.Env):
         self.reward_range = self.reward.bounds
         self.success_distance_m = real_number(success_distance_m, "success_distance_m", "m")
         self.success_heading_rad = real_number(success_heading_rad, "success_heading_rad", "rad")
-        #: Success is judged on the last quarter of the episode (after any start transient or push).
-        self._success_from = int(np.ceil(0.75 * self.n_steps))
-        self._tail_error = (0.0, 0.0)
+        self.judge = EpisodeJudge(
+            self.n_steps, self.max_distance_error, self.success_distance_m, self.success_heading_rad
+        )
+
+    def _build_sensing(self, feedback, sensors, actuation_delay) -> None:
+        """The perception (sensors and estimator) and the actuation delay, handed to the backend."""
+        self.feedback = opts.check_feedback(feedback)
+        dt = self.robot.timestep_s
+        self.sensors = opts.sensor_spec(sensors, self.feedback, dt, self.n_steps * self.control_period)
+        self.actuation_delay = opts.actuation_delay_steps(actuation_delay, dt) * dt
+        self.perception = Perception(self.feedback, self.sensors, self.wheel_to_body, dt, self.control_period)
+        for wanted, method, value in (
+            (self.perception.simulated, "set_sensor_stream", True),
+            (self.actuation_delay > 0.0, "set_actuation_delay", opts.actuation_delay_steps(actuation_delay, dt)),
+        ):
+            if wanted:
+                if not hasattr(self.physics, method):
+                    raise ConfigError(
+                        f"the {self.backend!r} backend has no {method}(); use feedback='truth' and no delay"
+                    )
+                getattr(self.physics, method)(value)
 
     # ------------------------------------------------------------------ properties
     @property
@@ -307,14 +292,16 @@ class MecanumTrackEnv(gym.Env):
 
     # ------------------------------------------------------------------ task
     def _observation(self) -> np.ndarray:
-        state = self.physics.state
-        return self.reference.observation(self._k, state.pose, state.twist, state.wheel_speeds)
+        state, pose = self.physics.state, self.perception.estimate.pose
+        twist, wheel_speeds = self.perception.observed_motion(state)
+        return self.reference.observation(self._k, pose, twist, wheel_speeds)
 
     def _info(self) -> dict:
-        state = self.physics.state
+        state, estimate = self.physics.state, self.perception.estimate
         ref = self.reference.pose(self._k)
         distance, heading, side = self.reference.errors(self._k, state.pose)
-        return {
+        belief_distance, belief_heading, _ = self.reference.errors(self._k, estimate.pose)
+        info = {
             "time": self.time,
             "pose": state.pose.copy(),
             "reference": ref.copy(),
@@ -324,8 +311,16 @@ class MecanumTrackEnv(gym.Env):
             "wheel_speeds": state.wheel_speeds.copy(),
             "body_twist": state.twist.copy(),
             "slip": state.slip.copy(),
+            "estimate": estimate.pose.copy(),
+            "estimate_cov": estimate.cov.copy(),
+            "estimate_error": self.perception.error(state.pose),
+            "belief_dl": 100.0 * belief_distance,
+            "belief_dphi": 100.0 * belief_heading,
             **self.reward.terms(distance, heading),
         }
+        if self.perception.measurements is not None:
+            info["measurements"] = self.perception.measurements
+        return info
 
     def push_events(self) -> tuple[PushEvent, ...]:
         """The pushes that start in the coming control period, as backend events."""
@@ -336,91 +331,13 @@ class MecanumTrackEnv(gym.Env):
         base = self._k * self._n_sub
         return (PushEvent(step, d),) if base <= step < base + self._n_sub else ()
 
-    # ------------------------------------------------------------------ frames
-    def _start_frames(self) -> None:
-        self.frames = None
-        if self._sampler is not None:
-            self._sampler.clear()
-            self._sampler.sample(self.time, self.physics)
-
-    def _finish_frames(self) -> None:
-        s = self._sampler
-        if s is not None:
-            if s.last_time < self.time - 1e-9:  # the episode's end is always a frame
-                s.sample(self.time, self.physics)
-            self.frames = s.frames()
-
-    # ------------------------------------------------------------------ rendering
-    def render(self):
-        """A frame of the current state in ``render_mode`` (RGB uint8 or metric depth), or None for ``"human"``.
-
-        The camera follows the chassis; the reference path and the current
-        reference pose are drawn (``mecanum_sim.io.render.ChassisRenderer``).
-        """
-        if self.render_mode is None:
-            gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array' to the env.")
-            return None
-        if self._renderer is None:
-            from mecanum_sim.io.render import ChassisRenderer
-
-            width, height = self._render_size
-            self._renderer = ChassisRenderer(
-                self.model, mode=self.render_mode, width=width, height=height, reference_path=self.reference.samples()
-            )
-        self.physics.body_poses()  # make the body poses current (the kinematic backend places them)
-        return self._renderer.render(self.data, reference_pose=self.reference.pose(self._k))
-
-    def close(self):
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
-        super().close()
-
     # ------------------------------------------------------------------ API
-    def get_state(self) -> EnvState:
-        """Snapshot of the episode (physics and bookkeeping) for what-if rollouts.
-
-        ``set_state`` on this env, or on another env made with the same
-        arguments, continues bit-identically. Recorded frames are not part of it.
-        """
-        return EnvState(self._k, self._done, self.physics.get_state(), self._scenario())
-
-    def _scenario(self) -> tuple:
-        """What must match for a snapshot to be restored here."""
-        return (
-            self.backend,
-            self.path.name,
-            self.path.description,
-            self.variant,
-            self.xml_file,
-            self.floor_friction,
-            self.control_period,
-            self.n_steps,
-            self.nominal_disturbance,
-            self.randomization,
-        )
-
-    def set_state(self, state: EnvState) -> None:
-        """Restore a :meth:`get_state` snapshot (frame sampling restarts empty)."""
-        if not isinstance(state, EnvState):
-            raise TypeError(f"set_state() needs an EnvState from get_state(), got {type(state).__name__}")
-        if state.scenario != self._scenario():
-            raise ConfigError(
-                "this EnvState comes from an env with other arguments (backend, path, model, period, duration or push); "
-                "restore it on an env made with the same arguments."
-            )
-        if not (isinstance(state.k, int) and 0 <= state.k <= self.n_steps):
-            raise ConfigError(f"EnvState step {state.k!r} is outside this episode's 0..{self.n_steps}.")
-        self.physics.set_state(state.physics)
-        self._k = state.k
-        self._done = state.done
-        self._start_frames()
-
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
         if options is not None and not isinstance(options, dict):
             raise ConfigError(
-                f"reset options must be a dict or None, got {type(options).__name__}; valid keys: {', '.join(RESET_OPTIONS)}."
+                f"reset options must be a dict or None, got {type(options).__name__}; "
+                f"valid keys: {', '.join(RESET_OPTIONS)}."
             )
         unknown = sorted(set(options or {}) - set(RESET_OPTIONS), key=str)
         if unknown:
@@ -437,8 +354,9 @@ class MecanumTrackEnv(gym.Env):
         )
         self._k = 0
         self._done = False
-        self._tail_error = (0.0, 0.0)
+        self.judge.reset()
         self.physics.reset(np.array(self.scenario.initial_pose))
+        self.perception.reset(self.np_random, 0.0, self.physics.state)
         self._start_frames()
         info = self._info()
         info["scenario"] = self.scenario.to_dict()
@@ -448,7 +366,16 @@ class MecanumTrackEnv(gym.Env):
 
     def check_action(self, action) -> np.ndarray:
         """``action`` as the wheel-speed command this episode applies (checked, clipped to the drawn limits)."""
+        if self.action_kind == "normalized":
+            a = wheel_command(action, self.robot.n_wheels, -1.0, 1.0)
+            action = self.ctrl_low + 0.5 * (a + 1.0) * (self.ctrl_high - self.ctrl_low)
         return wheel_command(action, self.robot.n_wheels, *self._limits)
+
+    def action_of_command(self, command: np.ndarray) -> np.ndarray:
+        """The action that applies the wheel-speed ``command`` [rad/s] (itself unless ``action_space="normalized"``)."""
+        if self.action_kind != "normalized":
+            return command
+        return 2.0 * (np.asarray(command, dtype=float) - self.ctrl_low) / (self.ctrl_high - self.ctrl_low) - 1.0
 
     def step(self, action):
         if self._done:
@@ -456,36 +383,18 @@ class MecanumTrackEnv(gym.Env):
         command = self.check_action(action)
         outcome = self.physics.step(command, self.push_events(), self._sampler)
         self._k += 1
+        if outcome.fault is None:
+            self.perception.update(self.time, self.physics.state, outcome.samples)
         info = self._info()
         info["command"] = command
         if outcome.push is not None:
             info["push"] = outcome.push
             info["push_heading_kick_rad"] = outcome.push.heading_kick_rad
         reward = info["reward_distance"] + info["reward_heading"]
-        terminated = False
-        if outcome.fault is not None:
-            terminated = True
-            info["termination_reason"] = f"physics_fault: {outcome.fault.kind}"
-            info["fault"] = outcome.fault.detail
-        elif self.max_distance_error is not None and info["dl"] / 100.0 > self.max_distance_error:
-            terminated = True
-            info["termination_reason"] = "off_path"
-        truncated = (not terminated) and self._k >= self.n_steps
-        if truncated:
-            info["termination_reason"] = "duration"
-        if self._k >= self._success_from:
-            self._tail_error = (
-                max(self._tail_error[0], info["dl"] / 100.0),
-                max(self._tail_error[1], abs(info["dphi"]) / 100.0),
-            )
+        terminated, truncated = self.judge.judge(self._k, info, outcome)
         if terminated or truncated:
             self._done = True
             self._finish_frames()
-            info["is_success"] = bool(
-                truncated
-                and self._tail_error[0] <= self.success_distance_m
-                and self._tail_error[1] <= self.success_heading_rad
-            )
         if self.render_mode == "human":
             self.render()
         return self._observation(), float(reward), terminated, truncated, info

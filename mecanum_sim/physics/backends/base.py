@@ -7,6 +7,11 @@ events where they fall, feeds an optional :class:`~mecanum_sim.physics.frames.Fr
 on a global grid of physics steps, and reports the planar state the task reads.
 Backends never see a controller, a reference or a reward.
 
+Optional, for sensing: ``set_sensor_stream(True)`` makes every step's
+:class:`StepOutcome` carry the period's :class:`~mecanum_sim.physics.samples.RawStream`
+(one sample per physics step), and ``set_actuation_delay(steps)`` delays the
+command by that many physics steps (:class:`CommandDelay`).
+
 Implementations: :class:`~mecanum_sim.physics.backends.mujoco_backend.MuJoCoBackend` (contact
 physics, roller slip) and :class:`~mecanum_sim.physics.backends.kinematic.KinematicBackend`
 (the paper's Eq. 8 integrated exactly). A new one is a module plus a
@@ -26,8 +31,17 @@ from mecanum_sim.physics.backends.faults import Fault
 from mecanum_sim.physics.disturbance import Disturbance, PushReport
 from mecanum_sim.physics.frames import FrameSampler
 from mecanum_sim.physics.robot import RobotSpec
+from mecanum_sim.physics.samples import RawStream
 
-__all__ = ["PhysicsBackend", "PhysicsParameters", "PlanarState", "PushEvent", "StepOutcome", "substeps_per_period"]
+__all__ = [
+    "CommandDelay",
+    "PhysicsBackend",
+    "PhysicsParameters",
+    "PlanarState",
+    "PushEvent",
+    "StepOutcome",
+    "substeps_per_period",
+]
 
 
 @dataclass(frozen=True)
@@ -84,10 +98,12 @@ class StepOutcome:
     Attributes:
         push: The realised push if one started in this period, else None.
         fault: A physics fault (the state is then not trustworthy), else None.
+        samples: The period's physics-rate samples when the sensor stream is on, else None.
     """
 
     push: PushReport | None = None
     fault: Fault | None = None
+    samples: RawStream | None = None
     extra: dict[str, Any] = field(default_factory=dict)
 
 
@@ -103,6 +119,42 @@ def substeps_per_period(control_period_s: float, timestep_s: float) -> int:
             f"control_period {control_period_s!r} s must be a positive multiple of the physics timestep {timestep_s} s."
         )
     return n_sub
+
+
+class CommandDelay:
+    """Wheel commands that reach the wheels ``steps`` physics steps after the controller gives them.
+
+    Commands change at period starts (global physics step p n_sub); before the first one arrives the
+    wheels get zero. The history is an immutable tuple, so it can be part of a backend snapshot.
+
+    Args:
+        n_sub: Physics steps per control period.
+        steps: Delay [physics steps], >= 0.
+        n_wheels: Number of wheels.
+    """
+
+    def __init__(self, n_sub: int, steps: int, n_wheels: int) -> None:
+        if steps < 0:
+            raise ConfigError(f"actuation delay must be >= 0 physics steps, got {steps}")
+        self.n_sub, self.steps, self.n_wheels = int(n_sub), int(steps), int(n_wheels)
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget every command (a new episode)."""
+        self.history: tuple[tuple[int, np.ndarray], ...] = ((0, np.zeros(self.n_wheels)),)
+
+    def segments(self, period: int, command: np.ndarray) -> list[tuple[int, int, np.ndarray]]:
+        """Give ``command`` at the start of ``period``; the (start, stop, command) runs of the period's steps."""
+        base = period * self.n_sub
+        arrivals = [h for h in self.history if h[0] <= base][-1:] + [h for h in self.history if h[0] > base]
+        arrivals.append((base + self.steps, np.asarray(command, dtype=float)))
+        self.history = tuple(arrivals)
+        runs = []
+        for (start, cmd), nxt in zip(arrivals, arrivals[1:] + [(base + self.n_sub, None)]):
+            lo, hi = max(start, base) - base, min(nxt[0], base + self.n_sub) - base
+            if hi > lo:
+                runs.append((lo, hi, cmd))
+        return runs
 
 
 @runtime_checkable
@@ -129,7 +181,7 @@ class PhysicsBackend(Protocol):
         """Put the chassis at rest at ``pose`` [m, m, rad]; physics step counter to 0."""
 
     def configure(self, physics: PhysicsParameters) -> None:
-        """Apply an episode's physical parameters before :meth:`reset` (a no-op where the backend lacks that physics)."""
+        """Apply an episode's physical parameters before :meth:`reset` (a no-op where the backend lacks them)."""
 
     def step(
         self, command: np.ndarray, events: tuple[PushEvent, ...] = (), observer: FrameSampler | None = None

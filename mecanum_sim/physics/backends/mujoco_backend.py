@@ -1,15 +1,18 @@
 """MuJoCo contact physics of the chassis: rollers, slip, the push as a real force.
 
-One :meth:`MuJoCoBackend.step` holds the wheel-speed command on the velocity
-servos for the period's physics steps. A push event is planned at its physics
-step from the state there (:func:`~mecanum_sim.physics.push.plan_push`) and applied as
-a guided ``xfrc_applied`` pulse (:class:`~mecanum_sim.physics.push.LivePush`), or as a
-jump (:func:`~mecanum_sim.physics.push.apply_jump`), stepping one physics step at a
-time while the pulse lasts; otherwise physics runs in chunks up to the next
-frame sample.
-After the period the planar state is read from the free joint and the wheel
-hinges, after :class:`~mecanum_sim.physics.backends.faults.FaultMonitor` has checked
-the state for physics faults (warnings, NaN, sinking, lift-off, tilt, overspeed).
+One :meth:`MuJoCoBackend.step` holds the wheel-speed command on the velocity servos (delayed by
+:class:`~mecanum_sim.physics.backends.base.CommandDelay` when asked) for the period's physics steps,
+one ``mj_step`` at a time so that every step's state is kept in preallocated buffers. A push event is
+planned at its physics step from the state there (:func:`~mecanum_sim.physics.push.plan_push`) and applied
+as a guided ``xfrc_applied`` pulse (:class:`~mecanum_sim.physics.push.LivePush`) or as a jump
+(:func:`~mecanum_sim.physics.push.apply_jump`). After the period the
+:class:`~mecanum_sim.physics.backends.faults.FaultMonitor` checks every step's state, then the planar state
+is read from the free joint and the wheel hinges.
+
+Sensor stream: MuJoCo evaluates sensors inside ``mj_step`` before it integrates, so ``sensordata`` after
+step k describes the state after step k - 1. The stream therefore takes the sensordata of steps 2..n of a
+period and, for the state after the last step, one ``mj_forward`` at the period's end (the next ``mj_step``
+recomputes the same quantities, so the physics is unchanged).
 """
 
 from __future__ import annotations
@@ -21,6 +24,7 @@ import numpy as np
 
 from mecanum_sim.errors import ConfigError
 from mecanum_sim.physics.backends.base import (
+    CommandDelay,
     PhysicsParameters,
     PlanarState,
     PushEvent,
@@ -32,7 +36,7 @@ from mecanum_sim.physics.backends.kinematic import place_chassis
 from mecanum_sim.physics.frames import FrameSampler
 from mecanum_sim.physics.kinematics import twist_between, wrap_angle
 from mecanum_sim.physics.push import LivePush, apply_jump, plan_push, start_push
-from mecanum_sim.physics.robot import RobotSpec, read_state
+from mecanum_sim.physics.robot import RobotSpec, SensorIndex, read_state
 
 __all__ = ["MuJoCoBackend"]
 
@@ -47,6 +51,7 @@ class _Snapshot:
     pulse: LivePush | None
     physics: np.ndarray
     fault_baseline: tuple
+    delay: tuple
 
 
 class MuJoCoBackend:
@@ -85,6 +90,20 @@ class MuJoCoBackend:
             model.body_ipos[body].copy(),
         )
         self.state = PlanarState.at_rest(np.zeros(3), robot.n_wheels)
+        self._delay = CommandDelay(self.n_sub, 0, robot.n_wheels)
+        self._qpos = np.empty((self.n_sub, model.nq))
+        self._qvel = np.empty((self.n_sub, model.nv))
+        self._sensors: SensorIndex | None = None
+        self._sensordata: np.ndarray | None = None
+
+    def set_sensor_stream(self, enabled: bool) -> None:
+        """Attach the period's :class:`~mecanum_sim.physics.samples.RawStream` to every step's outcome (or not)."""
+        self._sensors = SensorIndex.from_model(self.model, self.robot.index) if enabled else None
+        self._sensordata = np.empty((self.n_sub + 1, self.model.nsensordata)) if enabled else None
+
+    def set_actuation_delay(self, steps: int) -> None:
+        """Delay every command by ``steps`` physics steps (from the next episode on)."""
+        self._delay = CommandDelay(self.n_sub, steps, self.robot.n_wheels)
 
     def configure(self, physics: PhysicsParameters) -> None:
         """Set the floor friction and the chassis mass and centre of mass of the next episode.
@@ -116,26 +135,23 @@ class MuJoCoBackend:
         self.faults.start(d)
         self._period = 0
         self._pulse = None
+        self._delay.reset()
         self.state = PlanarState.at_rest(pose, self.robot.n_wheels)
 
     def step(
         self, command: np.ndarray, events: tuple[PushEvent, ...] = (), observer: FrameSampler | None = None
     ) -> StepOutcome:
-        start = self._begin(command)
-        return self._finish(start, self._run(self._period * self.n_sub, events, observer))
+        angles0 = self.data.qpos[self.robot.index.wheel_qpos].copy()
+        runs = self._delay.segments(self._period, command)
+        push = self._run(self._period * self.n_sub, runs, events, observer)
+        return self._finish(angles0, self.state.pose, push)
 
-    def _begin(self, command: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Start a period: hold ``command``; returns what :meth:`_finish` needs (wheel angles and pose before it)."""
-        d, index = self.data, self.robot.index
-        d.ctrl[index.actuators] = command
-        return d.qpos[index.wheel_qpos].copy(), self.state.pose
-
-    def _finish(self, start: tuple[np.ndarray, np.ndarray], push) -> StepOutcome:
-        """End a period begun by :meth:`_begin` whose physics has run: check faults, read the planar state."""
-        d, index = self.data, self.robot.index
-        angles0, pose0 = start
+    def _finish(self, angles0: np.ndarray, pose0: np.ndarray, push) -> StepOutcome:
+        """End a period whose physics has run: check every step for faults, read the planar state and samples."""
+        d, index, dt = self.data, self.robot.index, self.robot.timestep_s
+        t = (self._period * self.n_sub + np.arange(1, self.n_sub + 1)) * dt
         self._period += 1
-        fault = self.faults.check(d)
+        fault = self.faults.check_steps(d, self._qpos, self._qvel, t)
         if fault is not None:
             return StepOutcome(push=push, fault=fault)
         pose = read_state(index, d).pose
@@ -145,39 +161,43 @@ class MuJoCoBackend:
         twist = twist_between(pose0, pose, self.control_period_s)
         slip = self.robot.wheel_to_body @ wheel_speeds - twist
         self.state = PlanarState(pose, wheel_speeds, d.qpos[index.wheel_qpos].copy(), twist, slip)
-        return StepOutcome(push=push)
+        samples = None if self._sensors is None else self._sensors.stream(t, self._sensordata[1:], pose0[2])
+        return StepOutcome(push=push, samples=samples)
 
-    def _run(self, base: int, events: tuple[PushEvent, ...], observer: FrameSampler | None):
-        """Physics for one period: one step at a time during a pulse, up to the next frame otherwise.
-
-        Returns the :class:`~mecanum_sim.physics.disturbance.PushReport` of a push that started, else None.
-        """
+    def _run(self, base: int, runs, events: tuple[PushEvent, ...], observer: FrameSampler | None):
+        """Physics of one period, one step at a time, every state kept; the PushReport of a push that started."""
         m, d, index = self.model, self.data, self.robot.index
         n, dt = self.n_sub, self.robot.timestep_s
         t0 = self._period * self.control_period_s
         starts = {e.step - base: e.disturbance for e in events if 0 <= e.step - base < n}
-        push, i = None, 0
-        while i < n:
-            stop = n
-            if observer is not None:
-                stop = min(n, ((base + i) // observer.every + 1) * observer.every - base)
+        commands = {lo: cmd for lo, _, cmd in runs}
+        qpos, qvel, sensordata = d.qpos, d.qvel, d.sensordata
+        rows = self._sensordata
+        push = None
+        for i in range(n):
+            if i in commands:
+                d.ctrl[index.actuators] = commands[i]
             if i in starts:  # the push starts now: plan it from this state (data untouched), then apply it
                 push = plan_push(m, d, index.body, index.qpos, starts[i])
                 if push.mode == "jump":
                     apply_jump(m, d, index.qpos, push.offset)
                 else:
                     self._pulse = start_push(m, d, push)
-            stop = min([stop] + [j for j in starts if j > i])
             pulsing = self._pulse is not None
             if pulsing:
                 d.xfrc_applied[index.body], self._pulse = self._pulse.advance(m, d)
-                stop = i + 1
-            mujoco.mj_step(m, d, nstep=stop - i)
-            i = stop
+            mujoco.mj_step(m, d)
+            self._qpos[i] = qpos
+            self._qvel[i] = qvel
+            if rows is not None:
+                rows[i] = sensordata
             if pulsing and self._pulse is None:
                 d.xfrc_applied[index.body] = 0.0
-            if observer is not None and (base + i) % observer.every == 0:
-                observer.sample(t0 + i * dt, self)
+            if observer is not None and (base + i + 1) % observer.every == 0:
+                observer.sample(t0 + (i + 1) * dt, self)
+        if rows is not None:
+            mujoco.mj_forward(m, d)
+            rows[n] = sensordata
         return push
 
     def body_poses(self) -> tuple[np.ndarray, np.ndarray]:
@@ -188,7 +208,8 @@ class MuJoCoBackend:
     def get_state(self) -> _Snapshot:
         physics = np.empty(mujoco.mj_stateSize(self.model, _STATE_SPEC))
         mujoco.mj_getState(self.model, self.data, physics, _STATE_SPEC)
-        return _Snapshot(self.name, self._period, self.state, self._pulse, physics, self.faults.baseline)
+        baseline = self.faults.baseline
+        return _Snapshot(self.name, self._period, self.state, self._pulse, physics, baseline, self._delay.history)
 
     def set_state(self, state: _Snapshot) -> None:
         if (
@@ -197,10 +218,12 @@ class MuJoCoBackend:
             or state.physics.shape != (mujoco.mj_stateSize(self.model, _STATE_SPEC),)
         ):
             raise ConfigError(
-                "this state comes from an env with another backend or model; restore it on an env made with the same arguments"
+                "this state comes from an env with another backend or model; "
+                "restore it on an env made with the same arguments"
             )
         self._period = state.period
         self.state = state.state
         self._pulse = state.pulse
         self.faults.restore(state.fault_baseline)
+        self._delay.history = state.delay
         mujoco.mj_setState(self.model, self.data, state.physics, _STATE_SPEC)
