@@ -328,12 +328,9 @@ def test_push_that_tips_the_chassis_is_refused():
         _plan_from_rest(Disturbance(1.0, direction=_direction(90), pulse_s=0.2))  # measured: 13 deg
 
 
-def test_env_refuses_an_unrealisable_push_when_it_starts():
-    env = MecanumTrackEnv(disturbance={"displacement_m": 2.0, "time_s": 0.5, "pulse_s": 0.01}, duration=1.0)
-    env.reset(seed=0)
-    env.step(np.zeros(4))
-    with pytest.raises(ConfigError, match="cannot be realised"):
-        env.step(np.zeros(4))
+def test_env_refuses_an_unrealisable_push_up_front():
+    with pytest.raises(ConfigError, match="cannot be realised"):  # at construction, never in env.step
+        MecanumTrackEnv(disturbance={"displacement_m": 2.0, "time_s": 0.5, "pulse_s": 0.01}, duration=1.0)
 
 
 def test_check_push_fits_accepts_a_pulse_ending_at_the_end():

@@ -4,7 +4,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from mecanum_sim.errors import ModelError
+from mecanum_sim.errors import ConfigError, ModelError
 from mecanum_sim.physics.backends.faults import FAULT_KINDS, FaultMonitor
 from mecanum_sim.physics.model import FLOOR_FRICTION_RANGE, load_model
 from mecanum_sim.physics.robot import RobotSpec
@@ -106,3 +106,45 @@ def test_floor_friction_range_ends_are_valid_and_stay_on_the_floor(friction):
     for _ in range(env.n_steps):
         _, _, terminated, _, info = env.step(np.full(env.robot.n_wheels, 3.0))
         assert not terminated, info.get("fault")
+
+
+def test_a_lift_off_inside_a_control_period_is_caught():
+    """The chassis hops and lands within one period: the end state looks fine, a physics step does not."""
+    env = MecanumTrackEnv(disturbance=None, duration=3.0, randomization="none")
+    env.reset(seed=0)
+    env.data.qvel[env.robot.index.qvel + 2] = 1.0  # up at 1 m/s: about 5 cm high, back within 0.5 s
+    _, _, terminated, _, info = env.step(np.zeros(env.robot.n_wheels))
+    assert env.physics.faults.check(env.data) is None  # the period's last state is on the floor again
+    assert terminated and info["termination_reason"] == "physics_fault: airborne"
+    t = float(info["fault"].split("at t = ")[1].split(" s")[0])
+    assert 0.0 < t < 0.1
+
+
+def test_every_step_of_a_period_is_checked(setup):
+    model, robot = setup
+    data, monitor = _started(model, robot)
+    qpos, qvel = np.tile(data.qpos, (250, 1)), np.tile(data.qvel, (250, 1))
+    t = 0.002 * np.arange(1, 251)
+    assert monitor.check_steps(data, qpos, qvel, t) is None
+    qpos[137, robot.index.qpos + 2] += 0.012  # every wheel 12 mm up at one step
+    fault = monitor.check_steps(data, qpos, qvel, t)
+    assert fault.kind == "airborne" and "t = 0.276 s" in fault.detail
+    qpos[137, robot.index.qpos + 2] -= 0.012
+    qvel[3, robot.index.qvel + 5] = 40.0
+    assert monitor.check_steps(data, qpos, qvel, t).kind == "overspeed"
+
+
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        {"disturbance": 1.5},
+        {"disturbance": {"displacement_m": 0.1, "pulse_s": 0.02}},
+        {"disturbance": None, "randomization": {"push_magnitude_m": (0.5, 1.0), "push_time_s": (5.0, 20.0)}},
+    ],
+)
+def test_an_unrealisable_push_is_refused_at_construction(kwargs):
+    if "randomization" in kwargs:  # a drawn pulse of up to 1 m is realisable in 0.3 s, not in 0.1 s
+        MecanumTrackEnv(**kwargs)
+        kwargs = {**kwargs, "disturbance": {"displacement_m": 0.2, "pulse_s": 0.1}}
+    with pytest.raises(ConfigError, match=r"cannot be realised on this chassis .* valid: displacement_m <= "):
+        MecanumTrackEnv(**kwargs)

@@ -86,3 +86,41 @@ def test_bad_randomization_is_refused(spec, fragment):
 def test_push_time_range_must_lie_in_the_episode():
     with pytest.raises(ConfigError, match="reaches past"):
         MecanumTrackEnv(backend="kinematic", duration=5.0, randomization=Randomization(push_time_s=(3.0, 6.0)))
+
+
+@pytest.mark.parametrize("variant, nominal", [("default", 1.0), ("low_friction", 0.3)])
+def test_physical_randomization_samples_physics_around_the_model(variant, nominal):
+    env = MecanumTrackEnv(variant=variant, duration=1.0, randomization="physical")  # the paper push at 10 s is cut
+    scenarios = [env.reset(seed=s)[1]["scenario"] for s in range(12)]
+    friction = np.array([s["floor_friction"] for s in scenarios])
+    assert np.all((0.75 * nominal <= friction) & (friction <= 1.25 * nominal)) and np.ptp(friction) > 0.1 * nominal
+    payload = np.array([s["payload_kg"] for s in scenarios])
+    assert np.all((payload >= 0.0) & (payload <= 10.0)) and np.ptp(payload) > 1.0
+    assert all(s["disturbance"] is None for s in scenarios)  # no push to turn: none is added
+    assert env.model.geom_friction[env.physics._floor, 0] == friction[-1]
+
+
+def test_physical_randomization_turns_the_push_and_records_the_sensor_noise():
+    env = MecanumTrackEnv(duration=12.0, randomization="physical", feedback="ekf")
+    pushes, bias = [], []
+    for seed in range(6):
+        drawn = env.reset(seed=seed)[1]["scenario"]
+        pushes.append(env.scenario.disturbance)
+        bias.append(drawn["gyro_bias_rad_s"])
+    assert len({p.direction for p in pushes}) == 6 and {p.displacement_m for p in pushes} == {0.2}
+    assert len(set(bias)) == 6 and max(map(abs, bias)) < 5 * env.sensors.gyro_bias_sigma
+
+
+def test_the_default_mode_still_draws_only_the_start_noise():
+    env = MecanumTrackEnv(backend="kinematic")
+    scenario = env.reset(seed=7)[1]["scenario"]
+    noise = np.random.default_rng(7).uniform(-1.0, 1.0, size=3) * 0.002  # Gymnasium seeds PCG64(seed)
+    assert scenario["initial_pose"] == tuple(float(v) for v in np.asarray(env.path.start_pose) + noise)
+    assert scenario["floor_friction"] is None and scenario["payload_kg"] == 0.0
+
+
+def test_randomization_numbers_must_be_numbers():
+    with pytest.raises(ConfigError, match=r"floor_friction must be a \(low, high\) pair of numbers"):
+        Randomization(floor_friction=("0.5", 0.8))
+    with pytest.raises(ConfigError, match=r"start_position_m must be a number"):
+        Randomization(start_position_m=True)

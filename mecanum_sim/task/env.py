@@ -41,8 +41,7 @@ from mecanum_sim.task.validation import (
 
 __all__ = ["MecanumTrackEnv", "EnvState", "Frames", "MAX_EPISODE_STEPS", "PAPER_DISTURBANCE"]
 
-#: Keys ``reset(options=...)`` accepts.
-RESET_OPTIONS = ("initial_pose",)
+RESET_OPTIONS = ("initial_pose",)  #: Keys ``reset(options=...)`` accepts.
 
 
 class MecanumTrackEnv(SnapshotMixin, ViewsMixin, gym.Env):
@@ -91,8 +90,7 @@ class MecanumTrackEnv(SnapshotMixin, ViewsMixin, gym.Env):
 
     ## Episode End
     Truncated at ``duration``. Terminated when the true distance error exceeds ``max_distance_error`` [m]
-    (``info["termination_reason"] = "off_path"``) or the physics faults (``"physics_fault: <kind>"``, kinds
-    in ``mecanum_sim.physics.backends.faults``, the measured values in ``info["fault"]``).
+    (``"off_path"``) or the physics faults (``"physics_fault: <kind>"``, details in ``info["fault"]``).
 
     ## Info
     True values: ``time`` [s], ``pose``, ``reference``, ``dl``, ``dphi`` (Eq. 29: 100 x distance error [m],
@@ -213,13 +211,14 @@ class MecanumTrackEnv(SnapshotMixin, ViewsMixin, gym.Env):
         T = self.control_period
         self.duration = episode_duration(real_number(duration, "duration", "s"), T, self.path)
         self.n_steps = opts.episode_steps(self.duration, T)
-        self.nominal_disturbance = episode_disturbance(
+        self.nominal_disturbance = self.disturbance = episode_disturbance(
             disturbance, self.path, self.duration, self.n_steps * T, self.robot.timestep_s, T
         )
-        self.disturbance = self.nominal_disturbance
-        self.randomization = parse_randomization(randomization)
+        pushed = self.nominal_disturbance is not None
+        self.randomization = parse_randomization(randomization, opts.floor_friction(self.model), pushed)
         pulse_s = (self.nominal_disturbance or Disturbance(0.2)).duration_s  # drawn pushes keep the nominal pulse_s
         self.randomization.check_push_window(self.n_steps * T, pulse_s)
+        opts.check_push_realisable(self.nominal_disturbance, self.randomization, self.robot, self.model)
         self.scenario: Scenario | None = None
         self._initial_pose = pose3(self.path.start_pose if initial_pose is None else initial_pose, "initial_pose")
         if max_distance_error is not None and not real_number(max_distance_error, "max_distance_error", "m") > 0:
@@ -333,6 +332,7 @@ class MecanumTrackEnv(SnapshotMixin, ViewsMixin, gym.Env):
 
     # ------------------------------------------------------------------ API
     def reset(self, *, seed: int | None = None, options: dict | None = None):
+        seed = int(seed) if isinstance(seed, np.integer) else seed  # Gymnasium takes Python ints only
         super().reset(seed=seed)
         if options is not None and not isinstance(options, dict):
             raise ConfigError(
@@ -359,7 +359,7 @@ class MecanumTrackEnv(SnapshotMixin, ViewsMixin, gym.Env):
         self.perception.reset(self.np_random, 0.0, self.physics.state)
         self._start_frames()
         info = self._info()
-        info["scenario"] = self.scenario.to_dict()
+        info["scenario"] = {**self.scenario.to_dict(), **self.perception.drawn()}
         if self.render_mode == "human":
             self.render()
         return self._observation(), info

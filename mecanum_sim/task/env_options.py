@@ -10,13 +10,19 @@ import json
 import math
 import os
 import warnings
+from dataclasses import replace
 from typing import Any
 
+import mujoco
 import numpy as np
 from gymnasium import spaces
 
 from mecanum_sim.errors import ConfigError
 from mecanum_sim.io.gl_backend import has_display
+from mecanum_sim.physics.backends.faults import FaultLimits
+from mecanum_sim.physics.disturbance import Disturbance
+from mecanum_sim.physics.push import HOLD_FRACTION, MAX_FORCE_G, min_jerk
+from mecanum_sim.physics.robot import RobotSpec
 from mecanum_sim.sensing import FEEDBACK_MODES, SensorSpec
 from mecanum_sim.task.validation import real_number
 
@@ -26,8 +32,10 @@ __all__ = [
     "action_box",
     "actuation_delay_steps",
     "check_feedback",
+    "check_push_realisable",
     "check_render_mode",
     "episode_steps",
+    "floor_friction",
     "render_modes",
     "sensor_spec",
 ]
@@ -134,3 +142,36 @@ def check_render_mode(render_mode: Any) -> str | None:
             'headless, use "rgb_array" or "depth_array"'
         )
     raise ConfigError(f"Unknown render_mode {render_mode!r}. Available: None, {', '.join(modes)}.")
+
+
+def check_push_realisable(disturbance: Disturbance | None, randomization, robot: RobotSpec, model) -> None:
+    """Refuse a pulse push (the nominal one, or the largest the randomisation draws) that cannot be realised.
+
+    The guided pulse follows a minimum-jerk path over ``(1 - HOLD_FRACTION) pulse_s``: its peak speed
+    (15/8 D / move_s) plus the robot's own top speed must stay below the overspeed fault limit, and its
+    peak acceleration (10 / sqrt(3) D / move_s^2) below the planner's force bound of ``MAX_FORCE_G`` g.
+    """
+    if randomization.push_magnitude_m is not None:
+        disturbance = replace(disturbance or Disturbance(0.2), displacement_m=randomization.push_magnitude_m[1])
+    if disturbance is None or disturbance.mode == "jump":
+        return
+    dt = robot.timestep_s
+    move_s = (1.0 - HOLD_FRACTION) * max(1, round(disturbance.pulse_s / dt)) * dt
+    corners = np.array(np.meshgrid(*zip(robot.wheel_speed_low, robot.wheel_speed_high))).reshape(robot.n_wheels, -1)
+    own = float(np.max(np.hypot(*(robot.wheel_to_body @ corners)[:2])))  # a convex norm peaks at a corner
+    peak_speed = min_jerk(0.5 * move_s, move_s)[1]  # of the unit path [1/s]
+    peak_acc = min_jerk((0.5 - 0.5 / math.sqrt(3.0)) * move_s, move_s)[2]  # [1/s^2]
+    gravity = float(np.linalg.norm(model.opt.gravity)) or 9.81
+    largest = min((FaultLimits().max_speed_mps - own) / peak_speed, MAX_FORCE_G * gravity / peak_acc)
+    if disturbance.displacement_m > largest:
+        raise ConfigError(
+            f"push of {disturbance.displacement_m:g} m in a {disturbance.pulse_s:g} s pulse cannot be realised on "
+            f"this chassis (overspeed or force bound); valid: displacement_m <= {largest:.3g} m for this pulse_s, "
+            "a longer pulse_s or mode='jump'"
+        )
+
+
+def floor_friction(model: mujoco.MjModel) -> float | None:
+    """Sliding friction of the geom named ``floor`` [-], or None if the model has none."""
+    floor = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "floor")
+    return None if floor < 0 else float(model.geom_friction[floor, 0])

@@ -79,6 +79,10 @@ class Perception:
             self._encoder = (t_last, counts)
         return self.estimate
 
+    def drawn(self) -> dict:
+        """What the seed drew for the sensors this episode (for ``info["scenario"]``): the initial gyro bias."""
+        return {"gyro_bias_rad_s": self._suite.gyro_bias} if self.simulated else {}
+
     def observed_motion(self, state: PlanarState) -> tuple[np.ndarray, np.ndarray]:
         """(body twist, wheel speeds) the robot knows of the last period: the truth's with truth feedback."""
         if not self.simulated:

@@ -23,11 +23,17 @@ Distribution (every draw independent and uniform on the stated interval):
   ``mujoco`` backend; the kinematic model has no friction, mass or servo.
 
 ``Randomization.none()`` (or ``randomization="none"``) reproduces the paper's
-deterministic start exactly.
+deterministic start exactly. ``randomization="physical"`` (:meth:`Randomization.physical`) makes the seed
+sample physics too: the default start noise, the floor friction in ``PHYSICAL_FRICTION_FACTOR`` x the
+model's floor friction (clipped to the valid range), a payload ``U(PHYSICAL_PAYLOAD_KG)`` with its centre of
+mass ``U(-c, c)``, ``c = PHYSICAL_COM_OFFSET_M``, and, when the env has a push, its direction
+``U(-pi, pi)`` (magnitude and time kept). Sensor noise is drawn from the same seed in every mode
+(``mecanum_sim.sensing``).
 """
 
 from __future__ import annotations
 
+import numbers
 from dataclasses import asdict, dataclass, fields, replace
 from typing import Any
 
@@ -37,25 +43,46 @@ from mecanum_sim.errors import ConfigError
 from mecanum_sim.physics.disturbance import Disturbance
 from mecanum_sim.physics.model import FLOOR_FRICTION_RANGE
 
-__all__ = ["Randomization", "Scenario", "draw_scenario", "parse_randomization"]
+__all__ = [
+    "PHYSICAL_COM_OFFSET_M",
+    "PHYSICAL_FRICTION_FACTOR",
+    "PHYSICAL_PAYLOAD_KG",
+    "Randomization",
+    "Scenario",
+    "draw_scenario",
+    "parse_randomization",
+]
 
 Range = tuple[float, float]
+
+#: ``randomization="physical"``: factor range on the model's floor friction [-].
+PHYSICAL_FRICTION_FACTOR = (0.75, 1.25)
+#: ``randomization="physical"``: payload range [kg] and half-width of its centre-of-mass offset [m].
+PHYSICAL_PAYLOAD_KG = (0.0, 10.0)
+PHYSICAL_COM_OFFSET_M = 0.05
 
 
 def _check_range(name: str, value: Any, low: float, high: float) -> Range | None:
     if value is None:
         return None
     try:
-        a, b = (float(v) for v in value)
+        a, b = (float(v) if _is_number(v) else None for v in value)
     except (TypeError, ValueError):
-        raise ConfigError(f"randomization {name} must be a (low, high) pair or None, got {value!r}.") from None
+        a = None
+    if a is None or b is None:
+        raise ConfigError(f"randomization {name} must be a (low, high) pair of numbers or None, got {value!r}.")
     if not (np.isfinite(a) and np.isfinite(b) and low <= a <= b <= high):
         raise ConfigError(f"randomization {name} must satisfy {low:g} <= low <= high <= {high:g}, got {value!r}.")
     return (a, b)
 
 
+def _is_number(value: Any) -> bool:
+    """A real number (numpy scalars included), not a bool."""
+    return isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_))
+
+
 def _check_scale(name: str, value: Any, high: float) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not (0.0 <= value <= high):
+    if not _is_number(value) or not (0.0 <= value <= high):
         raise ConfigError(f"randomization {name} must be a number in [0, {high:g}], got {value!r}.")
     return float(value)
 
@@ -106,12 +133,30 @@ class Randomization:
         """No randomisation: the nominal (paper's) scenario for every seed."""
         return cls(start_position_m=0.0, start_heading_rad=0.0)
 
+    @classmethod
+    def physical(cls, floor_friction: float, pushed: bool) -> Randomization:
+        """Start noise plus physics (module docstring) around the model's ``floor_friction`` [-].
+
+        Args:
+            floor_friction: The model's floor friction [-].
+            pushed: Whether the env has a push whose direction to draw.
+        """
+        low, high = FLOOR_FRICTION_RANGE
+        band = tuple(min(max(f * floor_friction, low), high) for f in PHYSICAL_FRICTION_FACTOR)
+        return cls(
+            push_direction_rad=(-np.pi, np.pi) if pushed else None,
+            floor_friction=band,
+            payload_kg=PHYSICAL_PAYLOAD_KG,
+            com_offset_m=PHYSICAL_COM_OFFSET_M,
+        )
+
     def check_push_window(self, episode_s: float, pulse_s: float) -> None:
-        """Refuse push times whose ``pulse_s`` [s] pulse would not end by ``episode_s`` [s], the episode's last sample."""
+        """Refuse push times whose ``pulse_s`` [s] pulse would not end by ``episode_s`` [s], the last sample."""
         window = self.push_time_s
         if window is not None and window[1] + pulse_s > episode_s + 1e-9:
             raise ConfigError(
-                f"randomization push_time_s {window} reaches past the {episode_s:g} s episode (a {pulse_s:g} s pulse must end by then); "
+                f"randomization push_time_s {window} reaches past the {episode_s:g} s episode "
+                f"(a {pulse_s:g} s pulse must end by then); "
                 f"give times up to {episode_s - pulse_s:g} s."
             )
 
@@ -120,14 +165,26 @@ class Randomization:
         return any(r is not None for r in (self.push_magnitude_m, self.push_direction_rad, self.push_time_s))
 
 
-def parse_randomization(spec: Any) -> Randomization:
-    """``None`` / ``"default"`` (start noise only), ``"none"``, a dict of fields, or a Randomization."""
+def parse_randomization(spec: Any, floor_friction: float | None = None, pushed: bool = False) -> Randomization:
+    """``None`` / ``"default"`` (start noise only), ``"none"``, ``"physical"``, a dict of fields, or a Randomization.
+
+    Args:
+        spec: What to draw.
+        floor_friction: The model's floor friction [-] (``"physical"`` draws around it), or None without a floor.
+        pushed: Whether the env has a push (``"physical"`` draws its direction).
+    """
     if spec is None or (isinstance(spec, str) and spec == "default"):
         return Randomization()
     if isinstance(spec, Randomization):
         return spec
     if isinstance(spec, str) and spec == "none":
         return Randomization.none()
+    if isinstance(spec, str) and spec == "physical":
+        if floor_friction is None:
+            raise ConfigError(
+                "randomization 'physical' draws the floor friction: the model needs a geom named 'floor'."
+            )
+        return Randomization.physical(floor_friction, pushed)
     if isinstance(spec, dict):
         valid = [f.name for f in fields(Randomization)]
         unknown = sorted(set(spec) - set(valid), key=str)
@@ -135,7 +192,8 @@ def parse_randomization(spec: Any) -> Randomization:
             raise ConfigError(f"unknown randomization field(s) {unknown}; valid: {', '.join(valid)}.")
         return Randomization(**spec)
     raise ConfigError(
-        f"randomization must be 'default', 'none', a dict of Randomization fields or a Randomization, got {spec!r}."
+        "randomization must be 'default', 'none', 'physical', a dict of Randomization fields or a Randomization, "
+        f"got {spec!r}."
     )
 
 
