@@ -95,7 +95,7 @@ def test_physical_randomization_samples_physics_around_the_model(variant, nomina
     friction = np.array([s["floor_friction"] for s in scenarios])
     assert np.all((0.75 * nominal <= friction) & (friction <= 1.25 * nominal)) and np.ptp(friction) > 0.1 * nominal
     payload = np.array([s["payload_kg"] for s in scenarios])
-    assert np.all((payload >= 0.0) & (payload <= 10.0)) and np.ptp(payload) > 1.0
+    assert np.all((payload >= 0.0) & (payload <= 5.0)) and np.ptp(payload) > 1.0
     assert all(s["disturbance"] is None for s in scenarios)  # no push to turn: none is added
     assert env.model.geom_friction[env.physics._floor, 0] == friction[-1]
 

@@ -23,6 +23,7 @@ __all__ = [
     "Parser",
     "count",
     "add_scenario_options",
+    "add_sensing_options",
     "file_name",
     "mpc_overrides",
     "pose",
@@ -32,6 +33,7 @@ __all__ = [
     "q_range",
     "refuse_same_files",
     "seed",
+    "sensing_fields",
 ]
 
 #: Exit code of a bad value or option.
@@ -251,3 +253,44 @@ def add_engine_options(p: argparse.ArgumentParser, runs: str) -> None:
     p.add_argument(
         "--workers", type=count("worker count", 256), default=None, help=f"parallel {runs} (default: one per core)"
     )
+
+
+def add_sensing_options(p: argparse.ArgumentParser) -> None:
+    """``--feedback``, ``--sensors`` and ``--actuation-delay``: what the controller sees and when the wheels act."""
+    from mecanum_sim.sensing import FEEDBACK_MODES
+
+    p.add_argument(
+        "--feedback",
+        default="truth",
+        choices=FEEDBACK_MODES,
+        help="what the controller sees: 'truth' (the true pose), 'odometry' (wheel encoders), 'odometry_gyro' "
+        "(encoders and the gyro's heading) or 'ekf' (encoders, gyro and late, noisy absolute fixes) "
+        "(default: truth; docs/sensing.md)",
+    )
+    p.add_argument(
+        "--sensors",
+        type=file_name,
+        default=None,
+        metavar="FILE.json",
+        help="sensor parameters as a JSON object of SensorSpec fields (missing ones keep the defaults); "
+        "needs --feedback other than truth",
+    )
+    p.add_argument(
+        "--actuation-delay",
+        type=float,
+        default=0.0,
+        metavar="S",
+        help="time from a command to the wheels [s], 0 to 0.1, a multiple of the physics step (default: 0)",
+    )
+
+
+def sensing_fields(args: argparse.Namespace) -> dict:
+    """The RolloutSpec fields of the sensing options: ``feedback``, ``sensors`` (the file's fields) and the delay."""
+    from mecanum_sim.sensing import SensorSpec
+    from mecanum_sim.task.env_options import read_sensor_file
+
+    sensors = None
+    if args.sensors is not None:
+        sensors = read_sensor_file(args.sensors)
+        SensorSpec.from_dict(sensors).validate()  # the field names and ranges, before anything runs
+    return {"feedback": args.feedback, "sensors": sensors, "actuation_delay": args.actuation_delay}

@@ -24,13 +24,12 @@ def fmt(value) -> str:
     return str(value)
 
 
-def metrics_table(metrics: dict) -> str:
-    """The metrics as aligned lines: label, key, value, unit."""
+def metrics_table(metrics: dict, labels: dict | None = None) -> str:
+    """The metrics as aligned lines: label, key, value, unit (``labels``: key -> (label, unit), default the paper's)."""
     from mecanum_sim.task.metrics import METRIC_LABELS
 
-    rows = [
-        (METRIC_LABELS.get(k, (k, ""))[0], k, fmt(v), METRIC_LABELS.get(k, ("", ""))[1]) for k, v in metrics.items()
-    ]
+    labels = METRIC_LABELS if labels is None else labels
+    rows = [(labels.get(k, (k, ""))[0], k, fmt(v), labels.get(k, ("", ""))[1]) for k, v in metrics.items()]
     w0 = max(len(r[0]) for r in rows)
     w1 = max(len(r[1]) for r in rows)
     w2 = max(len(r[2]) for r in rows)

@@ -12,6 +12,7 @@ import argparse
 import sys
 import textwrap
 import time
+import warnings
 from contextlib import nullcontext
 
 from mecanum_sim.cli import outputs
@@ -20,6 +21,7 @@ from mecanum_sim.cli.args import (
     EXIT_PHYSICS_FAULT,
     add_engine_options,
     add_scenario_options,
+    add_sensing_options,
     count,
     file_name,
     mpc_overrides,
@@ -28,6 +30,7 @@ from mecanum_sim.cli.args import (
     progress_enabled,
     q_range,
     seed,
+    sensing_fields,
 )
 from mecanum_sim.cli.limits import check_scenario_size
 from mecanum_sim.cli.outputs import add_output_options, check_outputs, frame_rate, keep_serving, live_viewer
@@ -48,14 +51,61 @@ def add_parser(sub) -> None:
         "rollout",
         help="run one rollout (or one scenario over seeds), write a Rerun recording, print the metrics",
         description=textwrap.fill(
-            "Run one rollout, write a Rerun .rrd recording and print the paper's metrics; with --seeds N, run the scenario "
-            "for N seeds and print each metric's mean +- sd and 95 % CI. With no options: Path I, ANFIS-MPC, mujoco backend, the paper's push.",
+            "Run one rollout, write a Rerun .rrd recording and print the paper's metrics; with --seeds N, run the "
+            "scenario for N seeds and print each metric's mean +- sd and 95 % CI. With no options: Path I, "
+            "ANFIS-MPC, mujoco backend, the paper's push.",
             79,
         ),
         epilog=EXIT_CODES,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     add_scenario_options(r, single=True)
+    _add_controller_options(r)
+    add_sensing_options(r)
+    r.add_argument(
+        "--initial-pose",
+        type=pose,
+        default=None,
+        metavar="X,Y,PHI",
+        help="start pose [m, m, rad] (default: the path's, [0,0,0] on circle, [1.1,0.6,0] on infinity, "
+        "the first CSV row otherwise)",
+    )
+    r.add_argument(
+        "--randomization",
+        default="default",
+        choices=["default", "none", "physical"],
+        help="what the seed draws: 'default' = a small start-pose noise (+-2 mm, +-2 mrad), 'none' = the paper's "
+        "exact start, the same for every seed, 'physical' = the start noise plus floor friction, payload and push "
+        "direction (default: default)",
+    )
+    r.add_argument(
+        "--seed",
+        type=seed,
+        default=0,
+        help="seed passed to env.reset (it draws the scenario), an integer >= 0 (default: 0)",
+    )
+    r.add_argument(
+        "--seeds",
+        type=count("seed count", MAX_SEEDS),
+        default=1,
+        metavar="N",
+        help="run seeds SEED..SEED+N-1 and print each metric's mean +- sd and 95 %% bootstrap CI instead of one "
+        f"run's metrics; no recording (at most {MAX_SEEDS}; default: 1)",
+    )
+    add_engine_options(r, "runs of --seeds N")
+    add_output_options(r)
+    r.add_argument(
+        "--metrics-json",
+        type=file_name,
+        default=None,
+        metavar="FILE",
+        help="also write the metrics (plus termination_reason, end_time_s; with --seeds, every run and the "
+        "summary) as JSON to FILE; '-' = stdout, the table then goes to stderr",
+    )
+    r.set_defaults(run=run)
+
+
+def _add_controller_options(r: argparse.ArgumentParser) -> None:
     r.add_argument(
         "--controller",
         default="anfis-mpc",
@@ -66,7 +116,8 @@ def add_parser(sub) -> None:
         "--q",
         type=positive("q"),
         default=None,
-        help="fixed weight ratio q = q_x/q_phi = q_y/q_phi for --controller mpc [-] (default: the path's, 25 on circle, 15 on infinity)",
+        help="fixed weight ratio q = q_x/q_phi = q_y/q_phi for --controller mpc [-] (default: the path's, 25 on "
+        "circle, 15 on infinity)",
     )
     r.add_argument(
         "--anfis",
@@ -80,44 +131,9 @@ def add_parser(sub) -> None:
         type=q_range,
         default=None,
         metavar="LOW,HIGH",
-        help="range the ANFIS output q is clipped to (default: the path's, 13,50 on circle, 9,15 on infinity, 13,50 for a CSV path)",
+        help="range the ANFIS output q is clipped to (default: the path's, 13,50 on circle, 9,15 on infinity, "
+        "13,50 for a CSV path)",
     )
-    r.add_argument(
-        "--initial-pose",
-        type=pose,
-        default=None,
-        metavar="X,Y,PHI",
-        help="start pose [m, m, rad] (default: the path's, [0,0,0] on circle, [1.1,0.6,0] on infinity, the first CSV row otherwise)",
-    )
-    r.add_argument(
-        "--randomization",
-        default="default",
-        choices=["default", "none"],
-        help="what the seed draws: 'default' = a small start-pose noise (+-2 mm, +-2 mrad), 'none' = the paper's exact start, the same for every seed (default: default)",
-    )
-    r.add_argument(
-        "--seed",
-        type=seed,
-        default=0,
-        help="seed passed to env.reset (it draws the scenario), an integer >= 0 (default: 0)",
-    )
-    r.add_argument(
-        "--seeds",
-        type=count("seed count", MAX_SEEDS),
-        default=1,
-        metavar="N",
-        help=f"run seeds SEED..SEED+N-1 and print each metric's mean +- sd and 95 %% bootstrap CI instead of one run's metrics; no recording (at most {MAX_SEEDS}; default: 1)",
-    )
-    add_engine_options(r, "runs of --seeds N")
-    add_output_options(r)
-    r.add_argument(
-        "--metrics-json",
-        type=file_name,
-        default=None,
-        metavar="FILE",
-        help="also write the metrics (plus termination_reason, end_time_s; with --seeds, every run and the summary) as JSON to FILE; '-' = stdout, the table then goes to stderr",
-    )
-    r.set_defaults(run=run)
 
 
 def _spec(args: argparse.Namespace):
@@ -142,6 +158,7 @@ def _spec(args: argparse.Namespace):
         initial_pose=args.initial_pose,
         mpc=mpc_overrides(args),
         randomization=args.randomization,
+        **sensing_fields(args),
     )
 
 
@@ -150,7 +167,8 @@ def _notes(args: argparse.Namespace, spec, env, say) -> None:
     if env.frame_period is not None and abs(env.frame_period * spec.frame_rate - 1.0) > 0.02:
         asked = "--frame-rate" if spec.frame_rate == args.frame_rate else "--video-fps"
         say(
-            f"note: frames are recorded every {env.frame_period * 1e3:.0f} ms ({1.0 / env.frame_period:.1f} Hz), the nearest multiple of the physics step to {asked} {spec.frame_rate:g}"
+            f"note: frames are recorded every {env.frame_period * 1e3:.0f} ms ({1.0 / env.frame_period:.1f} Hz), "
+            f"the nearest multiple of the physics step to {asked} {spec.frame_rate:g}"
         )
     if env.path.time_span is not None:
         first, last = env.path.time_span
@@ -158,7 +176,8 @@ def _notes(args: argparse.Namespace, spec, env, say) -> None:
             say(f"note: the path's CSV starts at t = {first:g} s; before that the reference holds its first pose")
         if last < args.duration:
             say(
-                f"note: the path's CSV ends at t = {last:g} s; after that the reference holds its last pose (the run is {args.duration:g} s)"
+                f"note: the path's CSV ends at t = {last:g} s; after that the reference holds its last pose "
+                f"(the run is {args.duration:g} s)"
             )
 
 
@@ -183,17 +202,15 @@ def run(args: argparse.Namespace) -> int:
         with stdout_to_stderr() if json_to_stdout else nullcontext():
             metrics, result = _run(args, spec, live, say)
         if args.metrics_json:
-            write_json(
-                args.metrics_json,
-                {**metrics, "termination_reason": result.termination_reason, "end_time_s": float(result.t[-1])},
-                "metrics JSON",
-            )
+            end = {"termination_reason": result.termination_reason, "end_time_s": float(result.t[-1])}
+            write_json(args.metrics_json, {**metrics, **end}, "metrics JSON")
         if args.serve is not None:
             keep_serving(live, say)
     if result.termination_reason.startswith("physics_fault"):
         say_error(
             args.command,
-            f"{result.termination_reason} at t = {result.t[-1]:g} s (seed {spec.seed}); the outputs cover the run up to it",
+            f"{result.termination_reason} at t = {result.t[-1]:g} s (seed {spec.seed}); "
+            "the outputs cover the run up to it",
         )
         return EXIT_PHYSICS_FAULT
     return 0
@@ -204,7 +221,11 @@ def _run(args: argparse.Namespace, spec, live, say) -> tuple[dict, object]:
     from mecanum_sim.runs.experiments import make_controller, make_env
     from mecanum_sim.runs.runner import run_episode
 
-    env = make_env(spec)
+    with warnings.catch_warnings(record=True) as caught:  # the env's notes (e.g. a duration cut) as notes
+        warnings.simplefilter("always", UserWarning)
+        env = make_env(spec)
+    for w in caught:
+        say(f"note: {w.message}")
     controller = make_controller(spec, env)
     recorder, target = outputs.recorder(args, env, live)
     _notes(args, spec, env, say)
@@ -218,13 +239,28 @@ def _run(args: argparse.Namespace, spec, live, say) -> tuple[dict, object]:
     }
     result = run_episode(env, controller, recorder=recorder, seed=spec.seed, metadata=meta)
     wall = time.perf_counter() - t0
-    metrics = finite_or_none(result.metrics.to_dict())
+    metrics = finite_or_none(result.all_metrics())
+    _report(spec, env, result, wall, metrics, say)
+    if target is not None:
+        say(f"recording: {target}  (open with: rerun {target})")
+    if args.connect is not None:
+        say(f"recording streamed to the viewer at {live.url}")
+    outputs.write_video_of(args, env, result, say)
+    return metrics, result
+
+
+def _report(spec, env, result, wall: float, metrics: dict, say) -> None:
+    """The run's summary line, warnings, push, the true metrics and, beside them, what the robot believed."""
+    from mecanum_sim.task.belief_metrics import BELIEF_METRIC_LABELS
+
     say(
-        f"path {env.path.name} | controller {spec.label()} | backend {env.backend} | {result.t[-1]:g} s simulated in {wall:.2f} s wall | end: {result.termination_reason}"
+        f"path {env.path.name} | controller {spec.label()} | backend {env.backend} | feedback {env.feedback} | "
+        f"{result.t[-1]:g} s simulated in {wall:.2f} s wall | end: {result.termination_reason}"
     )
     if result.termination_reason != "duration":
         say(
-            f"WARNING: the episode ended early at t = {result.t[-1]:g} s ({result.termination_reason}); the metrics cover only that part"
+            f"WARNING: the episode ended early at t = {result.t[-1]:g} s ({result.termination_reason}); "
+            "the metrics cover only that part"
         )
     if result.push is not None:
         how = (
@@ -233,10 +269,7 @@ def _run(args: argparse.Namespace, spec, live, say) -> tuple[dict, object]:
             else "applied as an instantaneous jump (kinematic backend)"
         )
         say(f"push: {env.disturbance.describe()}, {how}")
-    say(metrics_table(metrics))
-    if target is not None:
-        say(f"recording: {target}  (open with: rerun {target})")
-    if args.connect is not None:
-        say(f"recording streamed to the viewer at {live.url}")
-    outputs.write_video_of(args, env, result, say)
-    return metrics, result
+    say(metrics_table({k: v for k, v in metrics.items() if k not in BELIEF_METRIC_LABELS}))
+    if result.belief_metrics is not None:
+        say(f"what the robot believed ({env.feedback} estimate; the true metrics above are what happened):")
+        say(metrics_table({k: metrics[k] for k in BELIEF_METRIC_LABELS}, BELIEF_METRIC_LABELS))

@@ -8,8 +8,9 @@ under a temporary name in the target folder and renamed on success
 (:func:`mecanum_sim.io.files.atomic_output`); any failure removes the temporary
 file and raises :class:`~mecanum_sim.errors.RecordingError`. This module,
 :mod:`mecanum_sim.io.recording_scene` (the model's bodies and geoms, the
-blueprint) and :mod:`mecanum_sim.io.recording_live` hold every line of Rerun code
-in the project.
+blueprint), :mod:`mecanum_sim.io.recording_sensing` (estimate, fixes, covariance,
+raw sensor streams) and :mod:`mecanum_sim.io.recording_live` hold every line of
+Rerun code in the project.
 
 What is logged (timelines ``sim_time`` [s] and ``step``, the control step k;
 a body frame between two control samples belongs to the step it leads up to):
@@ -33,9 +34,7 @@ a body frame between two control samples belongs to the step it leads up to):
   metrics and the scenario also as recording properties.
 
 Time series and body transforms are sent with ``send_columns``, one call per
-entity: for the 45 bodies x 1501 frames of a 30 s run at 50 Hz that took
-0.05 s here, against 6.1 s for one ``log`` call per body and frame. The static
-geometry (~90 small archetypes) is the largest remaining cost (~50 ms).
+entity (not one ``log`` call per body and frame);
 ``benchmarks/bench_recording.py`` measures a recorded rollout against an
 unrecorded one.
 """
@@ -66,6 +65,7 @@ from mecanum_sim.io.recording_scene import (
     time_index,
     xyzw,
 )
+from mecanum_sim.io.recording_sensing import log_sensing
 from mecanum_sim.physics.model import WHEEL_NAMES
 
 __all__ = ["Recorder", "TIMELINE", "WHEELS"]
@@ -360,7 +360,7 @@ def _markdown(result) -> str:
         text = json.dumps(value, default=str) if isinstance(value, (dict, list, tuple)) else str(value)
         lines.append(f"| {key} | {text.replace('|', '/')} |")
     lines += [f"| termination | {result.termination_reason} |", "", "# Metrics", "", "| metric | value |", "|---|---|"]
-    for key, value in result.metrics.to_dict().items():
+    for key, value in result.all_metrics().items():
         lines.append(f"| {key} | {value:.6g} |" if isinstance(value, float) else f"| {key} | {value} |")
     lines += ["", "# Versions", "", "| package | version |", "|---|---|"]
     lines += [f"| {k} | {v} |" for k, v in {**versions, "rerun-sdk": rr.__version__}.items()]
@@ -373,7 +373,7 @@ def _log_metadata(rec: rr.RecordingStream, result) -> None:
     rec.send_recording_name(
         f"{meta.get('path', 'path')} / {meta.get('controller', 'controller')} / {meta.get('backend', 'backend')}"
     )
-    metrics = {k: v for k, v in result.metrics.to_dict().items() if isinstance(v, (int, float))}
+    metrics = {k: v for k, v in result.all_metrics().items() if isinstance(v, (int, float))}
     rec.send_property("metrics", rr.AnyValues(**metrics))
     scenario = {k: v for k, v in (meta.get("scenario") or {}).items() if v is not None}
     if scenario:
@@ -386,5 +386,6 @@ def _log_rollout(rec: rr.RecordingStream, result, model: mujoco.MjModel) -> None
     _log_bodies(rec, result, model)
     _log_paths(rec, result, model)
     _log_series(rec, result)
+    log_sensing(rec, result, WHEELS)
     _log_events(rec, result, model)
     _log_metadata(rec, result)

@@ -20,6 +20,8 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 __all__ = [
+    "ESTIMATE",
+    "FIXES",
     "STEP_TIMELINE",
     "TIMELINE",
     "TRAJECTORY",
@@ -41,6 +43,9 @@ TIMELINE = "sim_time"
 STEP_TIMELINE = "step"
 #: Entity of the driven trajectory: one segment per frame, accumulated by the view (see :func:`blueprint`).
 TRAJECTORY = "world/trajectory"
+#: Entities of the estimated trajectory (one segment per control step) and of the fixes, accumulated alike.
+ESTIMATE = "world/estimate"
+FIXES = "world/fixes"
 
 _FLOOR_MARGIN = 1.0  # floor extent beyond the paths when the model's plane is infinite [m]
 
@@ -229,7 +234,7 @@ def step_of(ts: np.ndarray, period_s: float) -> np.ndarray:
 
 
 def time_index(ts: np.ndarray, period_s: float) -> list:
-    """The index columns of samples at times ``ts`` [s]: ``sim_time`` and the control ``step`` (period ``period_s`` [s])."""
+    """The index columns of samples at times ``ts`` [s]: ``sim_time`` and the control ``step`` (period [s])."""
     ts = np.asarray(ts, dtype=float)
     return [rr.TimeColumn(TIMELINE, duration=ts), rr.TimeColumn(STEP_TIMELINE, sequence=step_of(ts, period_s))]
 
@@ -240,16 +245,17 @@ def chassis_body(model: mujoco.MjModel) -> int:
 
 
 def blueprint(model: mujoco.MjModel) -> rrb.Blueprint:
-    """3D view beside the dl and dphi plots; q, wheels, slip, solver, events and metadata in tabs."""
+    """3D view beside the dl and dphi plots; q, wheels, slip, solver, sensing, events and metadata in tabs."""
     overrides = {path: rrb.EntityBehavior(visible=False) for path in _collision_hidden(model)}
     # The trajectory is logged as one short segment per frame (linear in the run's length); the
     # view shows every segment from the start up to the time cursor, so the path grows as it plays.
-    overrides[TRAJECTORY] = [
+    up_to_cursor = [
         rrb.VisibleTimeRange(
             timeline, start=rrb.TimeRangeBoundary.infinite(), end=rrb.TimeRangeBoundary.cursor_relative()
         )
         for timeline in (TIMELINE, STEP_TIMELINE)
     ]
+    overrides.update({TRAJECTORY: up_to_cursor, ESTIMATE: up_to_cursor, FIXES: up_to_cursor})
     scene = rrb.Spatial3DView(name="Chassis", origin="world", overrides=overrides)
     errors = rrb.Vertical(
         rrb.TimeSeriesView(name="dl [cm]", origin="errors", contents=["$origin/dl", "$origin/dl_signed"]),
@@ -272,6 +278,14 @@ def blueprint(model: mujoco.MjModel) -> rrb.Blueprint:
             rrb.TimeSeriesView(name="iterations", origin="solver/iterations"),
             rrb.TimeSeriesView(name="ok", origin="solver/ok"),
             name="solver",
+        ),
+        rrb.Vertical(
+            rrb.TimeSeriesView(name="believed dl, dphi", origin="belief"),
+            rrb.TimeSeriesView(name="estimate - truth", origin="estimate_error"),
+            rrb.TimeSeriesView(name="gyro z [rad/s]", origin="sensors/gyro_z"),
+            rrb.TimeSeriesView(name="accelerometer [m/s^2]", origin="sensors/accel"),
+            rrb.TimeSeriesView(name="encoder rates [counts/s]", origin="sensors/encoder_rate"),
+            name="sensing",
         ),
         rrb.TextLogView(name="events", contents=["events", "solver/status"]),
         rrb.TextDocumentView(name="metadata", origin="run/metadata"),

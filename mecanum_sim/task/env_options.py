@@ -36,6 +36,7 @@ __all__ = [
     "check_render_mode",
     "episode_steps",
     "floor_friction",
+    "read_sensor_file",
     "render_modes",
     "sensor_spec",
 ]
@@ -76,14 +77,15 @@ def sensor_spec(sensors: Any, feedback: str, physics_dt_s: float, episode_s: flo
     elif isinstance(sensors, dict):
         spec = SensorSpec.from_dict(sensors)
     elif isinstance(sensors, (str, os.PathLike)):
-        spec = SensorSpec.from_dict(_read_json(os.fspath(sensors)))
+        spec = SensorSpec.from_dict(read_sensor_file(os.fspath(sensors)))
     else:
         raise ConfigError(f"sensors must be a SensorSpec, a dict, a JSON file name or None, got {sensors!r}")
     spec.validate(physics_dt_s, episode_s)
     return spec
 
 
-def _read_json(file: str) -> dict:
+def read_sensor_file(file: str) -> dict:
+    """The JSON object of SensorSpec fields in ``file`` (one-line ConfigError if unreadable or not an object)."""
     try:
         with open(file, encoding="utf-8") as f:
             doc = json.load(f)

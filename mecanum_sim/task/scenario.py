@@ -58,7 +58,7 @@ Range = tuple[float, float]
 #: ``randomization="physical"``: factor range on the model's floor friction [-].
 PHYSICAL_FRICTION_FACTOR = (0.75, 1.25)
 #: ``randomization="physical"``: payload range [kg] and half-width of its centre-of-mass offset [m].
-PHYSICAL_PAYLOAD_KG = (0.0, 10.0)
+PHYSICAL_PAYLOAD_KG = (0.0, 5.0)
 PHYSICAL_COM_OFFSET_M = 0.05
 
 
