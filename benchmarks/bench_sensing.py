@@ -1,9 +1,10 @@
 """CPU cost of simulated sensing and estimation in a default rollout (``mecanum-sim rollout``'s defaults).
 
 Runs the same rollout with ``feedback="truth"`` and ``feedback="ekf"`` interleaved, ``--repeats`` times each,
-and prints the median process CPU time of each, their ratio, and the CPU spent inside the sensing path itself
-(the backend's per-period stream, the sensor models and the estimator), timed around those calls. The issue's
-target: sensing plus estimation <= 10 % of a default rollout's CPU.
+and prints the median process CPU time of each, their ratio, and the CPU spent inside the sensing path itself:
+the sensor models and the estimator and the stream's assembly, timed around those calls, plus the backend's
+per-step sensordata copies and end-of-period ``mj_forward`` (each timed on the real model, times their
+count). The issue's target: sensing plus estimation <= 10 % of a default rollout's CPU.
 
 Run: ``python benchmarks/bench_sensing.py [--repeats 5] [--feedback ekf] [--duration 30]``.
 """
@@ -13,6 +14,9 @@ from __future__ import annotations
 import argparse
 import statistics
 import time
+import timeit
+
+import numpy as np
 
 from mecanum_sim.physics.robot import SensorIndex
 from mecanum_sim.runs.experiments import RolloutSpec, run_spec
@@ -38,6 +42,26 @@ class _Timer:
         setattr(owner, name, timed)
 
 
+def collection_cpu(duration_s: float, repeats: int = 2000) -> float:
+    """Process CPU [s] the backend's stream adds to a ``duration_s`` run: a sensordata row copy per physics step
+    and an ``mj_forward`` per control period, each timed on the real model (min of several timings)."""
+    import mujoco
+
+    from mecanum_sim.task.env import MecanumTrackEnv
+
+    env = MecanumTrackEnv(duration=duration_s, disturbance=None, randomization="none")
+    m, d = env.model, env.data
+    env.reset(seed=0)
+    rows, sensordata = np.empty((env.physics.n_sub + 1, m.nsensordata)), d.sensordata
+
+    def copy():
+        rows[3] = sensordata
+
+    per_copy = min(timeit.repeat(copy, number=repeats, repeat=5)) / repeats
+    per_forward = min(timeit.repeat(lambda: mujoco.mj_forward(m, d), number=50, repeat=5)) / 50
+    return env.n_steps * (env.physics.n_sub * per_copy + per_forward)
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=5)
@@ -59,12 +83,16 @@ def main(argv=None) -> int:
             cpu[fb].append(time.process_time() - t0)
             if fb != "truth":
                 inside.append(timer.total)
+    collect = collection_cpu(args.duration)
     truth, sensed = statistics.median(cpu["truth"]), statistics.median(cpu[args.feedback])
-    share = statistics.median(inside) / truth
+    sensing = statistics.median(inside) + collect
+    share = sensing / truth
     print(f"default rollout, {args.duration:g} s, {args.repeats} interleaved repeats (median process CPU):")
     print(f"  feedback=truth            {truth:.3f} s")
     print(f"  feedback={args.feedback:<16s} {sensed:.3f} s   ratio {sensed / truth:.3f}")
-    print(f"  inside the sensing path   {statistics.median(inside):.3f} s   = {100 * share:.1f} % of the truth rollout")
+    print(f"  sensor models, estimator  {statistics.median(inside):.3f} s")
+    print(f"  backend stream collection {collect:.3f} s")
+    print(f"  sensing + estimation      {sensing:.3f} s   = {100 * share:.1f} % of the truth rollout")
     return 0
 
 

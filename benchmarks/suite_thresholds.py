@@ -2,7 +2,9 @@
 
 Checks that each task's ``reward_threshold`` lies strictly between what the
 project's MPC reaches (worst of the seeds) and what the zero action reaches
-(best of the seeds). Run: ``python benchmarks/suite_thresholds.py [--seeds N] [--tasks a,b]``.
+(best of the seeds). Every policy sees what the task's robot sees (``info["estimate"]``: the truth
+only with ``feedback="truth"``). Run: ``python benchmarks/suite_thresholds.py [--seeds N] [--tasks a,b]``
+(``--tasks sensing``: the sensing twins).
 """
 
 from __future__ import annotations
@@ -16,7 +18,7 @@ import numpy as np
 import mecanum_sim  # noqa: F401  (registers the suite)
 from controllers import MPCConfig, MPCController
 from mecanum_sim.runs.runner import REFERENCE_MARGIN_STEPS
-from mecanum_sim.task.suite import TASKS
+from mecanum_sim.task.suite import SENSING, TASKS
 
 
 def episode_return(env, policy: str, seed: int) -> tuple[float, bool]:
@@ -33,12 +35,12 @@ def episode_return(env, policy: str, seed: int) -> tuple[float, bool]:
     total, k = 0.0, 0
     while True:
         if policy == "mpc":
-            action = mpc.step(k, info["pose"]).u
+            action = mpc.step(k, info["estimate"]).u
         elif policy == "zero":
             action = np.zeros(base.robot.n_wheels)
         else:  # drive straight away from the reference at full speed
-            d = info["pose"][:2] - info["reference"][:2]
-            c, s = np.cos(info["pose"][2]), np.sin(info["pose"][2])
+            d = info["estimate"][:2] - info["reference"][:2]
+            c, s = np.cos(info["estimate"][2]), np.sin(info["estimate"][2])
             body = np.array([c * d[0] + s * d[1], -s * d[0] + c * d[1], 0.0]) / (np.linalg.norm(d) + 1e-9)
             action = away @ body
             action = action * base.robot.wheel_speed_max / np.abs(action).max()
@@ -55,10 +57,9 @@ def main(argv=None) -> int:
     parser.add_argument("--tasks", default=",".join(TASKS))
     args = parser.parse_args(argv)
     bad = 0
-    print(
-        f"{'task':28s} {'threshold':>9s} {'mpc min':>8s} {'mpc mean':>8s} {'zero max':>8s} {'away max':>8s} {'mpc success':>11s}"
-    )
-    for name in args.tasks.split(","):
+    header = ("threshold", "mpc min", "mpc mean", "zero max", "away max", "mpc success")
+    print(f"{'task':36s} " + " ".join(f"{h:>9s}" for h in header))
+    for name in SENSING if args.tasks == "sensing" else args.tasks.split(","):
         task = TASKS[name]
         env = gym.make(task.env_id)
         res = {p: [episode_return(env, p, s) for s in range(args.seeds)] for p in ("mpc", "zero", "away")}
@@ -68,9 +69,8 @@ def main(argv=None) -> int:
         ok = task.reward_threshold is not None and mpc.min() > task.reward_threshold > zero
         bad += not ok
         succ = sum(s for _, s in res["mpc"])
-        print(
-            f"{name:28s} {task.reward_threshold!s:>9s} {mpc.min():8.2f} {mpc.mean():8.2f} {zero:8.2f} {away:8.2f} {succ:>5d}/{args.seeds:<5d}{'' if ok else '  <-- threshold not between'}"
-        )
+        values = f"{mpc.min():9.2f} {mpc.mean():9.2f} {zero:9.2f} {away:9.2f} {succ:>5d}/{args.seeds:<5d}"
+        print(f"{name:36s} {task.reward_threshold!s:>9s} {values}{'' if ok else '  <-- threshold not between'}")
     return 1 if bad else 0
 
 

@@ -10,7 +10,7 @@ import pytest
 
 import mecanum_sim  # noqa: F401
 from mecanum_sim.task.env import MecanumTrackEnv
-from mecanum_sim.task.suite import BENCHMARKING, TASKS, task
+from mecanum_sim.task.suite import BENCHMARKING, SENSING, TASKS, task
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "benchmarks"))
 from suite_thresholds import episode_return  # noqa: E402
@@ -23,7 +23,8 @@ def test_every_task_is_registered_with_limits():
         assert spec.reward_threshold == t.reward_threshold is not None
         assert t.env_id.endswith("-v1")
     assert "MecanumTrack-v0" in gym.registry and "MecanumTrack-v1" in gym.registry
-    assert set(BENCHMARKING) | {f"{n}_kinematic" for n in BENCHMARKING} == set(TASKS)
+    twinned = [n for n in BENCHMARKING if not n.endswith("_odometry")]  # the 0.3 floor has no kinematic twin
+    assert set(BENCHMARKING) | {f"{n}_kinematic" for n in twinned} == set(TASKS)
     with pytest.raises(mecanum_sim.ConfigError, match="Unknown task 'strafing'"):
         task("strafing")
 
@@ -101,3 +102,33 @@ def test_is_success_only_at_episode_end():
 def test_dt_is_the_control_period():
     env = gym.make(TASKS["strafe_kinematic"].env_id)
     assert env.unwrapped.dt == 0.5
+
+
+def test_every_family_has_sensing_twins():
+    families = [n for n in BENCHMARKING if not n.endswith(("_ekf", "_odometry"))]
+    for name in families:
+        ekf, odometry = TASKS[f"{name}_ekf"], TASKS[f"{name}_odometry"]
+        assert ekf.kwargs["feedback"] == "ekf" and TASKS[f"{name}_ekf_kinematic"].kwargs["backend"] == "kinematic"
+        assert "randomization" in ekf.kwargs and ekf.max_episode_steps == TASKS[name].max_episode_steps
+        assert odometry.kwargs["feedback"] == "odometry" and odometry.kwargs["variant"] == "low_friction"
+    assert set(SENSING) == {n for n in TASKS if "_ekf" in n or n.endswith("_odometry")}
+    assert TASKS["circle_ekf"].env_id == "MecanumCircleEKF-v1"
+
+
+def test_a_sensing_task_feeds_the_estimate():
+    env = gym.make(TASKS["strafe_odometry"].env_id)
+    _, info = env.reset(seed=0)
+    for _ in range(3):
+        _, _, _, _, info = env.step(np.full(4, 2.0))
+    assert env.unwrapped.feedback == "odometry" and not np.array_equal(info["estimate"], info["pose"])
+
+
+@pytest.mark.slow
+def test_check_env_passes_with_defaults_for_every_registered_id():
+    """Gymnasium's checker, render modes included, on this (possibly headless) machine."""
+    from gymnasium.utils.env_checker import check_env
+
+    for t in TASKS.values():
+        env = gym.make(t.env_id)
+        check_env(env.unwrapped)
+        env.close()

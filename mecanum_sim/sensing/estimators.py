@@ -90,20 +90,23 @@ class TruthEstimator:
         return PoseEstimate(meas.t_end, np.array(meas.true_pose, dtype=float), np.zeros((3, 3)))
 
 
-@dataclass
+@dataclass(slots=True)
 class _Interval:
     """One encoder interval: inputs, and the state after it (and after the fixes inside it)."""
 
     t_a: float
     t_b: float
-    d: np.ndarray
+    d: tuple[float, float, float]
     g: float
-    x: np.ndarray | None = None
-    P: np.ndarray | None = None
+    x: tuple | None = None
+    P: tuple | None = None
 
 
 class _Filter:
     """Dead reckoning with optional fix updates (module docstring); the class attributes pick the estimator.
+
+    Internally x is a tuple of 4 floats and P a 4 x 4 tuple of tuples (the prediction runs at the encoder rate
+    in plain Python arithmetic, cheaper than numpy on 4 x 4 matrices); numpy at the fixes and at the output.
 
     Attributes:
         gyro_heading: Heading from the gyro (and a bias state), else from the encoders.
@@ -123,15 +126,25 @@ class _Filter:
             raise ConfigError("wheel_to_body must map the wheels to all of vx, vy and omega")
         self.spec, self._m = spec, m
         self._shape, self._lever = mmt / scale, math.sqrt(scale / mmt[2, 2])
+        upper = self._shape.tolist()
+        self._shape_upper = (tuple(upper[0]), (upper[1][1], upper[1][2], upper[2][2]))
+        self._noise = (
+            2.0 * spec.slip_correlation_s,
+            spec.slip_fraction,
+            spec.slip_floor_mps,
+            spec.gyro_noise_density**2,
+            spec.gyro_bias_random_walk**2,
+        )
         self._quantum = 2.0 * math.pi / spec.encoder_counts_per_rev
         self._r = np.diag(np.square([spec.fix_sigma_xy_m, spec.fix_sigma_xy_m, spec.fix_sigma_phi_rad]) + 1e-12)
         self._horizon = spec.fix_latency_s + 2.0 / spec.encoder_rate_hz + 1e-6 if self.use_fixes else -math.inf
-        self._base: tuple[float, np.ndarray, np.ndarray] | None = None
+        self._base: tuple[float, tuple, tuple] | None = None
 
     def reset(self, pose0: np.ndarray, t0: float, wheel_counts0: np.ndarray) -> None:
         """Start at the known pose0 [m, m, rad] at t0 [s] with the encoder counts (W,) read at t0."""
         var_b = self.spec.gyro_bias_sigma**2 if self.gyro_heading else 0.0
-        self._base = (float(t0), np.array([*np.asarray(pose0, dtype=float), 0.0]), np.diag([0.0, 0.0, 0.0, var_b]))
+        x0 = (*np.asarray(pose0, dtype=float).tolist(), 0.0)
+        self._base = (float(t0), x0, tuple(map(tuple, np.diag([0.0, 0.0, 0.0, var_b]).tolist())))
         self._steps: list[_Interval] = []
         self._fixes: list[tuple[float, np.ndarray]] = []
         self._done, self._last = 0, None
@@ -142,7 +155,7 @@ class _Filter:
     @property
     def state(self) -> tuple[np.ndarray, np.ndarray]:
         """The full state [x, y, phi, b] (4,) and its covariance (4, 4) at the last update's t_end."""
-        return self._state[1].copy(), self._state[2].copy()
+        return np.array(self._state[1]), np.array(self._state[2])
 
     def update(self, meas: Measurements) -> PoseEstimate:
         """Take one period's readings; returns the estimate at ``meas.t_end``."""
@@ -164,12 +177,13 @@ class _Filter:
         self._prune(meas.t_end)
         t, x, p = self._checkpoint(len(self._steps))
         if meas.t_end > t:  # continue the last encoder velocity (none yet: standing) and the gyro to t_end
-            d = self._last.d * ((meas.t_end - t) / (self._last.t_b - self._last.t_a)) if self._last else np.zeros(3)
-            x, p = self._predict(x, p, d, self._gyro_increments([t, meas.t_end])[0], meas.t_end - t)
+            last = self._last
+            d = _scaled(last.d, (meas.t_end - t) / (last.t_b - last.t_a)) if last else (0.0, 0.0, 0.0)
+            x, p = self._predict(x, p, d, float(self._gyro_increments([t, meas.t_end])[0]), meas.t_end - t)
         self._state = (meas.t_end, x, p)
-        return PoseEstimate(meas.t_end, x[:3].copy(), p[:3, :3].copy())
+        return PoseEstimate(meas.t_end, np.array(x[:3]), np.array(p)[:3, :3])
 
-    def _checkpoint(self, i: int) -> tuple[float, np.ndarray, np.ndarray]:
+    def _checkpoint(self, i: int) -> tuple[float, tuple, tuple]:
         """(t, x, P) after the first i kept intervals; the base for i = 0."""
         return (self._steps[i - 1].t_b, self._steps[i - 1].x, self._steps[i - 1].P) if i else self._base
 
@@ -179,8 +193,8 @@ class _Filter:
             return
         ts = np.concatenate(([self._enc[0]], t))
         dtheta = np.diff(np.vstack((self._enc[1], counts)), axis=0) * self._quantum
-        d, g = dtheta @ self._m.T, self._gyro_increments(ts)
-        self._steps += [_Interval(float(ts[i]), float(ts[i + 1]), d[i], float(g[i])) for i in range(t.size)]
+        d, g, ts = (dtheta @ self._m.T).tolist(), self._gyro_increments(ts).tolist(), ts.tolist()
+        self._steps += [_Interval(ts[i], ts[i + 1], tuple(d[i]), g[i]) for i in range(t.size)]
         self._last = self._steps[-1]
         self._enc = (float(t[-1]), counts[-1])
         keep = max(int(np.searchsorted(self._gyro_t, t[-1], side="right")) - 1, 0)
@@ -191,10 +205,13 @@ class _Filter:
         ts, gt, gz = np.asarray(ts, dtype=float), self._gyro_t, self._gyro_z
         if gt.size == 0:
             return np.zeros(ts.size - 1)
-        knots = np.union1d(ts, gt[(gt > ts[0]) & (gt < ts[-1])])
-        vals = np.interp(knots, gt, gz)
-        cum = np.concatenate(([0.0], np.cumsum(0.5 * (vals[1:] + vals[:-1]) * np.diff(knots))))
-        return np.diff(cum[np.searchsorted(knots, ts)])
+        # The primitive from gt[0]: trapezoids up to the sample before t, then the partial segment.
+        cum = np.concatenate(([0.0], np.cumsum(0.5 * (gz[1:] + gz[:-1]) * np.diff(gt))))
+        slope = np.concatenate((np.diff(gz) / np.diff(gt), [0.0]))
+        j = np.clip(np.searchsorted(gt, ts, side="right") - 1, 0, gt.size - 1)
+        h = ts - gt[j]
+        primitive = np.where(ts < gt[0], h * gz[0], cum[j] + h * (gz[j] + 0.5 * slope[j] * h))
+        return np.diff(primitive)
 
     def _replay(self, start: int) -> None:
         """Recompute the states of intervals start.. from the state before them, with the fixes inside them."""
@@ -206,12 +223,14 @@ class _Filter:
             while j < len(fixes) and fixes[j][0] <= step.t_b:
                 t_m, z = fixes[j]
                 frac = (t_m - t_now) / span
-                x, p = self._predict(x, p, step.d * frac, step.g * frac, t_m - t_now)
+                x, p = self._predict(x, p, _scaled(step.d, frac), step.g * frac, t_m - t_now)
                 x, p = self._correct(x, p, z)
                 t_now, j = t_m, j + 1
-            if t_now < step.t_b:
+            if t_now == step.t_a:  # no fix inside: the whole interval
+                x, p = self._predict(x, p, step.d, step.g, span)
+            elif t_now < step.t_b:
                 frac = (step.t_b - t_now) / span
-                x, p = self._predict(x, p, step.d * frac, step.g * frac, step.t_b - t_now)
+                x, p = self._predict(x, p, _scaled(step.d, frac), step.g * frac, step.t_b - t_now)
             step.x, step.P = x, p
         self._done = len(self._steps)
 
@@ -225,35 +244,65 @@ class _Filter:
             self._steps, self._done = self._steps[n:], self._done - n
             self._fixes = [f for f in self._fixes if f[0] > old.t_b]
 
-    def _predict(self, x: np.ndarray, p: np.ndarray, d: np.ndarray, g: float, dt: float) -> tuple[np.ndarray, ...]:
-        """One prediction over dt [s] with body displacement d (3,) and gyro increment g [rad]."""
-        sp, (px, py, phi, bias), (bx, by, bphi) = self.spec, x.tolist(), d.tolist()
+    def _predict(self, x: tuple, p: tuple, d: tuple, g: float, dt: float) -> tuple[tuple, tuple]:
+        """One prediction over dt [s] with body displacement d (3,) and gyro increment g [rad].
+
+        F = [[1, 0, a, b], [0, 1, c, e], [0, 0, 1, h], [0, 0, 0, 1]] (b = e = h = 0 with the encoder heading)
+        and Q = k G S G^T (G = blkdiag(c Rot, 1), S symmetric) are written out element by element.
+        """
+        (px, py, phi, bias), (bx, by, bphi) = x, d
+        two_tau, fraction, floor, gyro_psd, bias_psd = self._noise
         dphi = g - bias * dt if self.gyro_heading else bphi
         half = 0.5 * dphi
         c = math.sin(half) / half if half else 1.0
         cs, sn = c * math.cos(phi + half), c * math.sin(phi + half)
         dx, dy = cs * bx - sn * by, sn * bx + cs * by
         speed = (math.hypot(bx, by) + self._lever * abs(bphi)) / dt
-        k = 2.0 * sp.slip_correlation_s * dt * (sp.slip_fraction * speed + sp.slip_floor_mps) ** 2
-        rot = np.array([[cs, -sn, 0.0], [sn, cs, 0.0], [0.0, 0.0, 1.0]])
-        q = np.zeros((4, 4))
+        k = two_tau * dt * (fraction * speed + floor) ** 2
+        a, c_ = -dy, dx
+        b, e, h = (0.5 * dt * dy, -0.5 * dt * dx, -dt) if self.gyro_heading else (0.0, 0.0, 0.0)
+        (p00, p01, p02, p03), (_, p11, p12, p13), (_, _, p22, p23), (_, _, _, p33) = p
+        r00, r01, r02, r03 = (
+            p00 + a * p02 + b * p03,
+            p01 + a * p12 + b * p13,
+            p02 + a * p22 + b * p23,
+            p03 + a * p23 + b * p33,
+        )
+        r11, r12, r13 = p11 + c_ * p12 + e * p13, p12 + c_ * p22 + e * p23, p13 + c_ * p23 + e * p33
+        r22, r23 = p22 + h * p23, p23 + h * p33
+        q00 = r00 + a * r02 + b * r03
+        q01 = r01 + c_ * r02 + e * r03
+        q02, q03 = r02 + h * r03, r03
+        q11 = r11 + c_ * r12 + e * r13
+        q12, q13 = r12 + h * r13, r13
+        q22, q23 = r22 + h * r23, r23
+        (s00, s01, s02), (s11, s12, s22) = self._shape_upper
+        g00, g01, g02 = cs * s00 - sn * s01, cs * s01 - sn * s11, cs * s02 - sn * s12  # rows of G S
+        g10, g11, g12 = sn * s00 + cs * s01, sn * s01 + cs * s11, sn * s02 + cs * s12
+        q00 += k * (g00 * cs - g01 * sn)
+        q01 += k * (g00 * sn + g01 * cs)
+        q11 += k * (g10 * sn + g11 * cs)
         if self.gyro_heading:
-            f = np.array([[1.0, 0.0, -dy, 0.5 * dt * dy], [0.0, 1.0, dx, -0.5 * dt * dx], [0, 0, 1, -dt], [0, 0, 0, 1]])
-            q[:2, :2] = k * (rot[:2, :2] @ self._shape[:2, :2] @ rot[:2, :2].T)
-            q[2, 2], q[3, 3] = sp.gyro_noise_density**2 * dt, sp.gyro_bias_random_walk**2 * dt
+            q22 += gyro_psd * dt
+            p33 += bias_psd * dt
         else:
-            f = np.array([[1.0, 0.0, -dy, 0.0], [0.0, 1.0, dx, 0.0], [0, 0, 1, 0], [0, 0, 0, 1]])
-            q[:3, :3] = k * (rot @ self._shape @ rot.T)
-        return np.array([px + dx, py + dy, phi + dphi, bias]), f @ p @ f.T + q
+            q02, q12, q22 = q02 + k * g02, q12 + k * g12, q22 + k * s22
+        cov = ((q00, q01, q02, q03), (q01, q11, q12, q13), (q02, q12, q22, q23), (q03, q13, q23, p33))
+        return (px + dx, py + dy, phi + dphi, bias), cov
 
-    def _correct(self, x: np.ndarray, p: np.ndarray, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def _correct(self, x: tuple, p: tuple, z: np.ndarray) -> tuple[tuple, tuple]:
         """The Kalman update with one pose fix z (3,)."""
+        x, p = np.array(x), np.array(p)
         nu = z - x[:3]
         nu[2] = (nu[2] + math.pi) % (2.0 * math.pi) - math.pi
         k = np.linalg.solve(p[:3, :3] + self._r, p[:3, :]).T
         a = np.eye(4)
         a[:, :3] -= k
-        return x + k @ nu, a @ p @ a.T + k @ self._r @ k.T
+        return tuple((x + k @ nu).tolist()), tuple(map(tuple, (a @ p @ a.T + k @ self._r @ k.T).tolist()))
+
+
+def _scaled(d: tuple, factor: float) -> tuple:
+    return (d[0] * factor, d[1] * factor, d[2] * factor)
 
 
 class OdometryEstimator(_Filter):

@@ -23,7 +23,17 @@ from mecanum_sim.sensing.spec import SensorSpec
 __all__ = ["RawStream", "Fix", "Measurements", "SensorSuite"]
 
 
-@dataclass(frozen=True)
+def _fields_equal(a, b) -> bool:
+    """Field-wise equality of two dataclasses of one type, arrays compared element-wise."""
+    if type(a) is not type(b):
+        return NotImplemented
+    return all(
+        np.array_equal(x, y) if isinstance(x, np.ndarray) else x == y
+        for x, y in zip(vars(a).values(), vars(b).values())
+    )
+
+
+@dataclass(frozen=True, eq=False)
 class Fix:
     """One absolute pose fix.
 
@@ -37,8 +47,11 @@ class Fix:
     t_available: float
     pose: np.ndarray
 
+    __eq__ = _fields_equal
+    __hash__ = None
 
-@dataclass(frozen=True)
+
+@dataclass(frozen=True, eq=False)
 class Measurements:
     """The sensor readings of one control period.
 
@@ -61,6 +74,9 @@ class Measurements:
     fixes: tuple[Fix, ...]
     true_pose: np.ndarray
     t_end: float
+
+    __eq__ = _fields_equal
+    __hash__ = None
 
 
 class SensorSuite:

@@ -5,7 +5,11 @@ Every task is ``MecanumTrackEnv`` with fixed keyword arguments, a time limit
 fixed-q MPC reaches and the zero action does not (``benchmarks/suite_thresholds.py``
 measures both and checks the thresholds). Each task has a kinematic twin
 (``...Kinematic-v1``): the same task on the paper's ideal model, a sanity check
-that separates control from slip. Use them as::
+that separates control from slip. Each family also has a realistic-sensing twin (``...EKF-v1`` and its
+kinematic twin ``...EKFKinematic-v1``: the controller and the observation get the EKF's estimate from the
+default :class:`~mecanum_sim.sensing.SensorSpec`, the seed draws physical variation, ``randomization=
+"physical"``, unless the family draws its own) and an odometry-only stress task on the low-friction floor
+(``...Odometry-v1``: encoders only, so roller slip and pushes go unseen). Use them as::
 
     import gymnasium as gym
     env = gym.make("mecanum_sim:MecanumStrafe-v1")
@@ -23,7 +27,7 @@ from typing import Any
 
 import gymnasium
 
-__all__ = ["Task", "TASKS", "BENCHMARKING", "task", "register_suite"]
+__all__ = ["Task", "TASKS", "BENCHMARKING", "SENSING", "task", "register_suite"]
 
 _ENTRY_POINT = "mecanum_sim.task.env:MecanumTrackEnv"
 
@@ -54,7 +58,7 @@ class Task:
 
 
 # name -> (id stem, kwargs, what it tests, reward threshold). Thresholds sit between the MPC's worst
-# and the zero action's best return (benchmarks/suite_thresholds.py: MPC 52.9-60.0, zero <= 27.0 of 60).
+# and the zero action's best return (benchmarks/suite_thresholds.py).
 _FAMILIES: dict[str, tuple[str, dict, str, float]] = {
     "paper_circle": (
         "MecanumPaperCircle",
@@ -133,22 +137,46 @@ _FAMILIES: dict[str, tuple[str, dict, str, float]] = {
     ),
 }
 
+# name -> odometry twin's threshold: the midpoint of the MPC's worst and the zero action's best return, rounded
+# to 5 (benchmarks/suite_thresholds.py --tasks sensing, the MPC fed the estimate; docs/sensing.md). The EKF
+# twins keep their family's threshold, which lies between those returns on them too.
+_ODOMETRY_THRESHOLDS: dict[str, float] = {
+    "paper_circle": 15.0,
+    "paper_circle_nopush": 15.0,
+    "paper_infinity": 20.0,
+    "paper_infinity_nopush": 20.0,
+    "circle": 30.0,
+    "strafe": 25.0,
+    "spin": 15.0,
+    "tight_turn": 38.0,
+    "low_friction": 30.0,
+    "payload": 30.0,
+    "random_push": 20.0,
+}
+
 VERSION = "v1"
+
+
+def _twins(name: str, stem: str, kwargs: dict, tests: str) -> list[tuple[str, str, dict, str]]:
+    """(name, id stem, kwargs, what it tests) of a family's MuJoCo task, kinematic twin and sensing twins."""
+    ekf = {"feedback": "ekf", "randomization": "physical", **kwargs}
+    odometry = {**kwargs, "feedback": "odometry", "variant": "low_friction"}
+    return [
+        (name, stem, {"backend": "mujoco", **kwargs}, tests),
+        (f"{name}_kinematic", f"{stem}Kinematic", {"backend": "kinematic", **kwargs}, f"{tests} (kinematic twin)"),
+        (f"{name}_ekf", f"{stem}EKF", {"backend": "mujoco", **ekf}, f"{tests}, seen through the EKF"),
+        (f"{name}_ekf_kinematic", f"{stem}EKFKinematic", {"backend": "kinematic", **ekf}, f"{tests}, EKF, kinematic"),
+        (f"{name}_odometry", f"{stem}Odometry", {"backend": "mujoco", **odometry}, f"{tests}, odometry, 0.3 floor"),
+    ]
 
 
 def _build() -> dict[str, Task]:
     tasks: dict[str, Task] = {}
     for name, (stem, kwargs, tests, threshold) in _FAMILIES.items():
         steps = int(round(kwargs.get("duration", 30.0) / kwargs.get("control_period", 0.5)))
-        tasks[name] = Task(name, f"{stem}-{VERSION}", {"backend": "mujoco", **kwargs}, tests, threshold, steps)
-        tasks[f"{name}_kinematic"] = Task(
-            f"{name}_kinematic",
-            f"{stem}Kinematic-{VERSION}",
-            {"backend": "kinematic", **kwargs},
-            f"{tests} (kinematic twin)",
-            threshold,
-            steps,
-        )
+        thresholds = (threshold, threshold, threshold, threshold, _ODOMETRY_THRESHOLDS[name])
+        for (twin, twin_stem, twin_kwargs, twin_tests), limit in zip(_twins(name, stem, kwargs, tests), thresholds):
+            tasks[twin] = Task(twin, f"{twin_stem}-{VERSION}", twin_kwargs, twin_tests, limit, steps)
     return tasks
 
 
@@ -156,6 +184,8 @@ def _build() -> dict[str, Task]:
 TASKS: dict[str, Task] = _build()
 #: The MuJoCo tasks a controller is benchmarked on (kinematic twins excluded).
 BENCHMARKING: tuple[str, ...] = tuple(n for n in TASKS if not n.endswith("_kinematic"))
+#: The tasks whose controller sees an estimate, not the truth.
+SENSING: tuple[str, ...] = tuple(n for n, t in TASKS.items() if t.kwargs.get("feedback", "truth") != "truth")
 
 
 def task(name: str) -> Task:
