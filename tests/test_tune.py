@@ -71,7 +71,13 @@ def test_parameters_reach_the_controller_and_unknown_names_are_refused():
 
 def test_empty_params_keep_the_store_key_and_set_params_change_it():
     spec = RolloutSpec(controller="pid", backend="kinematic")
-    assert spec_hash(spec) == spec_hash({k: v for k, v in vars(spec).items() if k not in ("params", "anfis_sha256")})
+    assert spec_hash(spec) == spec_hash(
+        {
+            k: v
+            for k, v in vars(spec).items()
+            if k not in ("params", "anfis_sha256", "feedback", "sensors", "actuation_delay")
+        }
+    )
     assert spec_hash(spec) != spec_hash(RolloutSpec(controller="pid", backend="kinematic", params={"kp_xy": 1.0}))
 
 

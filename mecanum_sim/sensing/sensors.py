@@ -17,39 +17,23 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from mecanum_sim.physics.samples import RawStream
 from mecanum_sim.sensing.spec import SensorSpec
 
 __all__ = ["RawStream", "Fix", "Measurements", "SensorSuite"]
 
 
-@dataclass(frozen=True)
-class RawStream:
-    """The physics-rate samples of one control period, as a backend produces them.
-
-    Attributes:
-        t: (n,) sample times [s], strictly increasing, on the grid t0 + k dt with k > 0.
-        wheel_angle: (n, W) wheel hinge angles [rad], continuous (not wrapped).
-        gyro: (n, 3) body angular velocity [rad/s].
-        accel: (n, 3) specific force in the body frame, gravity included [m/s^2].
-        pose: (n, 3) true planar pose [x, y, phi] [m, m, rad], phi continuous.
-    """
-
-    t: np.ndarray
-    wheel_angle: np.ndarray
-    gyro: np.ndarray
-    accel: np.ndarray
-    pose: np.ndarray
-
-    def __post_init__(self) -> None:
-        for name in ("t", "wheel_angle", "gyro", "accel", "pose"):
-            object.__setattr__(self, name, np.asarray(getattr(self, name), dtype=float))
-        n = self.t.shape[0] if self.t.ndim == 1 else -1
-        shapes = [a.shape for a in (self.t, self.wheel_angle, self.gyro, self.accel, self.pose)]
-        if n < 1 or self.wheel_angle.ndim != 2 or shapes[1][0] != n or shapes[2:] != [(n, 3)] * 3:
-            raise ValueError(f"RawStream shapes {shapes}; valid: (n,), (n, W), (n, 3), (n, 3), (n, 3) with n >= 1")
+def _fields_equal(a, b) -> bool:
+    """Field-wise equality of two dataclasses of one type, arrays compared element-wise."""
+    if type(a) is not type(b):
+        return NotImplemented
+    return all(
+        np.array_equal(x, y) if isinstance(x, np.ndarray) else x == y
+        for x, y in zip(vars(a).values(), vars(b).values())
+    )
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Fix:
     """One absolute pose fix.
 
@@ -63,8 +47,11 @@ class Fix:
     t_available: float
     pose: np.ndarray
 
+    __eq__ = _fields_equal
+    __hash__ = None
 
-@dataclass(frozen=True)
+
+@dataclass(frozen=True, eq=False)
 class Measurements:
     """The sensor readings of one control period.
 
@@ -87,6 +74,9 @@ class Measurements:
     fixes: tuple[Fix, ...]
     true_pose: np.ndarray
     t_end: float
+
+    __eq__ = _fields_equal
+    __hash__ = None
 
 
 class SensorSuite:
