@@ -24,6 +24,7 @@ if ENV_ID not in gymnasium.registry:
     )
     gymnasium.register(id=ENV_ID_V1, entry_point="mecanum_sim.task.env:MecanumTrackEnv")
 
+from mecanum_sim.task import procedural  # noqa: E402, F401  (registers the procedural:<seed> paths)
 from mecanum_sim.task.suite import register_suite  # noqa: E402  (after gymnasium is imported)
 
 register_suite()

@@ -49,3 +49,59 @@ def test_selection_stability_finds_a_clear_winner_and_shows_a_coin_toss():
     assert max(selection_stability(noise, list("abcdef"), splits=40)["wins"].values()) < 0.9
     with pytest.raises(ConfigError):
         selection_stability(clear, ["a"], splits=5)
+
+
+def test_the_command_compares_the_candidate_with_every_arm_and_resumes(tmp_path, capsys):
+    from mecanum_sim.cli import main
+
+    args = [
+        "verdicts",
+        "--backend",
+        "kinematic",
+        "--paths",
+        "circle",
+        "--push",
+        "no",
+        "--feedback",
+        "truth,ekf",
+        "--arms",
+        "anfis-mpc,mpc,pid,q=10,q=40",
+        "--seeds",
+        "3:7",
+        "--duration",
+        "20",
+        "--quiet",
+        "--engine",
+        "serial",
+        "--store",
+        str(tmp_path / "v.jsonl"),
+        "--markdown",
+        str(tmp_path / "v.md"),
+    ]
+    assert main(args) == 0
+    first = (tmp_path / "v.md").read_text()
+    assert "Seeds 3..6 (N = 4" in first and "| kinematic circle no push ekf | pid |" in first
+    assert "Holm-Bonferroni over all" in first and "Best fixed q" in first
+    capsys.readouterr()
+    assert main([*args[:-2], "--resume", "--markdown", str(tmp_path / "w.md")]) == 0
+    assert "(0 run)" in capsys.readouterr().out
+    assert (tmp_path / "w.md").read_text() == first  # the tables come from the store alone
+
+
+@pytest.mark.parametrize(
+    "extra, message",
+    [
+        (["--arms", "anfis-mpc"], "at least one arm"),
+        (["--arms", "nope,mpc"], "unknown controller"),
+        (["--feedback", "gps"], "unknown feedback"),
+        (["--seeds", "5:6"], "4 to 1000"),
+        (["--paths", "procedural:x"], "procedural:<seed>"),
+        (["--window", "from 3 s"], "valid: from 5 s"),
+    ],
+)
+def test_bad_input_is_one_line(extra, message, capsys):
+    from mecanum_sim.cli import main
+
+    code = main(["verdicts", "--backend", "kinematic", "--quiet", *extra])
+    err = capsys.readouterr().err
+    assert code == 2 and message in err and len(err.strip().splitlines()) == 1

@@ -44,7 +44,7 @@ def build_parser() -> Parser:
 
     # Here, not at import: importing the commands loads the registries, and a Ctrl-C
     # in that time must end in main's one-line message, not a traceback.
-    from mecanum_sim.cli import compare, evaluate, rollout, train, tune
+    from mecanum_sim.cli import compare, evaluate, rollout, train, tune, verdicts
 
     parser = Parser(
         prog=PROG,
@@ -54,9 +54,12 @@ def build_parser() -> Parser:
     )
     parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     sub = parser.add_subparsers(
-        dest="command", required=True, parser_class=Parser, metavar="{rollout,compare,evaluate,train-anfis,tune}"
+        dest="command",
+        required=True,
+        parser_class=Parser,
+        metavar="{rollout,compare,evaluate,train-anfis,tune,verdicts}",
     )
-    for command in (rollout, compare, evaluate, train, tune):
+    for command in (rollout, compare, evaluate, train, tune, verdicts):
         command.add_parser(sub)
     return parser
 

@@ -153,14 +153,16 @@ def markdown(report: dict) -> str:
         f"Seeds {report['seeds'][0]}..{report['seeds'][-1]} (N = {len(report['seeds'])} per arm, paired); "
         f"dl in cm, dphi in 0.01 rad, scored {w}; mean [95 % BCa CI] of the true error.",
         "",
-        "| cell | arm | dl peak | dphi peak | belief error peak [cm] | failed |",
-        "|---|---|---|---|---|---|",
+        "| cell | arm | dl peak | dphi peak | believed dl peak | estimate error peak [cm] | failed |",
+        "|---|---|---|---|---|---|---|",
     ]
     for r in report["summaries"]:
         dl, dp = r["dl_peak"], r["dphi_peak"]
+        believed = "truth" if r["belief_dl_peak"] is None else f"{r['belief_dl_peak']:.3g}"
         lines.append(
             f"| {r['cell']} | {r['arm']} | {dl.mean:.3g} [{dl.ci.low:.3g}, {dl.ci.high:.3g}] | "
-            f"{dp.mean:.3g} [{dp.ci.low:.3g}, {dp.ci.high:.3g}] | {r['estimate_error_peak_cm']:.3g} | {r['failed']} |"
+            f"{dp.mean:.3g} [{dp.ci.low:.3g}, {dp.ci.high:.3g}] | {believed} | {r['estimate_error_peak_cm']:.3g} | "
+            f"{r['failed']} |"
         )
     lines += [
         "",
@@ -173,6 +175,11 @@ def markdown(report: dict) -> str:
     ]
     index = {(v.cell, v.baseline, v.window, v.metric): v for v in report["verdicts"]}
     for cell, base in dict.fromkeys((v.cell, v.baseline) for v in report["verdicts"]):
+        keys = [(cell, base, w, m) for m in ("dl_peak", "dphi_peak", "dl_rms", "dphi_rms")]
+        keys += [(cell, base, x, "dl_peak") for x in ("from 5 s", "from 10 s", "from 15 s")]
+        if not all(k in index for k in keys + [(cell, base, "whole run", "dl_rms")]):
+            lines.append(f"| {cell} | {base} | baseline error 0 in some window: no P_or |  |  |  |  |")
+            continue
         main = [index[(cell, base, w, m)] for m in ("dl_peak", "dphi_peak", "dl_rms", "dphi_rms")]
         cols = [
             f"{_pct(v.comparison, v.significant)} [{100 * v.comparison.p_or_ci.low:+.0f}, "

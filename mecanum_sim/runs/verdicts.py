@@ -150,10 +150,12 @@ def verdict_metrics(spec: RolloutSpec) -> dict:
     from mecanum_sim.runs.experiments import run_spec
 
     result = run_spec(spec)
+    belief = result.belief_metrics
     return {
         "windows": window_set(result),
         "termination_reason": result.termination_reason,
-        "estimate_error_peak_m": float(getattr(result.metrics, "estimate_error_peak_m", 0.0)),
+        "belief_dl_peak": float(belief.belief_dl_peak) if belief else None,
+        "estimate_error_peak_m": float(belief.estimate_error_peak_m) if belief else 0.0,
     }
 
 
@@ -213,6 +215,8 @@ def verdicts(
         for w in windows:
             for m in metrics:
                 b, c = values[(cell, base, w, m)], values[(cell, cand, w, m)]
+                if not np.mean(b) > 1e-6:  # a baseline without error (exact on the ideal model): no P_or
+                    continue
                 rows.append((cell, cand, base, m, w, paired_comparison(b, c, alpha=alpha)))
     if not rows:
         return []
@@ -281,6 +285,7 @@ def analyse(jobs: list, results: list[dict], candidate: str, window: str = "from
         for a in named:
             failed = sum(by[(c, a, s)]["termination_reason"] != "duration" for s in seeds)
             belief = np.mean([by[(c, a, s)]["estimate_error_peak_m"] for s in seeds])
+            believed = [by[(c, a, s)]["belief_dl_peak"] for s in seeds]
             stats = {m: summarize(values[(c.label, a, window, m)]) for m in ("dl_peak", "dphi_peak")}
             summaries.append(
                 {
@@ -289,6 +294,7 @@ def analyse(jobs: list, results: list[dict], candidate: str, window: str = "from
                     "n": len(seeds),
                     "failed": int(failed),
                     "estimate_error_peak_cm": float(100 * belief),
+                    "belief_dl_peak": None if None in believed else float(np.mean(believed)),
                     **stats,
                 }
             )

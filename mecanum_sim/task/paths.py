@@ -356,8 +356,12 @@ for _name, _factory in (*PAPER_PATHS.items(), ("line", line), ("spin", spin), ("
         PATHS.register(_name, _factory, _factory.__doc__.split(":")[0])
 
 
+#: Name prefix -> parser of path families named ``<prefix><argument>`` (e.g. ``procedural:<seed>``).
+PREFIXES: dict[str, Callable[[str], Path]] = {}
+
+
 def get_path(spec: Any) -> Path:
-    """Resolve ``"circle"``, ``"infinity"``, a :class:`Path`, a callable ``t -> pose`` or a CSV file path.
+    """Resolve ``"circle"``, ``"infinity"``, a :class:`Path`, a callable ``t -> pose``, a family name or a CSV file.
 
     Raises:
         PathError: for an unknown name (listing the valid ones) or an invalid CSV/callable.
@@ -366,12 +370,17 @@ def get_path(spec: Any) -> Path:
         return spec
     if isinstance(spec, str) and spec in PATHS:
         return PATHS.get(spec)()
+    for prefix, parse in PREFIXES.items():
+        if isinstance(spec, str) and spec.startswith(prefix):
+            return parse(spec)
     if isinstance(spec, (str, FilePath)):
         text = str(spec)
         if text.lower().endswith(".csv") or FilePath(text).is_file():
             return Path.from_csv(text)
+        families = "".join(f", {prefix}<seed>" for prefix in PREFIXES)
         raise PathError(
-            f"unknown path {text!r}; valid: {', '.join(PATHS)}, a CSV file (columns t, x, y, phi) or a callable t -> [x, y, phi]"
+            f"unknown path {text!r}; valid: {', '.join(PATHS)}{families}, a CSV file (columns t, x, y, phi) "
+            "or a callable t -> [x, y, phi]"
         )
     if callable(spec):
         return Path.from_callable(spec)

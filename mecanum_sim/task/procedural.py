@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from mecanum_sim.errors import PathError
-from mecanum_sim.task.paths import Path
+from mecanum_sim.task.paths import PREFIXES, Path
 
 __all__ = ["PREFIX", "LIMITS", "procedural_path", "is_procedural"]
 
@@ -86,3 +86,6 @@ def parse(name: str) -> Path:
     if not text.isdigit():
         raise PathError(f"invalid procedural path {name!r}; write {PREFIX}<seed> with a non-negative integer seed")
     return procedural_path(int(text))
+
+
+PREFIXES[PREFIX] = parse
