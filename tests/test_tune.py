@@ -267,3 +267,22 @@ def test_bad_input_is_one_line_exit_2(argv, message, tmp_path, capsys, monkeypat
     err = capsys.readouterr().err
     assert exit_info.value.code == 2 and err.count("\n") == 1 and message in err, err
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted([*files, "broken.json"])  # nothing written
+
+
+def test_train_anfis_labels_with_a_tuned_mpc(tmp_path):
+    """`train-anfis --mpc-params` labels with the file's MPC (its rho and N_p) and records it in the ANFIS file."""
+    import json
+
+    from mecanum_sim.cli import main
+
+    params = tmp_path / "mpc.json"
+    params.write_text(json.dumps({"controller": "mpc", "params": {"slack_weight_rho": 500.0, "prediction_horizon": 7}}))
+    out = tmp_path / "out"
+    out.mkdir()
+    args = ["train-anfis", "--path", "circle", "--runs", "1", "--candidates", "3", "--lookahead", "2", "--epochs", "2"]
+    assert main([*args, "--mpc-params", str(params), "--out-dir", str(out), "--engine", "serial", "--quiet"]) == 0
+    meta = json.loads((out / "anfis_circle.json").read_text())["metadata"]
+    assert meta["mpc_config"]["slack_weight_rho"] == 500.0 and meta["mpc_config"]["prediction_horizon"] == 7
+    other = tmp_path / "pid.json"
+    other.write_text(json.dumps({"controller": "pid", "params": {}}))
+    assert main([*args, "--mpc-params", str(other), "--out-dir", str(out), "--quiet"]) == 2

@@ -81,8 +81,26 @@ def add_parser(sub) -> None:
         action="store_true",
         help="continue the labelling in --store: stored runs are not run again (same settings, same data)",
     )
+    t.add_argument(
+        "--mpc-params",
+        metavar="FILE.json",
+        default=None,
+        help="label with the MPC of this parameter file (e.g. `mecanum-sim tune mpc`'s: its rho, N_p, ...; "
+        "its q is what the labels choose, so it is not used)",
+    )
     t.add_argument("--quiet", action="store_true", help="no progress bar")
     t.set_defaults(run=run)
+
+
+def _mpc_config(file: str | None):
+    """The labelling MPC: the defaults, or a parameter file's MPC settings (its q left out)."""
+    from controllers.mpc import MPCConfig
+    from mecanum_sim.runs.params import read_params
+
+    if file is None:
+        return MPCConfig()
+    params = read_params(file, "mpc").params
+    return MPCConfig(**{k: v for k, v in params.items() if k != "weight_ratio_q"})
 
 
 def _configs(args: argparse.Namespace):
@@ -127,6 +145,7 @@ def run(args: argparse.Namespace) -> int:
         if p not in ("circle", "infinity"):
             raise ConfigError(f"--path must be circle, infinity or all; got {args.path!r}")
     label_cfg, train_cfg = _configs(args)
+    mpc = _mpc_config(args.mpc_params)
     out_dir = _out_dir(args)
     out_dir.mkdir(exist_ok=True)
     probe_folder(out_dir, f"ANFIS files into {str(out_dir)!r}")
@@ -143,7 +162,7 @@ def run(args: argparse.Namespace) -> int:
             target = out_dir / f"{stem}.json"
             data_csv = out_dir / f"{stem}_data.csv" if args.data_csv else None
             file, summary = train_and_save(
-                p, target, label_cfg, train_cfg, engine=engine, progress=progress, data_csv=data_csv, store=opened
+                p, target, label_cfg, train_cfg, mpc, engine=engine, progress=progress, data_csv=data_csv, store=opened
             )
             print(
                 f"{p}: {summary['data_size']} samples, train RMSE {summary['train_rmse']:.4g}, check RMSE {fmt(summary['check_rmse'])} "
