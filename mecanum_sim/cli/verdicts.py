@@ -50,6 +50,9 @@ def add_parser(sub) -> None:
     c.add_argument("--resume", action="store_true", help="continue the sweep in --store")
     c.add_argument("--json", metavar="FILE", help="write the tables as JSON")
     c.add_argument("--markdown", metavar="FILE", help="write the tables as Markdown")
+    c.add_argument(
+        "--headline", metavar="FILE", help="write the one-table summary (the README's) as Markdown ('-': stdout)"
+    )
     c.add_argument("--quiet", action="store_true", help="no progress bar")
     add_engine_options(c, "rollouts")
     c.set_defaults(run=run)
@@ -137,6 +140,8 @@ def run(args: argparse.Namespace) -> int:
     print(f"{len(jobs)} rollouts ({ran} run) in {time.perf_counter() - start:.1f} s wall")
     if args.markdown:
         write_text(args.markdown, text + "\n", "Markdown tables")
+    if args.headline:
+        write_text(args.headline, headline(report) + "\n", "Markdown table")
     if args.json:
         write_json(args.json, _plain(report))
     return 0
@@ -209,6 +214,33 @@ def markdown(report: dict) -> str:
             lines.append(
                 f"| {cell} | {s['most_often']} | {wins} | {sum(r) / len(r):.3g} [{min(r):.3g}, {max(r):.3g}] |"
             )
+    return "\n".join(lines)
+
+
+def headline(report: dict) -> str:
+    """One table: each arm's mean true dl peak per cell; * where it differs from the candidate after Holm."""
+    arms = list(dict.fromkeys(r["arm"] for r in report["summaries"]))
+    w = report["window"]
+    index = {(v.cell, v.baseline): v for v in report["verdicts"] if v.window == w and v.metric == "dl_peak"}
+    lines = [
+        f"Mean true dl peak [cm] {w}, N = {len(report['seeds'])} paired seeds ({report['seeds'][0]}.."
+        f"{report['seeds'][-1]}); * = differs from {arms[0]} after Holm-Bonferroni over the whole table; "
+        f"in brackets: what {arms[0]} believed its dl peak was.",
+        "",
+        "| cell | " + " | ".join(arms) + " |",
+        "|---|" + "---|" * len(arms),
+    ]
+    rows: dict[str, dict[str, dict]] = {}
+    for r in report["summaries"]:
+        rows.setdefault(r["cell"], {})[r["arm"]] = r
+    for cell, by_arm in rows.items():
+        first = by_arm[arms[0]]
+        believed = "" if first["belief_dl_peak"] is None else f" ({first['belief_dl_peak']:.2f})"
+        cols = [f"{first['dl_peak'].mean:.2f}{believed}"]
+        for a in arms[1:]:
+            v = index.get((cell, a))
+            cols.append(f"{by_arm[a]['dl_peak'].mean:.2f}{'*' if v is not None and v.significant else ''}")
+        lines.append(f"| {cell} | " + " | ".join(cols) + " |")
     return "\n".join(lines)
 
 
