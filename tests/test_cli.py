@@ -403,37 +403,3 @@ def test_help_explains_units_and_defaults():
     )
     for fragment in ("--disturbance", "[s]", "default: anfis-mpc", "--metrics-json", "--no-record"):
         assert fragment in out
-
-
-_RUN_EXIT = """
-import atexit, ctypes, sys
-import mecanum_sim.cli as cli
-
-def main():
-    print("from python", end="")
-    ctypes.CDLL(None).printf(b" from C")  # C stdio: buffered, a pipe is not a terminal
-    atexit.register(lambda: print(" from atexit"))
-    return int(sys.argv[1])
-
-cli.main = main
-cli.run()
-"""
-
-
-@pytest.mark.parametrize("code", [0, 2, 3, 130, 143])
-def test_the_command_exit_keeps_the_code_and_flushes_every_stream(code):
-    """`run` skips the interpreter's teardown: main's code, Python's and C's buffered output and atexit handlers survive it."""
-    done = subprocess.run([sys.executable, "-c", _RUN_EXIT, str(code)], capture_output=True, text=True, timeout=60)
-    assert done.returncode == code, done.stderr
-    assert done.stdout == "from python from C from atexit\n" and done.stderr == ""
-
-
-def test_the_command_exit_waits_for_a_non_daemon_thread():
-    script = _RUN_EXIT.replace(
-        "    return int",
-        "    import threading, time\n    threading.Thread(target=lambda: (time.sleep(0.5), print(' thread'))).start()\n    return int",
-    )
-    done = subprocess.run([sys.executable, "-c", script, "0"], capture_output=True, text=True, timeout=60)
-    assert done.returncode == 0 and all(
-        part in done.stdout for part in ("from python", "from C", " thread", " from atexit")
-    )

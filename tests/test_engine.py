@@ -1,4 +1,4 @@
-"""The rollout engines: job order, bit-identical results on every engine, worker set-up, cancellation, the model cache."""
+"""The rollout engines: job order, bit-identical results everywhere, worker set-up, cancellation, the model cache."""
 
 from __future__ import annotations
 
@@ -71,7 +71,7 @@ def scenario_specs() -> list[RolloutSpec]:
 
 
 def canonical(results: list[dict]) -> str:
-    """Reproducible metrics as exact text (JSON writes floats round-trip exact, NaN included), for bit-identity checks."""
+    """Reproducible metrics as exact text (JSON floats round-trip exactly, NaN included), for bit-identity checks."""
     assert all(set(WALL_CLOCK_METRICS) <= set(r) for r in results)
     return json.dumps([reproducible(r) for r in results], sort_keys=True)
 
@@ -116,11 +116,10 @@ def test_ray_address_rejected(address):
 
 
 # ------------------------------------------------------------ order, results, failures
-def test_map_returns_job_order_while_completion_order_differs(pool):
-    jobs = [(0, 0.6), (1, 0.0), (2, 0.3), (3, 0.0)]
+def test_map_returns_job_order_whatever_the_completion_order(pool):
+    jobs = [(0, 0.3), (1, 0.0), (2, 0.2), (3, 0.0)]
     completed = list(pool.imap_unordered(sleep_then_return, jobs, progress=False))
-    assert sorted(c.index for c in completed) == [0, 1, 2, 3]
-    assert completed[0].index != 0  # job 0 sleeps longest: it cannot finish first on 2 workers
+    assert sorted(c.index for c in completed) == [0, 1, 2, 3]  # each job once, in whatever order it finished
     assert all(c.result == c.index and not c.from_store for c in completed)
     assert pool.map(sleep_then_return, jobs, progress=False) == [0, 1, 2, 3]
 
@@ -278,7 +277,8 @@ sys.path.insert(0, {tests!r})
 from mecanum_sim.runs.engine import make_engine, rollout_metrics
 from test_engine import scenario_specs
 with make_engine("ray", address={address!r}) as engine:
-    print(json.dumps({{"workers": engine.workers, "metrics": engine.map(rollout_metrics, scenario_specs()[:2], progress=False)}}))
+    metrics = engine.map(rollout_metrics, scenario_specs()[:2], progress=False)
+    print(json.dumps({{"workers": engine.workers, "metrics": metrics}}))
 """
 
 

@@ -12,19 +12,16 @@ unwinds the command, so no half-written file and no worker process is left. MuJo
 warnings go to stderr only, never into a ``MUJOCO_LOG.TXT`` in the working
 directory.
 
-The console script and ``python -m mecanum_sim`` run :func:`run`: :func:`main`,
-then an exit that skips the interpreter's teardown of the loaded modules
-(~0.1 s after a recorded rollout); tests and other Python callers call :func:`main`.
+The console script and ``python -m mecanum_sim`` run :func:`run`; tests and
+other Python callers call :func:`main`, which returns the exit code.
 """
 
 from __future__ import annotations
 
 import argparse
-import atexit
 import os
 import signal
 import sys
-import threading
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from typing import NoReturn
@@ -152,36 +149,5 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def run() -> NoReturn:
-    """The ``mecanum-sim`` command: :func:`main`, then exit with its code without tearing the interpreter down.
-
-    Freeing the ~2000 modules of a recorded rollout (rerun-sdk, MuJoCo, numpy,
-    gymnasium) one by one costs ~0.1 s and does nothing for the command: every
-    output file is complete and closed when :func:`main` returns (written
-    atomically, or removed on error). So the exit flushes Python's and the C
-    library's standard streams, runs the ``atexit`` handlers (worker pools, Ray,
-    logging, coverage) as a normal exit does, and ends the process with
-    ``os._exit``. It exits the normal way instead when :func:`main` raises (a
-    usage error's ``SystemExit``, a bug's traceback), when a non-daemon thread
-    still runs (the interpreter would wait for it), or when a stream cannot be
-    flushed (a closed pipe: Python reports it and sets the exit code as before).
-    """
-    code = main()
-    if any(not t.daemon for t in threading.enumerate() if t is not threading.main_thread()) or not _flushed():
-        sys.exit(code)
-    atexit._run_exitfuncs()
-    if not _flushed():  # what an atexit handler printed
-        sys.exit(code)
-    os._exit(code)
-
-
-def _flushed() -> bool:
-    """Flush ``sys.stdout``, ``sys.stderr`` and the C library's streams (OSQP's and MuJoCo's prints); False if one fails."""
-    import ctypes
-
-    try:
-        for stream in (sys.stdout, sys.stderr):
-            if stream is not None:
-                stream.flush()
-        return ctypes.CDLL(None).fflush(None) == 0
-    except Exception:  # noqa: BLE001  (the normal exit reports it)
-        return False
+    """The ``mecanum-sim`` command: exit with the code of :func:`main`."""
+    sys.exit(main())

@@ -27,7 +27,6 @@ __all__ = [
     "json_text",
     "probe_folder",
     "same_file",
-    "write_json_atomic",
     "write_text_atomic",
 ]
 
@@ -140,11 +139,6 @@ def _json_default(value):
 def json_text(doc) -> str:
     """``doc`` as indented JSON text with a final newline (numpy values converted to lists and numbers)."""
     return json.dumps(doc, indent=2, default=_json_default) + "\n"
-
-
-def write_json_atomic(file: str | os.PathLike, doc, what: str, error: ErrorType = ConfigError) -> None:
-    """Write ``doc`` as indented JSON to ``file`` atomically."""
-    write_text_atomic(file, json_text(doc), what, error)
 
 
 def same_file(a: str | os.PathLike, b: str | os.PathLike) -> bool:
