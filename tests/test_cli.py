@@ -142,12 +142,17 @@ def test_unwritable_json_fails_before_the_run(tmp_path, capsys):
     assert not rrd.exists() and list(tmp_path.iterdir()) == []
 
 
+DATA = Path(__file__).parent / "data"
+
+
 def _bad_cli_args() -> list:
+    """The cases of tests/data/bad_cli_args.txt; ``{data}`` in a command line is the tests/data folder."""
     cases = []
-    for line in (Path(__file__).parent / "data" / "bad_cli_args.txt").read_text().splitlines():
+    for line in (DATA / "bad_cli_args.txt").read_text().splitlines():
         if line.strip() and not line.startswith("#"):
             argv, fragment = line.split(" => ")
-            cases.append(pytest.param(shlex.split(argv), fragment, id=argv))
+            words = [w.replace("{data}", str(DATA)) for w in shlex.split(argv)]
+            cases.append(pytest.param(words, fragment, id=argv))
     return cases
 
 

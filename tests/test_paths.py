@@ -93,7 +93,26 @@ def _write(file, header, rows):
     [
         ("t,x,y", [[0, 0, 0]] * 5, r"lacks column\(s\) phi"),
         ("t,x,y,phi", [[0, 0, 0, 0], [1, 0, 0, 0], [1, 1, 0, 0], [2, 0, 0, 0]], "row 4: t = 1 is not greater"),
-        ("t,x,y,phi", [[0, 0, 0, 0], [1, float("nan"), 0, 0], [2, 0, 0, 0], [3, 0, 0, 0]], "row 3: non-finite"),
+        (
+            "t,x,y,phi",
+            [[0, 0, 0, 0], [1, float("nan"), 0, 0], [2, 0, 0, 0], [3, 0, 0, 0]],
+            "row 3: 'nan' is not a finite",
+        ),
+        (
+            "t,x,y,phi",
+            [[0, 0, 0, 0], [1, float("inf"), 0, 0], [2, 0, 0, 0], [3, 0, 0, 0]],
+            "row 3: 'inf' is not a finite",
+        ),
+        (
+            "t,x,y,phi,t",
+            [[0, 0, 0, 0, 0], [1, 0, 0, 0, 0], [2, 0, 0, 0, 0], [3, 0, 0, 0, 0]],
+            "column.s. t more than once",
+        ),
+        (
+            "t,x,Y,phi,y",
+            [[0, 0, 0, 0, 0], [1, 0, 0, 0, 0], [2, 0, 0, 0, 0], [3, 0, 0, 0, 0]],
+            "column.s. y more than once",
+        ),
         ("t,x,y,phi", [[0, 0, 0, 0], [1, 0, 0, 0], [2, 0, 0, 0]], "3 data row"),
     ],
 )
@@ -109,3 +128,13 @@ def test_missing_csv_and_unknown_name():
         get_path("no/such/file.csv")
     with pytest.raises(PathError, match="valid: circle, infinity"):
         get_path("square")
+
+
+def test_csv_numbers_are_parsed_strictly(tmp_path):
+    """Python's float() reads '1_000' as 1000 and ' inf' as infinity; a path CSV accepts plain decimals only."""
+    file = tmp_path / "under.csv"
+    file.write_text("t,x,y,phi\n0,0,0,0\n1,1_000,0,0\n2,0,0,0\n3,0,0,0\n")
+    with pytest.raises(PathError, match=r"row 3: '1_000' is not a finite decimal number"):
+        get_path(str(file))
+    file.write_text("t,x,y,phi\n0,+0,0,0\n1, .5 ,1e-3,-2.\n2,5.,2E+1,0\n3,0,0,0\n")
+    np.testing.assert_allclose(Path.from_csv(file).sample([1.0])[0], [0.5, 1e-3, -2.0], atol=1e-12)

@@ -12,17 +12,15 @@ User paths:
 * :meth:`Path.from_callable`: any ``t -> pose`` (scalar ``t``); the velocity is
   the central difference of the poses (step 1e-4 s) unless a ``velocity``
   callable is given.
-* :meth:`Path.from_csv`: a CSV file with a header containing the columns
-  ``t, x, y, phi`` (any order, extra columns ignored), at least 4 rows, ``t``
-  strictly increasing, all values finite. Poses are interpolated by a cubic
-  spline (heading unwrapped first, so a jump from +pi to -pi in the file is
-  a small turn, not a spin), velocities are the spline's derivative. Outside
+* :meth:`Path.from_csv`: a CSV file with the columns ``t, x, y, phi`` (read by
+  :func:`mecanum_sim.task.path_csv.read_path_csv`). Poses are interpolated by a
+  cubic spline (heading unwrapped first, so a jump from +pi to -pi in the file
+  is a small turn, not a spin), velocities are the spline's derivative. Outside
   ``[t_first, t_last]`` the pose holds its end value and the velocity is 0.
 """
 
 from __future__ import annotations
 
-import csv
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -34,13 +32,12 @@ import numpy as np
 from mecanum_sim.errors import PathError
 from mecanum_sim.physics.kinematics import wrap_angle
 from mecanum_sim.registry import PATHS
+from mecanum_sim.task.path_csv import read_path_csv
 
 __all__ = ["Path", "PathError", "PAPER_PATHS", "get_path", "circle", "infinity", "line", "spin", "tight"]
 
 
 _FD_STEP_S = 1e-4
-#: Largest magnitude of any CSV value (t [s], x, y [m], phi [rad]): beyond it the spline overflows.
-_MAX_CSV_VALUE = 1e6
 
 
 class _SplinePoses:
@@ -132,7 +129,8 @@ class Path:
                 raise PathError(f"path {what} failed at t={t:g} s: {type(exc).__name__}: {exc}") from exc
             if value.shape != (3,) or not np.all(np.isfinite(value)):
                 raise PathError(
-                    f"path {what} must return 3 finite numbers [x, y, phi] at every t; at t={t:g} s it returned {value.tolist()}"
+                    f"path {what} must return 3 finite numbers [x, y, phi] at every t; "
+                    f"at t={t:g} s it returned {value.tolist()}"
                 )
             return value
 
@@ -175,75 +173,28 @@ class Path:
         """
         from scipy.interpolate import CubicSpline
 
+        unknown = set(kwargs) - {"start_pose", "name", "default_q", "q_range", "default_disturbance_m"}
+        if unknown:
+            raise TypeError(f"Path.from_csv() got unexpected keyword argument(s) {sorted(unknown)}")
         file = FilePath(file)
-        if not file.is_file():
-            raise PathError(f"path CSV file {str(file)!r} does not exist (expected a file with columns t, x, y, phi)")
-        try:
-            with file.open(newline="", encoding="utf-8-sig") as fh:
-                reader = csv.reader(fh)
-                header = next(reader, None)
-                rows = list(reader)
-        except (OSError, UnicodeDecodeError, csv.Error) as exc:
-            raise PathError(f"cannot read path CSV file {str(file)!r}: {exc}") from exc
-        if header is None:
-            raise PathError(f"path CSV file {str(file)!r} is empty; expected a header row with columns t, x, y, phi")
-        names = [h.strip().lower() for h in header]
-        missing = [c for c in ("t", "x", "y", "phi") if c not in names]
-        if missing:
-            raise PathError(
-                f"path CSV file {str(file)!r} lacks column(s) {', '.join(missing)}; its header is {header} but t, x, y, phi are required"
-            )
-        cols = [names.index(c) for c in ("t", "x", "y", "phi")]
-        data = []
-        for i, row in enumerate(rows, start=2):  # row 1 is the header
-            if not row or all(not c.strip() for c in row):
-                continue
-            try:
-                values = [float(row[c]) for c in cols]
-            except (IndexError, ValueError):
-                raise PathError(
-                    f"path CSV file {str(file)!r} row {i}: expected numbers in columns t, x, y, phi, got {row}"
-                ) from None
-            if not all(math.isfinite(v) for v in values):
-                raise PathError(f"path CSV file {str(file)!r} row {i}: non-finite value in {values}")
-            if max(abs(v) for v in values) > _MAX_CSV_VALUE:
-                raise PathError(
-                    f"path CSV file {str(file)!r} row {i}: {values} has a value beyond +-{_MAX_CSV_VALUE:g} "
-                    "(t [s], x, y [m], phi [rad]); a chassis path lies well inside that"
-                )
-            if data and values[0] <= data[-1][0]:
-                raise PathError(
-                    f"path CSV file {str(file)!r} row {i}: t = {values[0]:g} is not greater than the previous t = {data[-1][0]:g}; t must increase strictly"
-                )
-            data.append(values)
-        if len(data) < 4:
-            raise PathError(
-                f"path CSV file {str(file)!r} has {len(data)} data row(s); at least 4 are needed for a smooth interpolation"
-            )
-        arr = np.array(data)
+        arr = read_path_csv(file)
         t_knots = arr[:, 0]
         xyz = arr[:, 1:].copy()
         xyz[:, 2] = np.unwrap(xyz[:, 2])
         spline = CubicSpline(t_knots, xyz, axis=0, bc_type="not-a-knot")
         lo, hi = float(t_knots[0]), float(t_knots[-1])
         poses = _SplinePoses(spline, lo, hi)
-        velocities = _SplineVelocities(spline.derivative(), lo, hi)
-
-        unknown = set(kwargs) - {"start_pose", "name", "default_q", "q_range", "default_disturbance_m"}
-        if unknown:
-            raise TypeError(f"Path.from_csv() got unexpected keyword argument(s) {sorted(unknown)}")
-        start_pose = kwargs.pop("start_pose", None)
-        name = kwargs.pop("name", file.stem)
+        start_pose = kwargs.get("start_pose")
         start = poses(np.array([lo]))[0] if start_pose is None else _check_pose(start_pose)
         return cls(
-            name,
+            kwargs.get("name", file.stem),
             poses,
-            velocities,
+            _SplineVelocities(spline.derivative(), lo, hi),
             tuple(float(v) for v in start),
-            float(kwargs.pop("default_q", 25.0)),
-            _check_range(kwargs.pop("q_range", (13.0, 50.0))),
-            float(kwargs.pop("default_disturbance_m", 0.0)),
-            f"CSV {file.name} ({len(data)} rows, t {lo:g}..{hi:g} s)",
+            float(kwargs.get("default_q", 25.0)),
+            _check_range(kwargs.get("q_range", (13.0, 50.0))),
+            float(kwargs.get("default_disturbance_m", 0.0)),
+            f"CSV {file.name} ({len(arr)} rows, t {lo:g}..{hi:g} s)",
             (lo, hi),
         )
 
@@ -285,12 +236,12 @@ def _infinity_vel(t: np.ndarray) -> np.ndarray:
 
 
 def circle() -> Path:
-    """Path I (paper Eq. 33): radius 2.5 m about (0, 3.5), 30 s per lap, phi = 0.5 rad; start [0, 0, 0]; q = 25, range (13, 50); push 0.2 m."""
+    """Path I (paper Eq. 33): radius 2.5 m about (0, 3.5), 30 s a lap, phi = 0.5 rad; start [0, 0, 0]; q = 25."""
     return Path("circle", _circle_pose, _circle_vel, (0.0, 0.0, 0.0), 25.0, (13.0, 50.0), 0.2, "Path I: circle, Eq. 33")
 
 
 def infinity() -> Path:
-    """Path II (paper Eq. 34): figure eight 1.4 m x 1.4 m, 30 s, phi = 0.5 rad; start [1.1, 0.6, 0]; q = 15, range [9, 15]; push 0.1 m."""
+    """Path II (paper Eq. 34): figure eight 1.4 m x 1.4 m, 30 s, phi = 0.5 rad; start [1.1, 0.6, 0]; q = 15 (9-15)."""
     return Path(
         "infinity", _infinity_pose, _infinity_vel, (1.1, 0.6, 0.0), 15.0, (9.0, 15.0), 0.1, "Path II: infinity, Eq. 34"
     )
@@ -335,12 +286,12 @@ def _tight_vel(t: np.ndarray) -> np.ndarray:
 
 
 def line() -> Path:
-    """Strafe: straight along world +Y at 0.3 m/s with phi = 0, so the chassis moves purely sideways; starts on the path."""
+    """Strafe: along world +Y at 0.3 m/s with phi = 0 (purely sideways); starts on the path."""
     return _vector_path("line", _line_pose, _line_vel, "strafe along +Y at 0.3 m/s, phi = 0")
 
 
 def spin() -> Path:
-    """Spin: a 1.5 m circle in 30 s while the heading turns twice (phi through +-pi at 7.5 s and 22.5 s); starts on the path."""
+    """Spin: a 1.5 m circle in 30 s while the heading turns twice; starts on the path."""
     return _vector_path("spin", _spin_pose, _spin_vel, "1.5 m circle, heading turning 2 turns in 30 s")
 
 
@@ -371,7 +322,8 @@ def get_path(spec: Any) -> Path:
         if text.lower().endswith(".csv") or FilePath(text).is_file():
             return Path.from_csv(text)
         raise PathError(
-            f"unknown path {text!r}; valid: {', '.join(PATHS)}, a CSV file (columns t, x, y, phi) or a callable t -> [x, y, phi]"
+            f"unknown path {text!r}; valid: {', '.join(PATHS)}, a CSV file (columns t, x, y, phi) "
+            "or a callable t -> [x, y, phi]"
         )
     if callable(spec):
         return Path.from_callable(spec)
