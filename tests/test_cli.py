@@ -6,6 +6,7 @@ import json
 import os
 import select
 import shlex
+import shutil
 import signal
 import subprocess
 import sys
@@ -156,17 +157,27 @@ def _bad_cli_args() -> list:
     return cases
 
 
+def _snapshot(folder: Path) -> dict[str, bytes]:
+    return {str(p.relative_to(folder)): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}
+
+
 @pytest.mark.parametrize("argv, message", _bad_cli_args())
 def test_bad_input_is_one_line_exit_2(argv, message, capsys, tmp_path, monkeypatch):
-    monkeypatch.chdir(tmp_path)
+    """Each case of the corpus: exit 2, one line on stderr, no traceback, the working folder's files untouched."""
+    shutil.copytree(DATA / "workdir", tmp_path, dirs_exist_ok=True)
     (tmp_path / "pyproject.toml").write_text("")
+    before = _snapshot(tmp_path)
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setattr(sys, "path", list(sys.path))  # evaluate puts the current folder on it
+    for name in ("user_agents", "broken_agents"):
+        monkeypatch.delitem(sys.modules, name, raising=False)
     with pytest.raises(SystemExit) as exit_info:
         sys.exit(main(argv))
     assert exit_info.value.code == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and message in err, err
     assert "Traceback" not in err
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["pyproject.toml"]
+    assert _snapshot(tmp_path) == before
 
 
 def test_unwritable_folder(tmp_path, capsys):

@@ -1,5 +1,6 @@
 """``mecanum-sim evaluate`` scores registered controllers, a user's controller factory and an observation policy."""
 
+import importlib.util
 import json
 import sys
 
@@ -14,7 +15,8 @@ from controllers import MPCConfig, MPCController
 
 def make(env):
     """A user's controller: the project's MPC with another q, built from plain values of the env."""
-    return MPCController(env.robot.wheel_to_body, MPCConfig(control_period_s=env.dt, u_max=env.robot.wheel_speed_max, weight_ratio_q=40.0))
+    config = MPCConfig(control_period_s=env.dt, u_max=env.robot.wheel_speed_max, weight_ratio_q=40.0)
+    return MPCController(env.robot.wheel_to_body, config)
 
 
 def drive_forward(obs):
@@ -63,10 +65,12 @@ def test_evaluate_writes_a_leaderboard_for_every_kind_of_agent(tmp_path, user_mo
     [
         ("mcp", "Unknown agent 'mcp'"),
         ("no_such_module:make", "cannot load controller factory"),
-        ("sb3:/nonexistent.zip", "sb3"),
+        ("sb3:/nonexistent.zip", "SB3 model file '/nonexistent.zip' does not exist"),
     ],
 )
 def test_bad_agent_is_one_line(agent, fragment, capsys):
+    if agent.startswith("sb3:") and importlib.util.find_spec("stable_baselines3") is None:
+        fragment = "sb3: agents need stable-baselines3"
     assert main(["evaluate", agent, "--tasks", "strafe_kinematic", "--seeds", "1", "--engine", "serial"]) == 2
     err = capsys.readouterr().err
     assert fragment in err and err.count("\n") == 1

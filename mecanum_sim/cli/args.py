@@ -11,7 +11,6 @@ import math
 import sys
 
 import mecanum_sim.physics.backends  # noqa: F401  (registers the backends)
-from mecanum_sim.errors import ConfigError
 from mecanum_sim.registry import BACKENDS
 
 __all__ = [
@@ -21,6 +20,7 @@ __all__ = [
     "EXIT_TERMINATED",
     "EXIT_USAGE",
     "Parser",
+    "check_engine_options",
     "count",
     "add_scenario_options",
     "file_name",
@@ -30,8 +30,8 @@ __all__ = [
     "positive",
     "progress_enabled",
     "q_range",
-    "refuse_same_files",
     "seed",
+    "workers",
 ]
 
 #: Exit code of a bad value or option.
@@ -76,19 +76,28 @@ def positive(kind: str):
     return parse
 
 
-def count(kind: str, maximum: int):
-    """An argparse type: an integer in [1, ``maximum``], named ``kind`` in its error message."""
+def count(kind: str, maximum: int, minimum: int = 1, why: str = ""):
+    """An argparse type: an integer in [``minimum``, ``maximum``], named ``kind`` (and the bound's reason ``why``)."""
+    valid = f"{kind} must be an integer in [{minimum}, {maximum}]" + (f" ({why})" if why else "")
 
     def parse(text: str) -> int:
         try:
             value = int(text)
         except ValueError:
-            raise argparse.ArgumentTypeError(f"{kind} must be an integer in [1, {maximum}], got {text!r}") from None
-        if not 1 <= value <= maximum:
-            raise argparse.ArgumentTypeError(f"{kind} must be an integer in [1, {maximum}], got {text!r}")
+            raise argparse.ArgumentTypeError(f"{valid}, got {text!r}") from None
+        if not minimum <= value <= maximum:
+            raise argparse.ArgumentTypeError(f"{valid}, got {text!r}")
         return value
 
     return parse
+
+
+def workers(text: str) -> int:
+    """An argparse type: a worker count in [1, the cores here], fewer when the available memory holds fewer."""
+    from mecanum_sim.runs.engine.base import worker_limit
+
+    most, why = worker_limit()
+    return count("worker count", most, why=why)(text)
 
 
 def q_range(text: str) -> tuple[float, float]:
@@ -140,24 +149,6 @@ def file_name(text: str) -> str:
     if not text.strip():
         raise argparse.ArgumentTypeError(f"must be a file name, got {text!r}")
     return text
-
-
-def refuse_same_files(outputs: dict[str, object]) -> None:
-    """Raise :class:`ConfigError` if two outputs name one file (the later write would destroy the earlier).
-
-    Args:
-        outputs: Option (e.g. ``"--out"``) -> the file it names, or None when unused;
-            ``-`` (stdout) never collides.
-    """
-    from mecanum_sim.io.files import same_file
-
-    named = [(option, file) for option, file in outputs.items() if file is not None and str(file) != "-"]
-    for i, (option_a, file_a) in enumerate(named):
-        for option_b, file_b in named[i + 1 :]:
-            if same_file(file_a, file_b):
-                raise ConfigError(
-                    f"{option_a} {str(file_a)!r} and {option_b} {str(file_b)!r} are the same file; give each output its own file"
-                )
 
 
 def add_scenario_options(p: argparse.ArgumentParser, *, single: bool) -> None:
@@ -249,5 +240,18 @@ def add_engine_options(p: argparse.ArgumentParser, runs: str) -> None:
         help="join this Ray cluster (--engine ray; default: start Ray locally)",
     )
     p.add_argument(
-        "--workers", type=count("worker count", 256), default=None, help=f"parallel {runs} (default: one per core)"
+        "--workers", type=workers, default=None, help=f"parallel {runs}, at most one per core (default: one per core)"
     )
+
+
+def check_engine_options(args: argparse.Namespace) -> None:
+    """Refuse engine options that would be ignored: ``--ray-address`` off Ray, ``--workers`` with a cluster's CPUs."""
+    from mecanum_sim.errors import ConfigError
+
+    if args.ray_address is not None and args.engine != "ray":
+        raise ConfigError(f"--ray-address applies to --engine ray (got --engine {args.engine}); drop it or use ray")
+    if args.ray_address is not None and args.workers is not None:
+        raise ConfigError(
+            "--workers sets the CPUs of a Ray instance started here; with --ray-address the cluster's CPUs are "
+            "used: drop --workers"
+        )

@@ -11,16 +11,16 @@ from pathlib import Path as FilePath
 
 from mecanum_sim.cli.args import (
     add_engine_options,
+    check_engine_options,
     add_scenario_options,
     file_name,
     mpc_overrides,
     progress_enabled,
-    refuse_same_files,
 )
 from mecanum_sim.cli.limits import check_scenario_size
 from mecanum_sim.cli.report import write_json, write_text
 from mecanum_sim.errors import ConfigError
-from mecanum_sim.io.files import check_output_file, probe_folder
+from mecanum_sim.io.files import check_output_file, probe_folder, protect_files
 
 __all__ = ["DEFAULT_SEEDS", "add_parser", "json_document", "markdown_table", "run"]
 
@@ -75,6 +75,12 @@ def add_parser(sub) -> None:
         help="folder of the ANFIS files, e.g. anfis_out for the files `mecanum-sim train-anfis` writes (default: the shipped models/ folder)",
     )
     add_engine_options(c, "rollouts")
+    _add_output_options(c)
+    c.set_defaults(run=run)
+
+
+def _add_output_options(c: argparse.ArgumentParser) -> None:
+    """``--store``, ``--resume``, ``--figures``, ``--json``, ``--markdown``."""
     c.add_argument(
         "--store",
         type=file_name,
@@ -96,7 +102,6 @@ def add_parser(sub) -> None:
     c.add_argument(
         "--markdown", type=file_name, default=None, metavar="FILE", help="write the table as Markdown to FILE"
     )
-    c.set_defaults(run=run)
 
 
 def _names(text: str) -> list[str]:
@@ -126,16 +131,24 @@ def _seed_count(text: str) -> int:
 
 
 def _jobs(args: argparse.Namespace):
+    """The ensemble's jobs, every cell's scenario checked and no output on an input, before anything runs."""
     from mecanum_sim.runs.compare import validate
     from mecanum_sim.runs.ensemble import Cell, ensemble_jobs
     from mecanum_sim.runs.experiments import make_env
+    from mecanum_sim.runs.factories import default_anfis_file
 
     backends, paths = _names(args.backend), _names(args.paths)
     validate(backends, paths, 0, 1, args.duration)
-    cells = [Cell(b, p, pushed) for b in backends for p in paths for pushed in (False, True)]
-    jobs = ensemble_jobs(
-        cells, list(range(args.seeds)), args.duration, _anfis_files(paths, args.anfis_tag, args.anfis_dir)
+    anfis = _anfis_files(paths, args.anfis_tag, args.anfis_dir)
+    protect_files(
+        {"--json": args.json, "--markdown": args.markdown, "--store": args.store},
+        {
+            "--anfis-dir": args.anfis_dir,
+            "ANFIS file": list(anfis.values()) or [default_anfis_file(p) for p in paths],
+        },
     )
+    cells = [Cell(b, p, pushed) for b in backends for p in paths for pushed in (False, True)]
+    jobs = ensemble_jobs(cells, list(range(args.seeds)), args.duration, anfis)
     extra = dict(variant=args.variant, floor_friction=args.floor_friction, control_period=args.control_period)
     overrides = mpc_overrides(args)
     jobs = [(c, a, s, replace(spec, **extra, mpc={**overrides, **spec.mpc})) for c, a, s, spec in jobs]
@@ -175,15 +188,15 @@ def run(args: argparse.Namespace) -> int:
     from mecanum_sim.runs.store import ResultStore, task_name
 
     check_scenario_size(args, None)
-    refuse_same_files({"--json": args.json, "--markdown": args.markdown, "--store": args.store})
+    check_engine_options(args)
     if args.resume and not args.store:
         raise ConfigError("--resume continues the sweep in --store FILE; give --store")
+    jobs = _jobs(args)
     for file in (args.json, args.markdown):
         if file:
             check_output_file(file, "output")
     if args.figures:
         _prepare_figures(args.figures)
-    jobs = _jobs(args)
     start = time.perf_counter()
     store = ResultStore(args.store, resume=args.resume) if args.store else contextlib.nullcontext()
     with make_engine(args.engine, workers=args.workers, address=args.ray_address) as engine, store as opened:

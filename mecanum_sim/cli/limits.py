@@ -1,22 +1,25 @@
-"""Resource bounds checked before a run: a rollout that would not fit in a stated memory is refused up front.
+"""Bounds checked before a run: a whole number of control periods, and a size that fits in a stated memory.
 
 A rollout keeps every control sample in memory (the runner's record of each
 step, the MPC's per-sample tables over the prediction horizon) and a recording
-adds its body frames (linear in the frame count: the trajectory is logged once,
-a segment per frame). The per-unit sizes below were measured as peak RSS
-differences of
-``/usr/bin/time -f %M mecanum-sim rollout --backend kinematic --controller mpc ...``
-over ``--duration`` 30-3000 s, ``--horizon`` 3-3000 and recorded against
-unrecorded runs of 600-3000 s at 30 Hz (8.6-9.2 kB a frame; mujoco 4.1, numpy 2,
-rerun-sdk 0.46), rounded up. At the defaults (30 Hz, T = 0.5 s, N_p = 15) a
-recorded run may last up to ~3240 s (3000 s: 966 MB peak RSS measured, 947 MiB estimated).
+adds its body frames (linear in the frame count). The per-unit sizes below are
+peak-RSS differences of ``mecanum-sim rollout`` runs of different lengths,
+horizons and frame counts, rounded up.
 """
 
 from __future__ import annotations
 
+import math
+
 from mecanum_sim.errors import ConfigError
 
-__all__ = ["MAX_CONTROL_PERIODS", "MEMORY_LIMIT_BYTES", "check_rollout_size", "check_scenario_size"]
+__all__ = [
+    "MAX_CONTROL_PERIODS",
+    "MEMORY_LIMIT_BYTES",
+    "check_periods",
+    "check_rollout_size",
+    "check_scenario_size",
+]
 
 #: Most control periods (duration / control period) in one rollout: one hour at the paper's T = 0.5 s.
 MAX_CONTROL_PERIODS = 7200
@@ -55,13 +58,29 @@ def check_rollout_size(duration_s: float, control_period_s: float, horizon: int,
         raise ConfigError(
             f"this rollout would need about {need / gib:.3g} GiB of memory (MPC tables {tables / gib:.2g} GiB for "
             f"N_p = {horizon} over {periods:.0f} control periods, recording {frames / gib:.2g} GiB); at most "
-            f"{MEMORY_LIMIT_BYTES / gib:g} GiB: lower --horizon or --duration, or record with a lower --frame-rate or --no-record"
+            f"{MEMORY_LIMIT_BYTES / gib:g} GiB: lower --horizon or --duration, "
+            "or record with a lower --frame-rate or --no-record"
         )
 
 
+def check_periods(duration_s: float, control_period_s: float) -> None:
+    """Raise :class:`ConfigError` unless ``duration_s`` is a whole number of control periods (naming the nearest)."""
+    periods = duration_s / control_period_s
+    whole = round(periods)
+    if whole >= 1 and abs(periods - whole) <= 1e-9 * max(1.0, periods):
+        return
+    below, above = math.floor(periods), math.ceil(periods)
+    valid = " or ".join(f"{n * control_period_s:g} s" for n in sorted({below, above}) if n >= 1)
+    raise ConfigError(
+        f"--duration {duration_s:g} s is not a multiple of the control period {control_period_s:g} s; valid: {valid} "
+        "(an episode is a whole number of control periods)"
+    )
+
+
 def check_scenario_size(args, frame_rate_hz: float | None) -> None:
-    """:func:`check_rollout_size` for the scenario options of a command (``--duration``, ``--control-period``, ``--horizon``)."""
+    """:func:`check_periods` and :func:`check_rollout_size` of a command's scenario options."""
     from controllers import MPCConfig
 
+    check_periods(args.duration, args.control_period)
     horizon = args.horizon if args.horizon is not None else MPCConfig().prediction_horizon
     check_rollout_size(args.duration, args.control_period, horizon, frame_rate_hz)

@@ -18,15 +18,16 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path as FilePath
 
-from mecanum_sim.cli.args import file_name, port, positive, refuse_same_files
+from mecanum_sim.cli.args import file_name, port, positive
 from mecanum_sim.errors import ConfigError, RecordingError
-from mecanum_sim.io.files import check_output_file
+from mecanum_sim.io.files import check_output_file, protect_files
 from mecanum_sim.io.recording_live import DEFAULT_CONNECT_URL, DEFAULT_SERVE_PORT, DEFAULT_WEB_PORT
 
 __all__ = [
     "add_output_options",
     "check_outputs",
     "frame_rate",
+    "inputs",
     "keep_serving",
     "live_viewer",
     "recorder",
@@ -99,6 +100,17 @@ def add_output_options(r: argparse.ArgumentParser) -> None:
     )
 
 
+def inputs(args: argparse.Namespace) -> dict[str, str | None]:
+    """The files a rollout reads: a CSV ``--path`` and the ANFIS file of anfis-mpc (``--anfis`` or the default)."""
+    from mecanum_sim.runs.factories import default_anfis_file
+
+    csv = args.path if args.path.lower().endswith(".csv") or FilePath(args.path).is_file() else None
+    anfis = args.anfis
+    if anfis is None and args.controller == "anfis-mpc":
+        anfis = str(default_anfis_file(args.path))
+    return {"--path": csv, "--anfis" if args.anfis else "the default ANFIS file": anfis}
+
+
 def records(args: argparse.Namespace) -> bool:
     """Whether the run is recorded: into a file, or streamed to a viewer."""
     return args.seeds == 1 and (not args.no_record or args.connect is not None or args.serve is not None)
@@ -116,9 +128,12 @@ def check_outputs(args: argparse.Namespace) -> None:
     """Refuse, before any work, outputs that cannot be written or do not fit the options.
 
     Raises:
-        ConfigError: ``--seeds N > 1`` with an output of one rollout, or a bad ``--video-fps``.
+        ConfigError: An output on an input or on another output, an option the run would ignore,
+            ``--seeds N > 1`` with an output of one rollout, or a bad ``--video-fps``.
         RecordingError: The video file or extra, or no headless OpenGL for the video.
     """
+    _refuse_ignored(args)
+    protect_files({"--out": args.out, "--metrics-json": args.metrics_json, "--video": args.video}, inputs(args))
     single = {"--out": args.out, "--connect": args.connect, "--serve": args.serve, "--video": args.video}
     given = [option for option, value in single.items() if value is not None]
     if args.seeds > 1 and given:
@@ -136,6 +151,31 @@ def check_outputs(args: argparse.Namespace) -> None:
     check_video_file(args.video)
     require_video_extra()
     select_gl_backend()
+
+
+def _refuse_ignored(args: argparse.Namespace) -> None:
+    """Refuse options this rollout would ignore: ``--out`` with ``--no-record``, engine options of one rollout."""
+    from mecanum_sim.cli.args import check_engine_options
+
+    if args.no_record and args.out is not None:
+        raise ConfigError(f"--out {args.out!r} names a recording and --no-record asks for none; drop one of them")
+    if args.seeds == 1:
+        given = [
+            o
+            for o, v in (
+                ("--engine", args.engine != "local"),
+                ("--ray-address", args.ray_address is not None),
+                ("--workers", args.workers is not None),
+            )
+            if v
+        ]
+        if given:
+            verb = "applies" if len(given) == 1 else "apply"
+            raise ConfigError(
+                f"{', '.join(given)} {verb} to the runs of --seeds N > 1; a single rollout runs in this process "
+                "(drop it or give --seeds N)"
+            )
+    check_engine_options(args)
 
 
 def _default_recording(args: argparse.Namespace, env) -> FilePath:
@@ -233,13 +273,8 @@ def recorder(args: argparse.Namespace, env, live):
         ConfigError: Two outputs name one file, or the file cannot be written.
     """
     target = _recording_target(args, env)
-    refuse_same_files(
-        {
-            "--out" if args.out else "the default recording": target,
-            "--metrics-json": args.metrics_json,
-            "--video": args.video,
-        }
-    )
+    outputs = {"--out" if args.out else "the default recording": target, "--metrics-json": args.metrics_json}
+    protect_files({**outputs, "--video": args.video}, inputs(args))
     if target is None and live is None:
         return None, None
     if target is not None:

@@ -7,7 +7,8 @@ target's folder (the same file system, so the rename is atomic) and renamed
 over the target on success; on any error or interrupt the temporary file is
 removed and an existing target keeps its old content. :func:`check_output_file`
 and :func:`probe_folder` fail before any work is spent on a target that cannot
-be written. Every failure is one project error naming the file and the reason.
+be written, and :func:`protect_files` before an output would overwrite another
+output or an input. Every failure is one project error naming the file and the reason.
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ from __future__ import annotations
 import json
 import os
 import uuid
-from collections.abc import Iterator
+from collections.abc import Iterator, Mapping
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -26,6 +27,7 @@ __all__ = [
     "check_output_file",
     "json_text",
     "probe_folder",
+    "protect_files",
     "same_file",
     "write_text_atomic",
 ]
@@ -149,3 +151,37 @@ def same_file(a: str | os.PathLike, b: str | os.PathLike) -> bool:
         return os.path.samefile(a, b)
     except OSError:
         return False
+
+
+def _named(files: Mapping[str, object]) -> list[tuple[str, str]]:
+    """(option, file) pairs of ``files`` (a value may be one file, several, or None); ``-`` (stdout) left out."""
+    pairs = []
+    for option, value in files.items():
+        many = value if isinstance(value, (list, tuple, set, frozenset)) else [value]
+        pairs += [(option, os.fspath(v)) for v in many if v is not None and os.fspath(v) != "-"]
+    return pairs
+
+
+def protect_files(outputs: Mapping[str, object], inputs: Mapping[str, object] | None = None) -> None:
+    """Refuse, before any work, an output that would overwrite another output or an input of the command.
+
+    Args:
+        outputs: Option (e.g. ``"--json"``) -> the file it writes, or None when unused.
+        inputs: Option (e.g. ``"--path"``) -> the file or files the command reads, or None.
+
+    Raises:
+        ConfigError: Two names of one file (see :func:`same_file`), naming both options.
+    """
+    written, read = _named(outputs), _named(inputs or {})
+    for i, (option_a, file_a) in enumerate(written):
+        for option_b, file_b in written[i + 1 :]:
+            if same_file(file_a, file_b):
+                raise ConfigError(
+                    f"{option_a} {file_a!r} and {option_b} {file_b!r} are the same file; give each output its own file"
+                )
+        for option_b, file_b in read:
+            if same_file(file_a, file_b):
+                raise ConfigError(
+                    f"{option_a} {file_a!r} and the input {option_b} {file_b!r} are the same file; "
+                    f"writing it would destroy the input: give {option_a} another file"
+                )

@@ -1,38 +1,37 @@
 """Score any controller or policy on the task suite: the paper's metrics, return, success, controller time.
 
-An *agent* is named by a string, so an evaluation is a list of plain-value
-jobs the rollout engine can farm out (local pool or Ray):
+An *agent* is named by a string (:mod:`mecanum_sim.runs.agents`), so an
+evaluation is a list of plain-value jobs the rollout engine can farm out (local
+pool or Ray). Each episode's metrics are measured after its first quarter (the
+start transient of the paper tasks' 1 m catch-up), the same window for every agent.
 
-* ``mpc``, ``anfis-mpc``, ``feedforward``, ``zero``: a controller of
-  :data:`~mecanum_sim.registry.CONTROLLERS` (the path's q and ANFIS file);
-* ``package.module:factory``: your controller, ``factory(env)`` returning an
-  object with ``reset(reference_poses)``, ``step(k, pose)`` and
-  ``control_period_s`` / ``name`` (see ``controllers.types.Controller``; build it
-  from ``env.robot.wheel_to_body``, ``env.robot.wheel_speed_max``, ``env.dt``);
-* ``policy:package.module:function``: an observation policy, ``function(obs)
-  -> action`` (wheel speeds [rad/s], the env's action space);
-* ``sb3:model.zip``: a stable-baselines3 model (optional extra ``rl``), its
-  actions rescaled from [-1, 1] to the wheel-speed limits when its action
-  space is the unit box.
-
-Each episode's metrics are measured after its first quarter (the start
-transient of the paper tasks' 1 m catch-up), the same window for every agent.
+An agent that raises, returns an invalid action or exceeds the episode's wall
+time limit ends that episode with ``termination_reason``
+``"agent_error: <type>: <message>"``: it counts as a failed episode (success 0,
+its return so far; no error metrics), the other episodes go on.
 """
 
 from __future__ import annotations
 
-import importlib
+import contextlib
+import math
+import signal
+import threading
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path as FilePath
-from typing import Any
 
+import gymnasium as gym
 import numpy as np
 
-from controllers.types import BasicStep
 from mecanum_sim.errors import ConfigError
-from mecanum_sim.runs.stats import Summary, summarize
+from mecanum_sim.runs.agents import AgentError, PolicyController, make_agent
+from mecanum_sim.runs.stats import Interval, Summary, summarize
 
 __all__ = [
+    "AGENT_ERROR",
+    "DEFAULT_EPISODE_TIMEOUT_S",
+    "EpisodeTimeout",
     "EvalJob",
     "LeaderboardRow",
     "PolicyController",
@@ -40,102 +39,34 @@ __all__ = [
     "leaderboard",
     "make_agent",
     "resolve_tasks",
+    "wall_time_limit",
 ]
 
 #: Metrics of a leaderboard row (dl in cm, dphi in 0.01 rad; return and success per episode).
 LEADERBOARD_METRICS = ("return", "success", "dl_peak", "dl_rms", "dphi_peak", "controller_time_ms_mean")
+#: Prefix of the termination reason of an episode the agent ended.
+AGENT_ERROR = "agent_error"
+#: Default wall-time limit of one episode [s]: generous for a MuJoCo episode with an MPC.
+DEFAULT_EPISODE_TIMEOUT_S = 600.0
 
 
 @dataclass(frozen=True)
 class EvalJob:
-    """One episode: a task (name or id), an agent string, a seed, and where to record it (or None)."""
+    """One episode: a task (name or id), an agent, a seed, where to record it (or None), a wall-time limit [s]."""
 
     task: str
     agent: str
     seed: int
     record_dir: str | None = None
-
-
-class PolicyController:
-    """An observation policy ``obs -> action`` as a controller the runner can drive.
-
-    Args:
-        policy: Callable from the env's observation to its action.
-        name: Label for tables and recordings.
-        control_period_s: The env's control period [s].
-        scale: Factor applied to the policy's action (e.g. the wheel-speed limit for a unit-box policy).
-    """
-
-    def __init__(self, policy, name: str, control_period_s: float, scale: float = 1.0) -> None:
-        self.policy, self.name, self.control_period_s, self.scale = policy, name, float(control_period_s), float(scale)
-        self._obs = None
-
-    def reset(self, reference_poses) -> None:
-        self._obs = None
-
-    def observe(self, observation: np.ndarray) -> None:
-        self._obs = observation
-
-    def step(self, k: int, pose) -> BasicStep:
-        return BasicStep(self.scale * np.asarray(self.policy(self._obs), dtype=float).reshape(-1), status="policy")
-
-
-def _load(target: str, what: str):
-    module, _, attr = target.rpartition(":")
-    if not module or not attr:
-        raise ConfigError(f"{what} {target!r} must be 'package.module:name'")
-    try:
-        return getattr(importlib.import_module(module), attr)
-    except (ImportError, AttributeError) as exc:
-        raise ConfigError(f"cannot load {what} {target!r}: {exc}") from None
-
-
-def _sb3_policy(file: str, env):
-    try:
-        from stable_baselines3.common.base_class import BaseAlgorithm
-    except ImportError:
-        raise ConfigError(
-            "sb3: agents need stable-baselines3: pip install 'mecanum-sim[rl]' (and torch, see the README)"
-        ) from None
-    if not FilePath(file).is_file():
-        raise ConfigError(f"SB3 model file {file!r} does not exist")
-    import zipfile
-
-    try:
-        with zipfile.ZipFile(file) as z:
-            algo = z.read("data").decode()
-    except (zipfile.BadZipFile, KeyError):
-        raise ConfigError(f"{file!r} is not a stable-baselines3 model (.zip saved by model.save)") from None
-    name = next((n for n in ("PPO", "SAC", "TD3", "A2C", "DDPG") if f"stable_baselines3.{n.lower()}" in algo), "PPO")
-    model_cls: type[BaseAlgorithm] = getattr(importlib.import_module("stable_baselines3"), name)
-    model = model_cls.load(file, device="cpu")
-    unit = bool(np.allclose(model.action_space.low, -1.0) and np.allclose(model.action_space.high, 1.0))
-    return (lambda obs: model.predict(obs, deterministic=True)[0]), (env.robot.wheel_speed_max if unit else 1.0)
-
-
-def make_agent(agent: str, env) -> Any:
-    """The controller for ``agent`` (see the module docstring) on ``env`` (a ``MecanumTrackEnv``)."""
-    from mecanum_sim.registry import CONTROLLERS
-    from mecanum_sim.runs.experiments import RolloutSpec, make_controller
-
-    if agent in CONTROLLERS:
-        # The spec names the path only for the defaults it implies (q, q range, ANFIS file: the circle's off the paper's paths).
-        return make_controller(RolloutSpec(path=env.path.name, controller=agent), env)
-    if agent.startswith("sb3:"):
-        policy, scale = _sb3_policy(agent[4:], env)
-        return PolicyController(policy, agent, env.control_period, scale)
-    if agent.startswith("policy:"):
-        return PolicyController(_load(agent[7:], "policy"), agent, env.control_period)
-    if ":" in agent:
-        return _load(agent, "controller factory")(env)
-    raise ConfigError(
-        f"Unknown agent {agent!r}. Valid: {', '.join(CONTROLLERS.names())}, 'package.module:factory', "
-        "'policy:package.module:function' or 'sb3:model.zip'."
-    )
+    timeout_s: float | None = DEFAULT_EPISODE_TIMEOUT_S
 
 
 def resolve_tasks(text: str) -> list[str]:
-    """Task names from ``all``, ``benchmarking`` (the MuJoCo tasks), ``kinematic`` or a comma-separated list."""
+    """Task names from ``all``, ``benchmarking`` (the MuJoCo tasks), ``kinematic`` or a comma-separated list.
+
+    Raises:
+        ConfigError: No task named, or an unknown one.
+    """
     from mecanum_sim.task.suite import BENCHMARKING, TASKS, task
 
     if text == "all":
@@ -144,35 +75,99 @@ def resolve_tasks(text: str) -> list[str]:
         return list(BENCHMARKING)
     if text == "kinematic":
         return [n for n in TASKS if n.endswith("_kinematic")]
-    return [task(n.strip()).name for n in text.split(",") if n.strip()]
+    names = [task(n.strip()).name for n in text.split(",") if n.strip()]
+    if not names:
+        raise ConfigError(
+            f"--tasks {text!r} names no task; give 'benchmarking', 'all', 'kinematic' or task names "
+            "(e.g. 'circle,strafe')"
+        )
+    return names
+
+
+class EpisodeTimeout(BaseException):  # noqa: N818  (a BaseException: an agent's `except Exception` does not swallow it)
+    """The episode's wall-time limit expired."""
+
+
+@contextlib.contextmanager
+def wall_time_limit(seconds: float | None) -> Iterator[None]:
+    """Raise :class:`EpisodeTimeout` in this thread once ``seconds`` of wall time have passed (and every 1 s after).
+
+    Uses ``SIGALRM``, so it interrupts a sleeping or looping agent in the main
+    thread of the process running the episode (the CLI or a pool worker); in
+    another thread, or without ``setitimer``, it does nothing.
+    """
+    if seconds is None or threading.current_thread() is not threading.main_thread() or not hasattr(signal, "setitimer"):
+        yield
+        return
+
+    def expired(signum, frame):
+        raise EpisodeTimeout(f"the episode took more than {seconds:g} s of wall time (--episode-timeout)")
+
+    previous = signal.signal(signal.SIGALRM, expired)
+    signal.setitimer(signal.ITIMER_REAL, seconds, 1.0)
+    try:
+        yield
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0.0)
+        signal.signal(signal.SIGALRM, previous)
+
+
+class _Tally(gym.Wrapper):
+    """Sums the rewards, so that an episode an agent ended still has its return so far."""
+
+    total = 0.0
+
+    def reset(self, **kwargs):
+        self.total = 0.0
+        return self.env.reset(**kwargs)
+
+    def step(self, action):
+        out = self.env.step(action)
+        self.total += float(out[1])
+        return out
 
 
 def evaluate_episode(job: EvalJob) -> dict:
     """Engine job: one episode of ``job``; JSON values (metrics after the first quarter, return, success)."""
-    import gymnasium as gym
-
     from mecanum_sim.io.recording import Recorder
     from mecanum_sim.runs.runner import run_episode
     from mecanum_sim.task.metrics import SettleRule
     from mecanum_sim.task.suite import task
 
     t = task(job.task)
-    env = gym.make(t.env_id, frame_rate=30.0 if job.record_dir else None)
+    env = _Tally(gym.make(t.env_id, frame_rate=30.0 if job.record_dir else None))
     base = env.unwrapped
-    controller = make_agent(job.agent, base)
     recorder = None
     if job.record_dir:
         safe = job.agent.replace(":", "_").replace("/", "_")
         recorder = Recorder(FilePath(job.record_dir) / f"{t.name}_{safe}_seed{job.seed}.rrd")
-    result = run_episode(
-        env, controller, seed=job.seed, settle=SettleRule(settle_time_s=base.duration / 4), recorder=recorder
-    )
+    try:
+        with wall_time_limit(job.timeout_s):
+            controller = make_agent(job.agent, base)
+            result = run_episode(
+                env, controller, seed=job.seed, settle=SettleRule(settle_time_s=base.duration / 4), recorder=recorder
+            )
+    except AgentError as exc:
+        return _failed(env.total, exc.reason)
+    except EpisodeTimeout as exc:
+        return _failed(env.total, f"Timeout: {exc}")
     metrics = result.metrics.to_dict()
     return {
         **{k: metrics[k] for k in ("dl_peak", "dl_rms", "dphi_peak", "dphi_rms", "controller_time_ms_mean")},
         "return": float(np.sum(result.rewards)),
         "success": float(result.termination_reason == "duration" and bool(_last_info_success(result, base))),
         "termination_reason": result.termination_reason,
+    }
+
+
+def _failed(partial_return: float, reason: str) -> dict:
+    """The result of an episode the agent ended: its return so far, no success, no error metrics."""
+    nan = float("nan")
+    return {
+        **dict.fromkeys(("dl_peak", "dl_rms", "dphi_peak", "dphi_rms", "controller_time_ms_mean"), nan),
+        "return": partial_return,
+        "success": 0.0,
+        "termination_reason": f"{AGENT_ERROR}: {reason}",
     }
 
 
@@ -187,13 +182,28 @@ def _last_info_success(result, base) -> bool:
 
 @dataclass(frozen=True)
 class LeaderboardRow:
-    """One agent on one task: N episodes summarised (mean with a 95 % BCa CI)."""
+    """One agent on one task: N episodes summarised (mean with a 95 % BCa CI over the finite values).
+
+    Attributes:
+        failures: Episodes that ended before the task's duration (agent errors included).
+        agent_errors: Episodes the agent ended (``agent_error: ...``).
+    """
 
     agent: str
     task: str
     n: int
     summaries: dict[str, Summary]
     failures: int
+    agent_errors: int = 0
+
+
+def _summary(values: list[float]) -> Summary:
+    """:func:`summarize` of the finite values; all NaN when there are none."""
+    finite = [v for v in values if math.isfinite(v)]
+    if finite:
+        return summarize(finite)
+    nan = float("nan")
+    return Summary(0, nan, nan, Interval(nan, nan), nan, 0.95)
 
 
 def leaderboard(jobs: list[EvalJob], results: list[dict]) -> list[LeaderboardRow]:
@@ -203,7 +213,8 @@ def leaderboard(jobs: list[EvalJob], results: list[dict]) -> list[LeaderboardRow
         groups.setdefault((job.agent, job.task), []).append(res)
     rows = []
     for (agent, task_name), runs in groups.items():
-        summaries = {m: summarize([r[m] for r in runs]) for m in LEADERBOARD_METRICS}
+        summaries = {m: _summary([r[m] for r in runs]) for m in LEADERBOARD_METRICS}
         failures = sum(r["termination_reason"] != "duration" for r in runs)
-        rows.append(LeaderboardRow(agent, task_name, len(runs), summaries, failures))
+        errors = sum(r["termination_reason"].startswith(AGENT_ERROR) for r in runs)
+        rows.append(LeaderboardRow(agent, task_name, len(runs), summaries, failures, errors))
     return rows

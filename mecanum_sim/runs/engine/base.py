@@ -28,7 +28,7 @@ from mecanum_sim.runs.engine.worker import Outcome
 if TYPE_CHECKING:
     from mecanum_sim.runs.store import ResultStore
 
-__all__ = ["Completed", "Engine", "check_workers", "default_workers", "mark_job"]
+__all__ = ["WORKER_MEMORY_B", "Completed", "Engine", "check_workers", "default_workers", "mark_job", "worker_limit"]
 
 J = TypeVar("J")
 R = TypeVar("R")
@@ -58,6 +58,32 @@ def default_workers() -> int:
         return len(os.sched_getaffinity(0))
     except AttributeError:  # not Linux
         return os.cpu_count() or 1
+
+
+#: Memory one local worker process needs, roughly (interpreter, MuJoCo, numpy, a model) [B].
+WORKER_MEMORY_B = 150 * 2**20
+
+
+def _available_memory_b() -> int | None:
+    """``MemAvailable`` of /proc/meminfo [B], or None where there is none."""
+    try:
+        with open("/proc/meminfo") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        return None
+    return None
+
+
+def worker_limit() -> tuple[int, str]:
+    """The most workers worth starting here, and why: one per core, fewer if the available memory holds fewer."""
+    cores = default_workers()
+    available = _available_memory_b()
+    if available is not None and available // WORKER_MEMORY_B < cores:
+        most = max(1, available // WORKER_MEMORY_B)
+        return most, f"{available / 2**30:.2g} GiB of memory available, about 150 MB per worker"
+    return cores, f"{cores} cores here; more workers than cores only share them"
 
 
 def check_workers(workers: int | None) -> int:

@@ -1,0 +1,3 @@
+"""A module that fails on import (for the bad-input corpus)."""
+
+raise RuntimeError("broken at import")
