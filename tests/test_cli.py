@@ -419,3 +419,20 @@ def test_help_explains_units_and_defaults():
     )
     for fragment in ("--disturbance", "[s]", "default: anfis-mpc", "--metrics-json", "--no-record"):
         assert fragment in out
+
+
+@pytest.mark.parametrize("link", ["symlink", "hardlink"])
+def test_an_output_that_is_an_input_through_a_link_is_refused(link, tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    shutil.copy(DATA / "workdir" / "path.csv", "path.csv")
+    getattr(os, "symlink" if link == "symlink" else "link")("path.csv", "metrics.json")
+    assert main(["rollout", "--path", "path.csv", "--no-record", "--metrics-json", "metrics.json"]) == 2
+    assert "and the input --path 'path.csv' are the same file" in capsys.readouterr().err
+    assert (tmp_path / "path.csv").read_bytes() == (DATA / "workdir" / "path.csv").read_bytes()
+
+
+def test_train_anfis_creates_its_output_folder(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    argv = ["train-anfis", "--path", "circle", "--runs", "1", "--candidates", "2", "--lookahead", "1", "--epochs", "1"]
+    assert main([*argv, "--out-dir", "new/anfis", "--engine", "serial", "--quiet"]) == 0
+    assert [p.name for p in (tmp_path / "new" / "anfis").iterdir()] == ["anfis_circle.json"]
