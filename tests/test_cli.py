@@ -436,3 +436,73 @@ def test_train_anfis_creates_its_output_folder(tmp_path, monkeypatch, capsys):
     argv = ["train-anfis", "--path", "circle", "--runs", "1", "--candidates", "2", "--lookahead", "1", "--epochs", "1"]
     assert main([*argv, "--out-dir", "new/anfis", "--engine", "serial", "--quiet"]) == 0
     assert [p.name for p in (tmp_path / "new" / "anfis").iterdir()] == ["anfis_circle.json"]
+
+
+def _catches(pid: int, sig: int) -> bool:
+    """Whether process ``pid`` has a handler for ``sig`` (the SigCgt mask of /proc/<pid>/status)."""
+    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+        if line.startswith("SigCgt:"):
+            return bool(int(line.split()[1], 16) >> (sig - 1) & 1)
+    return False
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc for the signal mask")
+@pytest.mark.parametrize("sig, code, word", [(signal.SIGINT, 130, "interrupted"), (signal.SIGTERM, 143, "terminated")])
+def test_a_signal_while_the_package_imports_is_one_line(sig, code, word, tmp_path):
+    """The console script handles Ctrl-C and SIGTERM before it imports mecanum_sim (numpy, MuJoCo, Gymnasium)."""
+    launcher = "import mecanum_sim_launch; mecanum_sim_launch.run()"
+    proc = subprocess.Popen(
+        [sys.executable, "-c", launcher, "rollout", "--duration", "300", "--no-record"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        cwd=tmp_path,
+        preexec_fn=_default_sigint,
+    )
+    _wait_for(lambda: proc.poll() is not None or _catches(proc.pid, signal.SIGTERM), what="the SIGTERM handler")
+    proc.send_signal(sig)
+    out, err = proc.communicate(timeout=120)
+    assert proc.returncode == code, err
+    assert err.count("\n") == 1 and word in err and "Traceback" not in err, err
+    assert out == "" and list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("how", ["reader gone", "closed"])
+def test_a_closed_stdout_ends_quietly(how, tmp_path):
+    """`mecanum-sim ... | head -0` (the reader is gone) and `mecanum-sim ... >&-` (no stdout) exit 0 without a word."""
+    read, write = os.pipe()
+    os.close(read)  # every write to the pipe fails with EPIPE
+    argv = [sys.executable, "-m", "mecanum_sim.cli", "rollout", "--backend", "kinematic", "--controller", "mpc"]
+    done = subprocess.run(
+        [*argv, "--duration", "2", "--no-record"],
+        stdout=write if how == "reader gone" else subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+        cwd=tmp_path,
+        timeout=120,
+        preexec_fn=(lambda: os.close(1)) if how == "closed" else None,
+    )
+    os.close(write)
+    assert done.returncode == 0 and done.stderr == "", done.stderr
+
+
+def _kill_worker(_job) -> int:
+    os.kill(os.getpid(), signal.SIGKILL)
+    return 0
+
+
+def test_a_killed_worker_is_one_line_exit_1(tmp_path, monkeypatch, capsys):
+    from mecanum_sim.cli import rollout as rollout_command
+    from mecanum_sim.runs.engine import LocalEngine
+
+    def run_a_job_that_dies(args):
+        with LocalEngine(workers=1) as engine:
+            engine.map(_kill_worker, [None], progress=False)
+        return 0
+
+    monkeypatch.setattr(rollout_command, "run", run_a_job_that_dies)
+    monkeypatch.chdir(tmp_path)
+    assert main(["rollout"]) == 1
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "a worker process died (SIGKILL" in err and "in job 0 of 1" in err, err
+    assert "--resume" in err

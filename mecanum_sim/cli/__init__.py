@@ -7,10 +7,11 @@ argument types and :mod:`~mecanum_sim.cli.report` the output formatting.
 
 Every bad value ends in one line on stderr and exit code 2; a rollout ended by
 a physics fault exits with 3 (:data:`~mecanum_sim.cli.args.EXIT_CODES`). Ctrl-C
-(exit code 130) and SIGTERM (exit code 143) stop the same way: the interrupt
-unwinds the command, so no half-written file and no worker process is left. MuJoCo's
-warnings go to stderr only, never into a ``MUJOCO_LOG.TXT`` in the working
-directory.
+(exit code 130) and SIGTERM (exit code 143) stop the same way, in one line from
+the console script's first instant (:mod:`mecanum_sim_launch`): the interrupt
+unwinds the command, so no half-written file and no worker process is left. A
+closed stdout (``| head -0``, ``>&-``) ends quietly. MuJoCo's warnings go to
+stderr only, never into a ``MUJOCO_LOG.TXT`` in the working directory.
 
 The console script and ``python -m mecanum_sim`` run :func:`run`; tests and
 other Python callers call :func:`main`, which returns the exit code.
@@ -26,8 +27,9 @@ from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from typing import NoReturn
 
-from mecanum_sim.cli.args import EXIT_CODES, EXIT_INTERRUPTED, EXIT_TERMINATED, EXIT_USAGE, Parser
+from mecanum_sim.cli.args import EXIT_CODES, EXIT_USAGE, EXIT_WORKER_DIED, Parser
 from mecanum_sim.errors import MecanumSimError
+from mecanum_sim_launch import interrupt_behind, raise_terminated, stopped
 
 __all__ = ["PROG", "build_parser", "main", "run"]
 
@@ -65,46 +67,48 @@ def _user_errors() -> tuple[type[BaseException], ...]:
     return (MecanumSimError, ControllerError, ANFISFormatError)
 
 
-class _Terminated(KeyboardInterrupt):
-    """SIGTERM, raised in the main thread so that the clean-up of Ctrl-C runs for it too."""
-
-
-def _raise_terminated(signum, frame) -> None:
-    # A second SIGTERM must not interrupt the clean-up the first one started.
-    signal.signal(signal.SIGTERM, signal.SIG_IGN)
-    raise _Terminated
+@contextmanager
+def _sigterm_raises() -> Iterator[None]:
+    """SIGTERM raises :class:`~mecanum_sim_launch.Terminated` in the block (restored afterwards)."""
+    previous = signal.signal(signal.SIGTERM, raise_terminated)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
 
 @contextmanager
-def _command_process() -> Iterator[None]:
-    """SIGTERM raises :class:`_Terminated`; MuJoCo logs to the console only. Both restored afterwards."""
+def _mujoco_logs_to_console() -> Iterator[None]:
+    """MuJoCo logs to the console only, never to ``MUJOCO_LOG.TXT`` (restored afterwards)."""
     import mujoco
 
     log = mujoco.MjLogConfig.get()
     to_file = log.logto_file
     log.logto_file = False
     log.set()
-    previous = signal.signal(signal.SIGTERM, _raise_terminated)
     try:
         yield
     finally:
-        signal.signal(signal.SIGTERM, previous)
         log.logto_file = to_file
         log.set()
 
 
-def _interrupt_behind(exc: BaseException | None) -> KeyboardInterrupt | None:
-    """The Ctrl-C or SIGTERM behind ``exc``: itself, or the cause of an ImportError.
+def _closed_streams_to_devnull() -> None:
+    """A closed stdin, stdout or stderr (``>&-``) becomes os.devnull: nothing to print to is not an error.
 
-    An extension module whose initialisation is interrupted (pybind11's
-    mujoco, for one) reports ImportError("initialization failed") with the
-    interrupt as its cause.
+    The file descriptor is reopened too, so that no file the command opens
+    later takes number 1 and receives what a C library prints.
     """
-    while exc is not None:
-        if isinstance(exc, KeyboardInterrupt):
-            return exc
-        exc = exc.__cause__ or exc.__context__
-    return None
+    for fd, name, mode in ((0, "stdin", "r"), (1, "stdout", "w"), (2, "stderr", "w")):
+        try:
+            os.fstat(fd)
+        except OSError:
+            devnull = os.open(os.devnull, os.O_RDWR)
+            if devnull != fd:
+                os.dup2(devnull, fd)
+                os.close(devnull)
+        if getattr(sys, name) is None:
+            setattr(sys, name, open(os.devnull, mode))  # noqa: SIM115  (the process's stream from now on)
 
 
 def _name(args: argparse.Namespace | None) -> str:
@@ -114,28 +118,31 @@ def _name(args: argparse.Namespace | None) -> str:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command in ``argv`` (default: ``sys.argv[1:]``); returns the exit code."""
+    from mecanum_sim.runs.engine.base import WorkerDied
+
+    _closed_streams_to_devnull()
     args = None
     try:
-        parser = build_parser()  # imports the registries: a Ctrl-C can come this early
-        args = parser.parse_args(argv)
-        with _command_process():
-            return args.run(args)
+        with _sigterm_raises():
+            parser = build_parser()  # imports the registries: a Ctrl-C can come this early
+            args = parser.parse_args(argv)
+            with _mujoco_logs_to_console():
+                return args.run(args)
     except BrokenPipeError:
         # The reader went away (e.g. `| head`): stop quietly like any Unix tool.
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, sys.stdout.fileno())
         return 0
     except (KeyboardInterrupt, ImportError) as exc:
-        interrupt = _interrupt_behind(exc)
+        interrupt = interrupt_behind(exc)
         if interrupt is None:
             raise
-        what, code = (
-            ("terminated", EXIT_TERMINATED) if isinstance(interrupt, _Terminated) else ("interrupted", EXIT_INTERRUPTED)
-        )
         store = getattr(args, "store", None)
         kept = f"; the finished runs are kept in the result store {store!r} (continue with --resume)" if store else ""
-        print(f"{_name(args)}: {what}; no partial output was written{kept}", file=sys.stderr)
-        return code
+        return stopped(_name(args), interrupt, kept)
+    except WorkerDied as exc:
+        print(f"{_name(args)}: error: {exc}", file=sys.stderr)
+        return EXIT_WORKER_DIED
     except _user_errors() as exc:
         # Project errors and the controllers' ControllerError / ANFISFormatError are
         # problems with what the user gave: one line, exit 2. Anything else is a bug
@@ -144,8 +151,16 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"{_name(args)}: error: {msg}", file=sys.stderr)
         return EXIT_USAGE
     except OSError as exc:
+        interrupt = interrupt_behind(exc)
+        if interrupt is not None:
+            return stopped(_name(args), interrupt)
         print(f"{_name(args)}: error: {exc.strerror or exc}: {exc.filename or ''}".rstrip(": "), file=sys.stderr)
         return EXIT_USAGE
+    except Exception as exc:  # an interrupt inside an import can surface as another error; else a bug
+        interrupt = interrupt_behind(exc)
+        if interrupt is None:
+            raise
+        return stopped(_name(args), interrupt)
 
 
 def run() -> NoReturn:

@@ -12,6 +12,7 @@ import sys
 
 import mecanum_sim.physics.backends  # noqa: F401  (registers the backends)
 from mecanum_sim.registry import BACKENDS
+from mecanum_sim_launch import EXIT_INTERRUPTED, EXIT_TERMINATED
 
 __all__ = [
     "EXIT_CODES",
@@ -19,6 +20,7 @@ __all__ = [
     "EXIT_PHYSICS_FAULT",
     "EXIT_TERMINATED",
     "EXIT_USAGE",
+    "EXIT_WORKER_DIED",
     "Parser",
     "check_engine_options",
     "count",
@@ -34,19 +36,18 @@ __all__ = [
     "workers",
 ]
 
+#: Exit code when a worker process died (killed, out of memory): one line naming the job.
+EXIT_WORKER_DIED = 1
 #: Exit code of a bad value or option.
 EXIT_USAGE = 2
 #: Exit code of a rollout that a physics fault ended (termination_reason "physics_fault: <kind>").
 EXIT_PHYSICS_FAULT = 3
-#: Exit code after Ctrl-C (128 + SIGINT).
-EXIT_INTERRUPTED = 130
-#: Exit code after SIGTERM (128 + SIGTERM).
-EXIT_TERMINATED = 143
 
 #: The exit codes, as ``--help`` shows them (README-ready).
 EXIT_CODES = f"""exit codes:
   0    success (also a rollout that left the path: its metrics cover the part before;
        also --serve stopped with Ctrl-C after the run)
+  {EXIT_WORKER_DIED}    a worker process died (killed, e.g. out of memory); one line naming the job and how to resume
   {EXIT_USAGE}    bad input: an option, a value or a file; one line on stderr, nothing written
   {EXIT_PHYSICS_FAULT}    a rollout ended in a physics fault (termination_reason "physics_fault: <kind>",
        said on stderr); its outputs are written and cover the run up to the fault

@@ -21,14 +21,23 @@ import time
 from collections.abc import Callable, Iterable, Iterator
 from typing import TYPE_CHECKING, Any, Generic, NamedTuple, TypeVar
 
-from mecanum_sim.errors import ConfigError
+from mecanum_sim.errors import ConfigError, MecanumSimError
 from mecanum_sim.runs.engine.progress import progress_bar
 from mecanum_sim.runs.engine.worker import Outcome
 
 if TYPE_CHECKING:
     from mecanum_sim.runs.store import ResultStore
 
-__all__ = ["WORKER_MEMORY_B", "Completed", "Engine", "check_workers", "default_workers", "mark_job", "worker_limit"]
+__all__ = [
+    "WORKER_MEMORY_B",
+    "Completed",
+    "Engine",
+    "WorkerDied",
+    "check_workers",
+    "default_workers",
+    "mark_job",
+    "worker_limit",
+]
 
 J = TypeVar("J")
 R = TypeVar("R")
@@ -215,6 +224,9 @@ class Engine(abc.ABC):
                     bar.update(1)
                     for j in same[i]:
                         yield Completed(j, result, outcome.wall_time_s, outcome.cpu_time_s, False)
+            except WorkerDied as exc:
+                i = to_run[exc.job_position] if exc.job_position is not None else None
+                raise WorkerDied(_died_message(exc, i, jobs, store), exc.job_position) from exc
             except Exception as exc:
                 position = getattr(exc, "job_position", None)
                 if position is not None:
@@ -248,6 +260,24 @@ def _plan(fn: Callable, jobs: list, store: ResultStore | None) -> tuple[str, lis
             to_run.append(i)
             same[i] = [i]
     return task, stored, to_run, same
+
+
+class WorkerDied(MecanumSimError):
+    """A worker process died while it ran a job (killed by a signal, out of memory, a crash in native code)."""
+
+    def __init__(self, message: str, job_position: int | None = None) -> None:
+        super().__init__(message)
+        self.job_position = job_position
+
+
+def _died_message(exc: WorkerDied, index: int | None, jobs: list, store: ResultStore | None) -> str:
+    """One line: what died, in which job, and how to continue without losing the finished runs."""
+    job = f" in job {index} of {len(jobs)} ({jobs[index]!r})" if index is not None else ""
+    if store is not None:
+        resume = f"the finished runs are kept in {str(store.path)!r}: run again with --store {store.path} --resume"
+    else:
+        resume = "run again with --store FILE to keep finished runs, and --resume to continue from them"
+    return f"{exc}{job}; {resume}"
 
 
 def mark_job(exc: BaseException, position: int) -> BaseException:

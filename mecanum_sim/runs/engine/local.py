@@ -1,21 +1,26 @@
 """The local engine: a pool of spawned worker processes on this machine, one per core by default.
 
 Workers are fresh interpreters (the ``spawn`` start method: no copied MuJoCo
-or thread state), each with one BLAS thread, SIGINT ignored and MuJoCo messages logged where the parent logs them; they live as
-long as the engine, so the per-process model cache
-(:mod:`mecanum_sim.physics.model_cache`) serves every job after a worker's first. On
-Ctrl-C, SIGTERM, a failed job or an abandoned iterator the parent cancels the
-queue and terminates the workers, so none outlives the engine.
+or thread state), each with one BLAS thread, SIGINT ignored and MuJoCo messages
+logged where the parent logs them; they live as long as the engine, so the
+per-process model cache (:mod:`mecanum_sim.physics.model_cache`) serves every job
+after a worker's first. On Ctrl-C, SIGTERM, a failed job or an abandoned
+iterator the parent cancels the queue and terminates the workers; if the parent
+itself is killed, the workers exit on their own
+(:func:`~mecanum_sim.runs.engine.worker.exit_with_parent`). A worker that dies
+raises :class:`~mecanum_sim.runs.engine.base.WorkerDied`, naming the job.
 """
 
 from __future__ import annotations
 
 import multiprocessing
+import os
+import signal
 from collections.abc import Callable, Iterator
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 
-from mecanum_sim.runs.engine.base import Engine, mark_job
+from mecanum_sim.runs.engine.base import Engine, WorkerDied, mark_job
 from mecanum_sim.runs.engine.worker import Outcome, execute, init_worker, mujoco_log_settings, one_blas_thread, warm_up
 
 __all__ = ["LocalEngine"]
@@ -40,7 +45,7 @@ class LocalEngine(Engine):
                 max_workers=self.workers,
                 mp_context=multiprocessing.get_context("spawn"),
                 initializer=init_worker,
-                initargs=(mujoco_log_settings(),),
+                initargs=(mujoco_log_settings(), os.getpid()),
             )
             # A spawn pool starts a worker per submit while none is idle: as many
             # warm-ups as workers start them all, inside the one-BLAS-thread environment.
@@ -49,7 +54,10 @@ class LocalEngine(Engine):
             for future in warm:
                 future.result()
         except BrokenProcessPool as exc:
+            killed = _killed_by(self._pool)
             self._terminate()
+            if killed:
+                raise WorkerDied(f"a worker process was killed by {killed} while starting") from exc
             raise RuntimeError(
                 "the worker processes could not start; a script that runs an engine must start it under "
                 "`if __name__ == '__main__':` (workers are spawned and import the main module)"
@@ -74,9 +82,8 @@ class LocalEngine(Engine):
                     try:
                         outcome = future.result()
                     except BrokenProcessPool as exc:
-                        raise mark_job(
-                            RuntimeError("a worker process died (killed, or a crash in native code)"), futures[future]
-                        ) from exc
+                        how = _killed_by(self._pool) or "a crash or an exit in native code"
+                        raise WorkerDied(f"a worker process died ({how})", futures[future]) from exc
                     except Exception as exc:
                         raise mark_job(exc, futures[future]) from None
                     yield futures[future], outcome
@@ -108,3 +115,12 @@ class LocalEngine(Engine):
         if pool is not None:
             pool.shutdown(wait=True, cancel_futures=True)
         super().close()
+
+
+def _killed_by(pool: ProcessPoolExecutor | None) -> str | None:
+    """The signal that ended a worker of ``pool`` (SIGKILL first: the pool itself stops the others with SIGTERM)."""
+    codes = [p.exitcode for p in list((getattr(pool, "_processes", None) or {}).values())]
+    signals = [signal.Signals(-c).name for c in codes if c is not None and c < 0]
+    if "SIGKILL" in signals:
+        return "SIGKILL: killed, e.g. by the out-of-memory killer"
+    return next((name for name in signals if name != "SIGTERM"), "SIGTERM" if signals else None)
