@@ -268,3 +268,49 @@ def test_killed_process_resumes(tmp_path, monkeypatch, sig):
         out = engine.map(logged_square, [{"x": i, "seed": i} for i in range(6)], progress=False, store=store)
     assert sorted(int(x) for x in log.read_text().split()) == [0, 1, 2, 3, 4, 5]  # over both processes: each job once
     assert out == [square({"x": i}) for i in range(6)] and len(load(path)) == 6
+
+
+def test_a_record_whose_spec_was_edited_is_refused_naming_its_line(tmp_path):
+    """The spec hash stands for the spec: a record edited to another spec under the old hash never stands in."""
+    path = tmp_path / "runs.jsonl"
+    with SerialEngine() as engine, ResultStore(path) as store:
+        engine.map(square, jobs(3), progress=False, store=store)
+    lines = path.read_text().splitlines(keepends=True)
+    edited = json.loads(lines[1])
+    edited["spec"]["x"] = 99  # the metrics now claim to be those of x = 99, under the hash of x = 1
+    path.write_text(lines[0] + json.dumps(edited) + "\n" + lines[2])
+    with SerialEngine() as engine, ResultStore(path, resume=True) as store:
+        with pytest.raises(StoreError, match=r"runs.jsonl' line 2: its spec does not match its spec_hash"):
+            engine.map(square, jobs(3), progress=False, store=store)
+
+
+def test_metrics_a_command_reads_are_checked_naming_the_line(tmp_path):
+    path = tmp_path / "runs.jsonl"
+    with SerialEngine() as engine, ResultStore(path) as store:
+        engine.map(square, jobs(2), progress=False, store=store)
+        store.check_task(task_name(square), {"square": int, "half": float})
+    lines = path.read_text().splitlines(keepends=True)
+    edited = json.loads(lines[1])
+    del edited["metrics"]["half"]
+    path.write_text(lines[0] + json.dumps(edited) + "\n")
+    with ResultStore(path, resume=True) as store, pytest.raises(StoreError, match="line 2: its metrics lack half"):
+        store.check_task(task_name(square), {"square": int, "half": float})
+
+
+def test_a_write_error_names_the_store(tmp_path, monkeypatch):
+    """A full disk (ENOSPC from the write or the fsync) is one error naming the store file."""
+    import errno
+
+    def full(fd):
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+    with SerialEngine() as engine, ResultStore(tmp_path / "runs.jsonl") as store:
+        monkeypatch.setattr(os, "fsync", full)
+        with pytest.raises(StoreError, match=r"cannot write to result store '.*runs.jsonl': No space left on device"):
+            engine.map(square, jobs(1), progress=False, store=store)
+
+
+@pytest.mark.skipif(not os.path.exists("/dev/full"), reason="needs /dev/full")
+def test_a_device_is_not_a_store():
+    with pytest.raises(StoreError, match="'/dev/full' is not a regular file"):
+        ResultStore("/dev/full")

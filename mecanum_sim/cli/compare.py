@@ -184,7 +184,7 @@ def _anfis_files(paths: list[str], tag: str | None, folder: str | None) -> dict[
 def run(args: argparse.Namespace) -> int:
     """Run the ``compare`` command; returns the exit code."""
     from mecanum_sim.runs.engine import make_engine
-    from mecanum_sim.runs.ensemble import analyse, window_metrics
+    from mecanum_sim.runs.ensemble import ENSEMBLE_METRICS, analyse, window_metrics
     from mecanum_sim.runs.store import ResultStore, task_name
 
     check_scenario_size(args, None)
@@ -201,7 +201,10 @@ def run(args: argparse.Namespace) -> int:
     store = ResultStore(args.store, resume=args.resume) if args.store else contextlib.nullcontext()
     with make_engine(args.engine, workers=args.workers, address=args.ray_address) as engine, store as opened:
         if opened is not None:
-            opened.check_task(task_name(window_metrics))
+            number = (int, float)
+            opened.check_task(
+                task_name(window_metrics), {**dict.fromkeys(ENSEMBLE_METRICS, number), "termination_reason": str}
+            )
         held = len(opened) if opened is not None else 0
         metrics = engine.map(
             window_metrics, [spec for *_, spec in jobs], progress=progress_enabled(args), desc="rollouts", store=opened

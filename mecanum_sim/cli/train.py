@@ -162,7 +162,7 @@ def run(args: argparse.Namespace) -> int:
     store = ResultStore(args.store, resume=args.resume) if args.store else contextlib.nullcontext()
     with make_engine(args.engine, workers=args.workers, address=args.ray_address) as engine, store as opened:
         if opened is not None:
-            opened.check_task(task_name(label_run))
+            opened.check_task(task_name(label_run), {"X": list, "q": list})
         for p in paths:
             t0 = time.perf_counter()
             target, data_csv = targets[p]

@@ -11,6 +11,11 @@ newline is on disk: a torn last line (killed mid-write) is reported with a
 :class:`StoreWarning` and ignored, and ``resume=True`` truncates it away
 before appending. Tables are computed from :func:`load`.
 
+Every line read is checked: its fields' types, the metrics a command reads
+(:meth:`ResultStore.check_task`), and, when a record stands in for a job, that
+its spec is that job's (:meth:`ResultStore.get`); a bad line is one
+:class:`StoreError` naming the file and the line. A write error names the file.
+
 Non-finite floats are written as ``NaN`` / ``Infinity`` (Python's JSON
 extension, which Python and pandas read back); everything else is standard JSON.
 """
@@ -19,16 +24,15 @@ from __future__ import annotations
 
 import dataclasses
 import datetime
-import hashlib
 import json
-import math
 import os
 import warnings
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from mecanum_sim.errors import ConfigError
+from mecanum_sim.runs.identity import canonical_numbers, job, plain, spec_hash, task_name
 from mecanum_sim.runs.versions import versions
 
 if TYPE_CHECKING:
@@ -96,110 +100,60 @@ class StoreRecord:
         return (self.task, self.spec_hash)
 
 
-def plain(value: Any, *, identity: bool = False) -> Any:
-    """``value`` as JSON values: dataclasses and NamedTuples as dicts, tuples as lists, numpy scalars and arrays as numbers and lists, paths as strings.
-
-    With ``identity`` (the form :func:`spec_hash` hashes), a dataclass with an
-    ``identity_omits()`` method leaves out the fields it names: how a job runs
-    rather than what it computes (a thread count), a field added after records
-    exist while it is unset (so they keep their keys), or a file's path once
-    the file's digest stands for it.
-
-    Raises:
-        TypeError: A value has no plain form (say which type).
-    """
-    if dataclasses.is_dataclass(value) and not isinstance(value, type):
-        omits = set(value.identity_omits()) if identity and hasattr(value, "identity_omits") else set()
-        return {
-            f.name: plain(getattr(value, f.name), identity=identity)
-            for f in dataclasses.fields(value)
-            if f.name not in omits
-        }
-    if isinstance(value, tuple) and hasattr(value, "_asdict"):
-        return {k: plain(v, identity=identity) for k, v in value._asdict().items()}
-    if isinstance(value, Mapping):
-        return {str(k): plain(v, identity=identity) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [plain(v, identity=identity) for v in value]
-    if value is None or isinstance(value, (bool, int, float, str)):
-        return value
-    if isinstance(value, os.PathLike):
-        return os.fspath(value)
-    if hasattr(value, "tolist") and hasattr(value, "dtype"):  # numpy scalar or array
-        return plain(value.tolist())
-    raise TypeError(
-        f"{type(value).__name__} value {value!r} has no plain (JSON) form; use numbers, strings, lists, dicts or dataclasses"
+def _record(line: bytes, number: int, path: Path) -> StoreRecord:
+    """One line as a record, its fields checked; :class:`StoreError` naming the file and the line otherwise."""
+    try:
+        obj = json.loads(line)
+        record = StoreRecord(**{k: obj[k] for k in _FIELDS})
+    except (ValueError, KeyError, TypeError) as exc:
+        why = f"line {number} is not a record ({type(exc).__name__}: {exc})"
+    else:
+        bad = _bad_fields(record)
+        if not bad:
+            return record
+        why = f"line {number}: its {', '.join(bad)} {'has' if len(bad) == 1 else 'have'} the wrong type"
+    raise StoreError(
+        f"result store {str(path)!r}: {why}; every line must be a JSON object with the fields "
+        f"{', '.join(_FIELDS)} (remove the line or start a new store)"
     )
 
 
-def _canonical_numbers(value: Any) -> Any:
-    # 25 and 25.0 describe the same rollout: integral floats hash as integers.
-    if isinstance(value, float) and math.isfinite(value) and value.is_integer():
-        return int(value)
-    if isinstance(value, dict):
-        return {k: _canonical_numbers(v) for k, v in value.items()}
-    if isinstance(value, list):
-        return [_canonical_numbers(v) for v in value]
-    return value
-
-
-def spec_hash(spec: Any) -> str:
-    """Stable identity of a job: sha256 (hex) of the canonical JSON of its plain values.
-
-    Canonical: keys sorted, no whitespace, floats in their shortest round-trip
-    form, integral floats as integers. The same spec gives the same hash in
-    any process, on any machine and Python version.
-    """
-    text = json.dumps(
-        _canonical_numbers(plain(spec, identity=True)), sort_keys=True, separators=(",", ":"), ensure_ascii=True
+def _bad_fields(r: StoreRecord) -> list[str]:
+    """The fields of a record whose values have the wrong type."""
+    number = (int, float)
+    checks = (
+        ("task", isinstance(r.task, str)),
+        ("spec_hash", isinstance(r.spec_hash, str) and len(r.spec_hash) == 64),
+        ("seed", r.seed is None or (isinstance(r.seed, int) and not isinstance(r.seed, bool))),
+        ("versions", isinstance(r.versions, dict)),
+        ("wall_time_s", isinstance(r.wall_time_s, number) and not isinstance(r.wall_time_s, bool)),
+        ("cpu_time_s", isinstance(r.cpu_time_s, number) and not isinstance(r.cpu_time_s, bool)),
+        ("finished_at", isinstance(r.finished_at, str)),
     )
-    return hashlib.sha256(text.encode("ascii")).hexdigest()
+    return [name for name, ok in checks if not ok]
 
 
-def task_name(fn: Callable) -> str:
-    """The name a job function's records are stored under: its :func:`job` name, else ``module.qualname``.
-
-    Records of different functions never stand in for each other.
-    """
-    named = getattr(fn, "job_name", None)
-    if named is not None:
-        return named
-    return f"{getattr(fn, '__module__', '?')}.{getattr(fn, '__qualname__', type(fn).__name__)}"
-
-
-def job(name: str) -> Callable[[Callable], Callable]:
-    """Give a job function the stable name its store records carry, so moving its module keeps them valid."""
-
-    def named(fn: Callable) -> Callable:
-        fn.job_name = name
-        return fn
-
-    return named
-
-
-def _parse(data: bytes, path: Path) -> tuple[list[StoreRecord], int]:
-    """Records of a store file's bytes, and the length of its complete part [bytes]."""
+def _parse(data: bytes, path: Path) -> tuple[list[tuple[int, StoreRecord]], int]:
+    """(line number, record) of a store file's bytes, and the length of its complete part [bytes]."""
     end = data.rfind(b"\n") + 1
     if end < len(data):
         warnings.warn(
-            f"result store {str(path)!r}: the last line is incomplete ({len(data) - end} bytes, a run was killed while writing it); "
-            "ignored, its job counts as not run",
+            f"result store {str(path)!r}: the last line is incomplete ({len(data) - end} bytes, a run was killed "
+            "while writing it); ignored, its job counts as not run",
             StoreWarning,
             stacklevel=3,
         )
-    records = []
-    for number, line in enumerate(data[:end].splitlines(), start=1):
-        if not line.strip():
-            continue
-        try:
-            obj = json.loads(line)
-            records.append(StoreRecord(**{k: obj[k] for k in _FIELDS}))
-        except (ValueError, KeyError, TypeError) as exc:
-            raise StoreError(
-                f"result store {str(path)!r}: line {number} is not a record ({type(exc).__name__}: {exc}); "
-                f"every line must be a JSON object with the fields {', '.join(_FIELDS)}"
-            ) from None
-    return records, end
+    lines = enumerate(data[:end].splitlines(), start=1)
+    return [(n, _record(line, n, path)) for n, line in lines if line.strip()], end
+
+
+def _covers(stored: Any, identity: Any) -> bool:
+    """Whether a stored spec holds every identity value of a job (fields a spec's identity omits may differ)."""
+    if isinstance(identity, dict):
+        return isinstance(stored, dict) and all(k in stored and _covers(stored[k], v) for k, v in identity.items())
+    if isinstance(identity, list):
+        return isinstance(stored, list) and len(stored) == len(identity) and all(map(_covers, stored, identity))
+    return canonical_numbers(stored) == identity
 
 
 def load(path: str | os.PathLike) -> list[StoreRecord]:
@@ -213,7 +167,18 @@ def load(path: str | os.PathLike) -> list[StoreRecord]:
         data = path.read_bytes()
     except OSError as exc:
         raise StoreError(f"cannot read result store {str(path)!r}: {exc.strerror or exc}") from None
-    return _parse(data, path)[0]
+    return [record for _, record in _parse(data, path)[0]]
+
+
+def _bad_metrics(metrics: Any, keys: Mapping[str, type | tuple[type, ...]]) -> str | None:
+    """What is wrong with a record's metrics for a reader of ``keys``, or None."""
+    if not isinstance(metrics, dict):
+        return f"its metrics are a {type(metrics).__name__}, not a JSON object with {', '.join(keys)}"
+    missing = [k for k in keys if k not in metrics]
+    if missing:
+        return f"its metrics lack {', '.join(missing)}"
+    wrong = [k for k, t in keys.items() if not isinstance(metrics[k], t) or isinstance(metrics[k], bool)]
+    return f"its metrics {', '.join(wrong)} have the wrong type" if wrong else None
 
 
 class ResultStore:
@@ -232,6 +197,9 @@ class ResultStore:
 
     def __init__(self, path: str | os.PathLike, *, resume: bool = False):
         self.path = Path(path)
+        if self.path.exists() and not self.path.is_file():
+            kind = "a folder" if self.path.is_dir() else "not a regular file"
+            raise StoreError(f"result store {str(self.path)!r} is {kind}; give a .jsonl file (new or to resume)")
         existing = self.path.is_file() and self.path.stat().st_size > 0
         try:
             self._fh = open(self.path, "r+b" if existing else "a+b")  # noqa: SIM115 (held open for the store's life)
@@ -239,7 +207,8 @@ class ResultStore:
             raise StoreError(f"cannot open result store {str(self.path)!r}: {exc.strerror or exc}") from None
         try:
             self._lock()
-            records, end = _parse(self._fh.read(), self.path) if existing else ([], 0)
+            numbered, end = _parse(self._fh.read(), self.path) if existing else ([], 0)
+            records = [record for _, record in numbered]
             if records and not resume:
                 raise StoreError(
                     f"result store {str(self.path)!r} already holds {len(records)} records; "
@@ -253,6 +222,8 @@ class ResultStore:
             self._fh.close()
             raise
         self._records = {r.key: r for r in records}
+        self._lines = {r.key: n for n, r in numbered}
+        self._next_line = numbered[-1][0] + 1 if numbered else 1
         _warn_other_versions(records, self.path)
 
     def _lock(self) -> None:
@@ -262,7 +233,8 @@ class ResultStore:
             fcntl.flock(self._fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
         except OSError:
             raise StoreError(
-                f"result store {str(self.path)!r} is being written by another process; wait for it or choose another file"
+                f"result store {str(self.path)!r} is being written by another process; "
+                "wait for it or choose another file"
             ) from None
 
     def __len__(self) -> int:
@@ -278,15 +250,16 @@ class ResultStore:
         """The job functions (:func:`task_name`) whose records the store holds."""
         return {task for task, _ in self._records}
 
-    def check_task(self, task: str) -> None:
-        """Refuse to add records of ``task`` to a store that holds only other tasks' records (another command's store).
+    def check_task(self, task: str, keys: Mapping[str, type | tuple[type, ...]] | None = None) -> None:
+        """Refuse a store of another command's records, or records of ``task`` whose metrics lack ``keys``.
 
-        A store may hold several tasks' records (they never stand in for each
-        other); the CLI's commands call this so that ``--store`` of another
-        command is an error, not a silent mix.
+        Args:
+            task: :func:`task_name` of the command's job function.
+            keys: Metric name -> the type(s) its value must have, for what the command reads.
 
         Raises:
-            StoreError: The store holds records, none of them of ``task``.
+            StoreError: The store holds records, none of them of ``task``; or a record of
+                ``task`` has metrics that are not an object with ``keys`` (naming file and line).
         """
         held = self.tasks
         if held and task not in held:
@@ -294,10 +267,32 @@ class ResultStore:
                 f"result store {str(self.path)!r} holds the records of another command ({', '.join(sorted(held))}), "
                 f"not of this one ({task}); choose another file"
             )
+        for key, record in self._records.items():
+            if key[0] == task and keys is not None:
+                why = _bad_metrics(record.metrics, keys)
+                if why is not None:
+                    raise StoreError(
+                        f"result store {str(self.path)!r} line {self._lines.get(key, '?')}: {why}; "
+                        "remove the line or start a new store"
+                    )
 
-    def get(self, task: str, hash_: str) -> StoreRecord | None:
-        """The record of job ``hash_`` of ``task``, or None if it has not finished."""
-        return self._records.get((task, hash_))
+    def get(self, task: str, hash_: str, job: Any = None) -> StoreRecord | None:
+        """The record of job ``hash_`` of ``task``, or None if it has not finished.
+
+        Raises:
+            StoreError: ``job`` is given and the record's spec is not that job's
+                (edited after the record was written), naming file and line.
+        """
+        record = self._records.get((task, hash_))
+        if record is not None and job is not None:
+            identity = canonical_numbers(plain(job, identity=True))
+            if not _covers(record.spec, identity):
+                raise StoreError(
+                    f"result store {str(self.path)!r} line {self._lines.get(record.key, '?')}: its spec does not "
+                    f"match its spec_hash {hash_[:12]}... (edited after it was written); remove the line or start "
+                    "a new store"
+                )
+        return record
 
     def append(self, task: str, spec: Any, outcome: Outcome) -> StoreRecord:
         """Write one finished job (flushed and fsynced) and return its record as :func:`load` will read it.
@@ -325,11 +320,15 @@ class ResultStore:
             "finished_at": datetime.datetime.now(datetime.UTC).isoformat(timespec="milliseconds"),
         }
         line = json.dumps(obj, separators=(",", ":")) + "\n"
-        self._fh.write(line.encode("utf-8"))  # one write per record: a kill leaves at most a torn tail
-        self._fh.flush()
-        os.fsync(self._fh.fileno())
+        try:
+            self._fh.write(line.encode("utf-8"))  # one write per record: a kill leaves at most a torn tail
+            self._fh.flush()
+            os.fsync(self._fh.fileno())
+        except OSError as exc:
+            raise StoreError(f"cannot write to result store {str(self.path)!r}: {exc.strerror or exc}") from None
         written = json.loads(line)  # what load() will see: tuples as lists, numbers as JSON gives them back
         record = StoreRecord(**{k: written[k] for k in _FIELDS})
+        self._lines[record.key], self._next_line = self._next_line, self._next_line + 1
         self._records[record.key] = record
         return record
 

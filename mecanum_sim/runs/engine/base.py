@@ -250,7 +250,7 @@ def _plan(fn: Callable, jobs: list, store: ResultStore | None) -> tuple[str, lis
     task = task_name(fn)
     stored, to_run, same, first = [], [], {}, {}
     for i, key in enumerate(spec_hash(job) for job in jobs):
-        record = store.get(task, key)
+        record = store.get(task, key, jobs[i])
         if record is not None:
             stored.append((i, record))
         elif key in first:
