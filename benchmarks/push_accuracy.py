@@ -160,7 +160,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--quick", action="store_true", help="3 directions, 3 magnitudes")
     args = parser.parse_args()
-    magnitudes = (0.05, 0.2, 1.0) if args.quick else (0.05, 0.1, 0.2, 0.5, 1.0, 1.5)
+    magnitudes = (0.05, 0.2, 1.0) if args.quick else (0.05, 0.1, 0.2, 0.5, 1.0)
     directions = (0, 90, 225) if args.quick else (0, 45, 90, 135, 225, 300)
     t0 = time.perf_counter()
     print(

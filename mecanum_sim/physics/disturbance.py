@@ -3,93 +3,44 @@
 The paper (Sec. 4.2) displaces the robot by 0.2 m (Path I) or 0.1 m (Path II)
 in world X at t = 10 s: an instantaneous jump of its ideal model.
 
-**One meaning on both backends.** The requested displacement is the
-displacement of P (the chassis origin) relative to the unpushed counterfactual
-(the same run with the same wheel commands and no push), measured at the
-*measurement point*: where the push has ended. For a pulse that is its end,
-``time_s + pulse_s`` (:attr:`PushReport.end_time_s`), where the chassis is
-released at rest relative to the counterfactual; for a jump, the jump itself.
-The kinematic backend always jumps exactly by the offset at ``time_s`` (the
-ideal model has no forces), with the same validity rules.
+**One meaning on both backends.** The requested displacement is that of P (the
+chassis origin) relative to the unpushed counterfactual (the same run with the
+same wheel commands and no push), measured where the push has ended: for a
+pulse at ``time_s + pulse_s`` (:attr:`PushReport.end_time_s`), where the chassis
+is released at rest relative to the counterfactual; for a jump, at the jump.
+The kinematic backend always jumps exactly by the offset at ``time_s``, under
+the same validity rules.
 
 **Pulse (the default, MuJoCo).** A wrench on the chassis through
-``xfrc_applied`` over ``pulse_s`` (0.3 s), acting at the robot's centre of mass
-(the chassis body's, plus the moment that carries it to the whole robot's). It
-is not a blind impulse: a blind impulse leaves the chassis sliding for a floor-
-and direction-dependent time (more than 5 s on the low-friction floor along a
-diagonal, where it glides on the two wheels whose rollers then roll freely), so
-its displacement depends on when one looks (the former half-sine calibration
-realised 0.98-1.94x the request 0.5 s after the push started). Instead a PID
-(:class:`mecanum_sim.physics.push.Guide`) carries P relative to the counterfactual
-along a minimum-jerk path of the requested length in the first 80 % of the
-pulse, holds it for the last 20 %, and lets go: a hand that moves the robot by
-the offset and releases it. (The plan re-aims the path by its miss if that
-exceeds a quarter of ``tolerance``, which matters only at coarse timesteps.)
-The push is planned on a scratch copy of the state with the commands held
-(:func:`mecanum_sim.physics.push.plan_push`, which refuses what cannot be realised and
-predicts the outcome) and then applied live against a shadow of the
-counterfactual that takes the commands actually given at every physics step, so
-a controller that changes them during the pulse still gets the request; with
-the commands held the applied push is the plan, bit for bit. Cost: two scratch
-simulations of ``pulse_s + settle_s`` (0.6 s simulated, ~30 ms CPU; the former
-bisection took 25-80 ms) per push, plus one shadow step per pulse step.
-``mode="jump"`` is the paper's own disturbance in MuJoCo too: the free joint's
-x, y jump by the offset, velocities unchanged, then ``mj_forward`` (on a flat
-floor every contact stays valid).
+``xfrc_applied`` over ``pulse_s``, acting at the robot's centre of mass. A PID
+(:class:`mecanum_sim.physics.push.Guide`) carries P relative to the
+counterfactual along a minimum-jerk path of the requested length in the first
+80 % of the pulse, holds it for the last 20 % and lets go. The push is planned
+on a scratch copy of the state with the commands held
+(:func:`mecanum_sim.physics.push.plan_push`, which predicts the outcome) and
+applied live against a shadow of the counterfactual that takes the commands
+actually given, so a controller that changes them during the pulse still gets
+the request. ``mode="jump"`` is the paper's own disturbance in MuJoCo too: the
+free joint's x, y jump by the offset, velocities unchanged.
 
-Accuracy (``python benchmarks/push_accuracy.py``, mujoco 4.1.0: 6 directions x
-rest and driving starts, commands held): at the measurement point the realised
-displacement is within 0.08 % of the request for 0.05-1.5 m on the default
-floor and within 0.03 % on the low-friction floor; with feed-forward commands
-that change every 0.1 s during the pulse, within 0.08 %
-(``tests/test_env.py``). The paper's push under ANFIS-MPC (Path I, closed
-loop): 0.2000 m at 10.3 s.
-
-**Heading kick.** The pulse pushes only in the plane, yet the chassis turns, by
-up to 0.08 rad for 0.2 m and 0.22 rad for 1 m on the default floor (0.02 and
-0.04 rad on the low-friction floor); reported as
-:attr:`PushReport.heading_kick_rad` and in the env's
-``info["push_heading_kick_rad"]``. Why: the floor can hold the chassis only
-through the four roller contacts, 0.17 m below the centre of mass the force
-accelerates, so accelerating and catching the chassis pitches and rolls it and
-shifts the normal load between the wheels (for 0.2 m along the body x, 129 N on
-each front wheel against 71 N at the back, on average over the pulse; at 30 deg
-off it, 40-152 N). Each contact passes force only along its roller axis, and in
-this X arrangement every roller axis is tangential to the circle through the
-wheels, so each wheel's force has the full lever arm l = 0.291 m about P. These
-forces (the servos' resistance, the wheels' spin-up) cancel in yaw only if the
-four contacts respond alike, and with unequal loads they do not. A push exactly
-along the chassis' x or y axis from an exactly symmetric state is cancelled by
-the chassis' mirror symmetry (kick 0), but that balance is fragile: with the
-heading 1 mrad off the axis a 0.2 m push along x already turns the chassis by
-30 mrad (contacts that momentarily unload make the response strongly
-nonlinear). Measured (benchmark, 0.2 m from rest, 15-75 deg off the body x
-axis): 27-62 mrad; with the chassis' mass centre moved down to the floor (no
-load transfer) 1-12 mrad; cutting the wheels' spin inertia to 1 % changes it
-(4-32 mrad) but does not remove it. ``pure_translation=True`` gives the paper's
-pure translation: the same guide also applies a yaw torque
-(``xfrc_applied[3:6]``) holding the counterfactual's heading; kick below 0.5
-mrad up to 1 m (2 mrad at 1.5 m).
-
-**After the measurement point** the chassis runs on with its commands. It is
-released at rest relative to the counterfactual up to a few cm/s
-(:attr:`PushReport.residual_speed_mps`), but a kicked chassis driven by the
-same wheel speeds travels in a turned direction, so its offset from the
-counterfactual keeps changing by about kick x distance travelled
-(:attr:`PushReport.drift_m`, over ``settle_s`` with the commands held): up to
-5.5 % of a 0.05 m push 0.2 s later while driving (1.4 % with pure translation).
-The paper's push under ANFIS-MPC: 0.2000 m at 10.3 s, 0.2038 m at the
-controller's next sample (10.5 s) with a -49 mrad kick; 0.2005 m there with
-pure translation.
+**Heading kick.** The pulse pushes only in the plane, yet the chassis turns:
+the floor holds it only through the four roller contacts below the centre of
+mass, so accelerating it shifts the normal load between the wheels, and each
+contact passes force only along its roller axis, with the full lever arm about
+P. Reported as :attr:`PushReport.heading_kick_rad` (``info["push_heading_kick_rad"]``).
+``pure_translation=True`` gives the paper's pure translation: the guide also
+applies a yaw torque holding the counterfactual's heading. After the
+measurement point a kicked chassis driven by the same wheel speeds travels in
+a turned direction (:attr:`PushReport.drift_m`).
 
 **Refused, never dropped** (:class:`~mecanum_sim.errors.ConfigError`, naming
-the value and the valid range): fields out of range (:class:`Disturbance`); a
+the value and the valid range), when the push is made: fields out of range,
+including a pulse larger than :func:`max_pulse_displacement_m` (beyond it the
+pulse tilts the chassis past the planner's limit); and, against the episode, a
 pulse that does not end by the episode's end, or a jump at or after it
-(:func:`check_push_fits`); and, when the push starts, a pulse that needs more
-than the force bound (30 x the robot's weight: at most ~F t^2 / (5.8 m) for a
-path of t = 0.8 pulse_s), tilts the chassis past 10 deg, faults the physics or
-misses the offset by more than ``tolerance``
-(:func:`mecanum_sim.physics.push.plan_push`).
+(:func:`check_push_fits`). What the planner still refuses when the push starts
+(a tilt past 10 deg, a physics fault or a miss beyond ``tolerance`` from an
+unusual state) is an error of that step, never a silent change.
 """
 
 from __future__ import annotations
@@ -101,10 +52,28 @@ import numpy as np
 
 from mecanum_sim.errors import ConfigError
 
-__all__ = ["Disturbance", "PushReport", "MODES", "check_push_fits", "jump_report", "parse_disturbance"]
+__all__ = [
+    "MAX_DISPLACEMENT_M",
+    "MODES",
+    "PULSE_FORCE_M_PER_S2",
+    "PULSE_TILT_M_PER_S",
+    "Disturbance",
+    "PushReport",
+    "check_push_fits",
+    "jump_report",
+    "max_pulse_displacement_m",
+    "min_pulse_s",
+    "parse_disturbance",
+]
 
 #: How a push is realised on the MuJoCo backend.
 MODES = ("pulse", "jump")
+#: Largest displacement of any push [m].
+MAX_DISPLACEMENT_M = 2.0
+#: A pulse realises up to this x pulse_s^2 within the force bound, with room for the guide's corrections [m/s^2].
+PULSE_FORCE_M_PER_S2 = 16.0
+#: A pulse realises up to this x pulse_s without tipping the chassis past the planner's limit [m/s].
+PULSE_TILT_M_PER_S = 10.0 / 3.0
 
 
 @dataclass(frozen=True)
@@ -140,8 +109,8 @@ class Disturbance:
         def bad(name: str, valid: str):
             return ConfigError(f"Disturbance {name} must be {valid}, got {getattr(self, name)!r}.")
 
-        if not _real(self.displacement_m) or not 0.0 < self.displacement_m <= 2.0:
-            raise bad("displacement_m", "in (0, 2] m")
+        if not _real(self.displacement_m) or not 0.0 < self.displacement_m <= MAX_DISPLACEMENT_M:
+            raise bad("displacement_m", f"in (0, {MAX_DISPLACEMENT_M:g}] m")
         if not _real(self.time_s) or self.time_s < 0.0:
             raise bad("time_s", "a finite time >= 0 s")
         try:
@@ -161,6 +130,13 @@ class Disturbance:
             raise bad("mode", " or ".join(repr(m) for m in MODES))
         if not isinstance(self.pure_translation, (bool, np.bool_)):
             raise bad("pure_translation", "True or False")
+        largest = max_pulse_displacement_m(self.pulse_s)
+        if self.mode == "pulse" and self.displacement_m > largest:
+            raise ConfigError(
+                f"Disturbance displacement_m must be in (0, {largest:.3g}] m for a pulse of pulse_s "
+                f"{self.pulse_s:g} s, got {self.displacement_m!r} (a faster push tips the chassis); give pulse_s >= "
+                f"{min_pulse_s(self.displacement_m):.3g} s for it, or mode='jump'."
+            )
 
     @property
     def offset(self) -> np.ndarray:
@@ -180,6 +156,22 @@ class Disturbance:
             else f"{self.pulse_s:g} s pulse" + (", pure translation" if self.pure_translation else "")
         )
         return f"{self.displacement_m:g} m along ({dx:.3g}, {dy:.3g}) at t = {self.time_s:g} s ({how})"
+
+
+def max_pulse_displacement_m(pulse_s: float) -> float:
+    """Largest displacement a pulse of ``pulse_s`` [s] realises from the states the suite reaches [m].
+
+    Short pulses are bounded by the force (the path's acceleration grows as
+    displacement / pulse_s^2), longer ones by the tilt of the chassis; within
+    this bound the planner keeps both under its limits
+    (``tests/test_disturbance.py`` plans pushes at the bound).
+    """
+    return min(MAX_DISPLACEMENT_M, PULSE_FORCE_M_PER_S2 * pulse_s * pulse_s, PULSE_TILT_M_PER_S * pulse_s)
+
+
+def min_pulse_s(displacement_m: float) -> float:
+    """The shortest pulse that realises ``displacement_m`` [m] (the inverse of :func:`max_pulse_displacement_m`) [s]."""
+    return max(math.sqrt(displacement_m / PULSE_FORCE_M_PER_S2), displacement_m / PULSE_TILT_M_PER_S)
 
 
 def _real(x) -> bool:

@@ -13,13 +13,10 @@ What a backend calls, at the physics step where the push starts::
             mujoco.mj_step(model, data)
         data.xfrc_applied[body] = 0.0
 
-(:func:`apply_push` is exactly that loop.) ``plan_push`` simulates the push
-with the wheel commands held and refuses what cannot be realised; the live
-push then follows the same guide against a shadow of the unpushed run that
-takes ``data.ctrl`` at every step, so a controller that changes the commands
-during the pulse still gets the requested displacement. With the commands
-held the applied wrenches are ``report.wrench(i)`` and the outcome is the
-plan's, bit for bit.
+(:func:`apply_push` is that loop.) ``plan_push`` simulates the push with the
+wheel commands held and refuses what cannot be realised; the live push follows
+the same guide against a shadow of the unpushed run that takes ``data.ctrl`` at
+every step. With the commands held the outcome is the plan's, bit for bit.
 """
 
 from __future__ import annotations
@@ -35,18 +32,8 @@ import numpy as np
 from mecanum_sim.errors import ConfigError
 from mecanum_sim.physics.disturbance import Disturbance, PushReport, jump_report
 
-__all__ = [
-    "plan_push",
-    "start_push",
-    "apply_push",
-    "apply_jump",
-    "calibrate_push",
-    "LivePush",
-    "Guide",
-    "MAX_FORCE_G",
-    "MAX_TILT_RAD",
-    "HOLD_FRACTION",
-]
+__all__ = ["plan_push", "start_push", "apply_push", "apply_jump", "LivePush", "Guide", "MAX_FORCE_G", "MAX_TILT_RAD"]
+__all__ += ["HOLD_FRACTION"]
 
 #: Bound on the pulse's force as a multiple of the robot's weight [-].
 MAX_FORCE_G = 30.0
@@ -61,18 +48,10 @@ _STATE_SPEC = mujoco.mjtState.mjSTATE_INTEGRATION
 
 
 def apply_jump(model: mujoco.MjModel, data: mujoco.MjData, qposadr: int, offset) -> None:
-    """Translate the free joint at ``qposadr`` by ``offset`` in the world plane, in place.
+    """Translate the free joint at ``qposadr`` by ``offset`` (dx, dy) [m] in the world plane, in place.
 
-    Only x and y of the free joint's position change; velocities, orientation
-    and everything else are kept, then ``mj_forward`` refreshes the derived
-    quantities. On a flat floor every contact stays valid (the contact state
-    is invariant under a horizontal translation).
-
-    Args:
-        model: The compiled model.
-        data: The simulation state to change.
-        qposadr: Address of the free joint in ``qpos``.
-        offset: Displacement (dx, dy) [m].
+    Velocities and orientation are kept, then ``mj_forward``; on a flat floor
+    every contact stays valid under a horizontal translation.
     """
     dx, dy = np.asarray(offset, dtype=float).reshape(2)
     data.qpos[qposadr] += dx
@@ -147,7 +126,7 @@ class Guide:
     def wrench(
         self, i: int, state: np.ndarray, base: np.ndarray, integral: np.ndarray, data
     ) -> tuple[np.ndarray, np.ndarray]:
-        """Wrench for pulse step ``i`` from the planar states pushed/unpushed; returns (wrench (6,), next integral (3,))."""
+        """Wrench for pulse step ``i`` from the planar states pushed/unpushed: (wrench (6,), next integral (3,))."""
         wn = _BANDWIDTH_DT / self.dt
         kp, kd, ki = 3.0 * wn * wn, 3.0 * wn, wn**3
         rel = state - base
@@ -163,9 +142,7 @@ class Guide:
         else:
             nxt[:2] += e * self.dt
         arm = _rotation(data, self.qa) @ self.arm_body
-        torque = np.array(
-            [-arm[2] * force[1], arm[2] * force[0], arm[0] * force[1] - arm[1] * force[0]]
-        )  # arm x (f, 0)
+        torque = np.array([-arm[2] * force[1], arm[2] * force[0], arm[0] * force[1] - arm[1] * force[0]])  # arm x f
         if self.pure:
             torque[2] -= self.yaw_inertia * (kp * rel[2] + kd * rel[5] + ki * integral[2])
             nxt[2] += rel[2] * self.dt
@@ -208,14 +185,13 @@ class LivePush:
         return wrench, nxt
 
 
-#: Scratch data per simulated MjData. Keyed by the MjData, not the MjModel: an MjData
-#: holds a reference to its model, so a value keyed by its own model would keep that
-#: key alive and every pushed model (~20 MB with its data) would never be freed.
+#: Scratch data per simulated MjData (keyed by the MjData: a value keyed by its own
+#: model would keep that model alive, as an MjData refers to its model).
 _SCRATCH: weakref.WeakKeyDictionary[mujoco.MjData, mujoco.MjData] = weakref.WeakKeyDictionary()
 
 
 def _scratch(model: mujoco.MjModel, data: mujoco.MjData) -> mujoco.MjData:
-    """A reusable scratch MjData of ``model`` for the simulation ``data`` (its contents are always overwritten before use)."""
+    """A reusable scratch MjData of ``model`` for the simulation ``data`` (always overwritten before use)."""
     scratch = _SCRATCH.get(data)
     if scratch is None:
         scratch = _SCRATCH[data] = mujoco.MjData(model)
@@ -286,9 +262,8 @@ class _Scratch:
     ) -> tuple[np.ndarray, np.ndarray, float]:
         """Step ``nstep`` times from the saved state, guided against ``base`` for the guide's pulse steps.
 
-        Returns:
-            The planar states before each step and after the last, shape (nstep + 1, 6);
-            the wrenches applied, shape (pulse steps, 6); the largest tilt [rad].
+        Returns the planar states before each step and after the last (nstep + 1, 6),
+        the wrenches applied (pulse steps, 6) and the largest tilt [rad].
         """
         self.reset()
         d = self.data
@@ -313,29 +288,18 @@ class _Scratch:
 def plan_push(
     model: mujoco.MjModel, data: mujoco.MjData, body: int, qposadr: int, disturbance: Disturbance
 ) -> PushReport:
-    """Plan the push ``disturbance`` from the current state of ``data`` (left untouched).
+    """Plan ``disturbance`` from the state of ``data`` (left untouched) at the step where the push starts.
 
-    For ``mode="pulse"`` this simulates, on a scratch ``MjData`` with the wheel
-    commands held, the unpushed run and the guided push (see
-    :mod:`mecanum_sim.physics.disturbance`), ``pulse_s + settle_s`` each. For
-    ``mode="jump"`` nothing is simulated.
-
-    Args:
-        model: The compiled model.
-        data: The state at the physics step where the push starts.
-        body: Id of the chassis body (the one with the free joint).
-        qposadr: Address of the chassis' free joint in ``qpos``.
-        disturbance: What to realise.
-
-    Returns:
-        The plan (its guide, for :func:`start_push`) and its predicted outcome.
+    A pulse simulates, on a scratch ``MjData`` with the wheel commands held, the
+    unpushed run and the guided push, ``pulse_s + settle_s`` each; a jump
+    simulates nothing. ``body`` is the chassis body, ``qposadr`` its free joint's
+    address in ``qpos``. Returns the plan (its guide, for :func:`start_push`) and
+    its predicted outcome.
 
     Raises:
-        ConfigError: The push cannot be realised within the force bound
-            (:data:`MAX_FORCE_G` x the robot's weight), tilts the chassis past
-            :data:`MAX_TILT_RAD`, faults the physics, or misses the requested
-            offset by more than ``disturbance.tolerance``; the message gives an
-            estimate of the largest realisable displacement.
+        ConfigError: The push needs more than the force bound (:data:`MAX_FORCE_G`
+            x the robot's weight), tilts the chassis past :data:`MAX_TILT_RAD`,
+            faults the physics, or misses the offset by more than ``tolerance``.
     """
     if disturbance.mode == "jump":
         return jump_report(disturbance, model.opt.timestep)
@@ -348,19 +312,8 @@ def plan_push(
     largest = f_max * move_s**2 / (_MIN_JERK_PEAK_ACC * scratch.mass)  # the path's own peak force is f_max
     if disturbance.displacement_m > largest:
         raise _refuse(disturbance, f"its path alone needs more than the force bound {f_max:.0f} N", largest)
-    guide = Guide(
-        scratch.qa,
-        scratch.va,
-        scratch.mass,
-        scratch.yaw_inertia,
-        scratch.arm_body,
-        disturbance.offset,
-        n,
-        dt,
-        move_s,
-        f_max,
-        bool(disturbance.pure_translation),
-    )
+    sc, pure = scratch, bool(disturbance.pure_translation)
+    guide = Guide(sc.qa, sc.va, sc.mass, sc.yaw_inertia, sc.arm_body, disturbance.offset, n, dt, move_s, f_max, pure)
     n_total = n + int(round(disturbance.settle_s / dt))
     base, _, _ = scratch.run(None, n_total)
     if not np.all(np.isfinite(base)):
@@ -376,17 +329,11 @@ _MAX_REAIMS = 3
 def _guided(scratch: _Scratch, guide: Guide, base: np.ndarray, dist: Disturbance, largest: float):
     """Run the guided push, re-aiming the path by the miss until it is within a quarter of the tolerance.
 
-    The guide's small residual lag at release (larger at coarse timesteps) is
-    systematic, so aiming past the target by the miss removes it; the guide
-    applied later carries the corrected aim.
-
-    Returns:
-        The final guide, the planar states pushed minus unpushed (steps + 1, 6),
-        the wrenches (pulse steps, 6) and the largest tilt [rad].
-
-    Raises:
-        ConfigError: A physics fault, a tilt past :data:`MAX_TILT_RAD`, or a
-            final miss beyond ``dist.tolerance``.
+    The guide's residual lag at release is systematic, so aiming past the target
+    by the miss removes it. Returns the final guide, the planar states pushed
+    minus unpushed (steps + 1, 6), the wrenches (pulse steps, 6) and the largest
+    tilt [rad]; raises ConfigError for a fault, a tilt past :data:`MAX_TILT_RAD`
+    or a final miss beyond ``dist.tolerance``.
     """
     n_total = base.shape[0] - 1
     for attempt in range(_MAX_REAIMS + 1):
@@ -404,7 +351,7 @@ def _guided(scratch: _Scratch, guide: Guide, base: np.ndarray, dist: Disturbance
             break
         guide = replace(guide, offset=guide.offset + miss)
     if np.linalg.norm(miss) > dist.tolerance * dist.displacement_m:
-        why = f"the guided push ends {np.linalg.norm(miss):.3g} m from the requested offset (tolerance {dist.tolerance:g})"
+        why = f"the guided push ends {np.linalg.norm(miss):.3g} m from the offset (tolerance {dist.tolerance:g})"
         raise _refuse(dist, why, largest)
     return guide, rel, wrenches, tilt
 
@@ -446,8 +393,3 @@ def _report(
         cpu_time_s=cpu_s,
         guide=guide,
     )
-
-
-def calibrate_push(model: mujoco.MjModel, data: mujoco.MjData, body: int, disturbance: Disturbance) -> PushReport:
-    """Former name of :func:`plan_push` (formerly in ``mecanum_sim.physics.disturbance``); the free joint is found from ``body``."""
-    return plan_push(model, data, body, int(model.jnt_qposadr[model.body_jntadr[body]]), disturbance)
