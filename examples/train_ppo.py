@@ -197,7 +197,8 @@ def summarise(name: str, episodes: list[Episode]) -> dict:
 def print_table(rows: list[dict], n_steps: int) -> None:
     """Return and success per episode; dl [cm]: mean over the episode, mean and max (worst episode) from T/4 on."""
     print(
-        f"\n{'policy':8s} {'return':>14s} {'success':>8s} {'steps':>8s} {'dl mean':>8s} {'dl mean t>T/4':>14s} {'dl max t>T/4':>13s} {'max |du|':>11s} {'u_null':>7s}"
+        f"\n{'policy':8s} {'return':>14s} {'success':>8s} {'steps':>8s} {'dl mean':>8s} {'dl mean t>T/4':>14s} "
+        f"{'dl max t>T/4':>13s} {'max |du|':>11s} {'u_null':>7s}"
     )
     for r in rows:
         tail = (
@@ -209,12 +210,15 @@ def print_table(rows: list[dict], n_steps: int) -> None:
         steps = f"{r['steps_mean']:.1f}/{n_steps}"
         du = f"{r['du_first_step_max_rad_s']:.2f}/{r['du_later_max_rad_s']:.2f}"
         print(
-            f"{r['policy']:8s} {ret:>14s} {r['success_rate']:>8.0%} {steps:>8s} {r['dl_mean_cm']:>8.2f} {tail[0]:>14s} {tail[1]:>13s} {du:>11s} {r['u_null_rms_rad_s']:>7.2f}"
+            f"{r['policy']:8s} {ret:>14s} {r['success_rate']:>8.0%} {steps:>8s} {r['dl_mean_cm']:>8.2f} {tail[0]:>14s} "
+            f"{tail[1]:>13s} {du:>11s} {r['u_null_rms_rad_s']:>7.2f}"
         )
     print(
         "(return: mean +- std over seeds; dl = 100 x distance error [cm]; max: worst step of the worst episode;\n"
-        " 'off path': every episode left the path (> 2 m) before T/4; max |du|: largest change of a wheel-speed command\n"
-        " [rad/s] in the first step (from rest) / in later steps; the MPC's limit is 3 (paper Eq. 31), PPO's and random's\n"
+        " 'off path': every episode left the path (> 2 m) before T/4; max |du|: largest change of a wheel-speed "
+        "command\n"
+        " [rad/s] in the first step (from rest) / in later steps; the MPC's limit is 3 (paper Eq. 31), PPO's and "
+        "random's\n"
         " none; u_null: RMS wheel speed [rad/s] in the null space of the wheel-to-body matrix (wheels working against\n"
         " each other: no motion on the ideal model, roller slip on a real one))"
     )
@@ -294,7 +298,8 @@ def train(args, env_id: str, torch, sb3) -> tuple[object, object, dict]:
         "model": str(save),
     }
     print(
-        f"trained {model.num_timesteps} steps in {wall:.1f} s ({stats['steps_per_s']:.0f} steps/s); saved {save} and {vecnormalize_path(save).name}"
+        f"trained {model.num_timesteps} steps in {wall:.1f} s ({stats['steps_per_s']:.0f} steps/s); saved {save} and "
+        f"{vecnormalize_path(save).name}"
     )
     return model, venv, stats
 
@@ -326,7 +331,8 @@ def main(argv=None) -> int:
     torch, sb3 = require_rl()
     print(f"task {t.env_id} ({t.tests}); reward_threshold {t.reward_threshold}, {t.max_episode_steps} steps/episode")
     print(
-        f"stable-baselines3 {sb3.__version__}, torch {torch.__version__}, gymnasium {gym.__version__}, mecanum-sim {mecanum_sim.__version__}"
+        f"stable-baselines3 {sb3.__version__}, torch {torch.__version__}, gymnasium {gym.__version__}, mecanum-sim "
+        f"{mecanum_sim.__version__}"
     )
     stats: dict = {}
     if args.load:
@@ -365,11 +371,13 @@ def main(argv=None) -> int:
     beats = all(ppo["return_mean"] > r["return_mean"] and ppo["dl_mean_cm"] < r["dl_mean_cm"] for r in (zero, rnd))
     print(
         f"\nPPO beats the zero and random policies on return and mean dl: {'yes' if beats else 'NO'}; "
-        f"reward_threshold {ev.reward_threshold}: {'reached' if ppo['return_mean'] >= (ev.reward_threshold or np.inf) else 'not reached'}"
+        f"reward_threshold {ev.reward_threshold}: "
+        f"{'reached' if ppo['return_mean'] >= (ev.reward_threshold or np.inf) else 'not reached'}"
     )
     if "train_wall_s" in stats:
         print(
-            f"training: {stats['timesteps']} steps, {stats['train_wall_s']:.1f} s wall ({stats['steps_per_s']:.0f} steps/s); "
+            f"training: {stats['timesteps']} steps, {stats['train_wall_s']:.1f} s wall ({stats['steps_per_s']:.0f} "
+            "steps/s); "
             f"evaluation {stats['eval_wall_s']:.1f} s"
         )
     if args.json:

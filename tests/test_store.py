@@ -99,7 +99,10 @@ def test_a_rollout_refuses_an_anfis_file_that_changed(tmp_path):
 
 def test_spec_hash_same_in_a_fresh_interpreter():
     spec = "RolloutSpec(path='infinity', controller='mpc', q=15.0, seed=7, mpc={'rho': 1000.0})"
-    code = f"from mecanum_sim.runs.experiments import RolloutSpec; from mecanum_sim.runs.store import spec_hash; print(spec_hash({spec}))"
+    code = (
+        "from mecanum_sim.runs.experiments import RolloutSpec; from mecanum_sim.runs.store import spec_hash; "
+        f"print(spec_hash({spec}))"
+    )
     out = subprocess.run(
         [sys.executable, "-c", code],
         capture_output=True,
@@ -279,9 +282,9 @@ def test_a_record_whose_spec_was_edited_is_refused_naming_its_line(tmp_path):
     edited = json.loads(lines[1])
     edited["spec"]["x"] = 99  # the metrics now claim to be those of x = 99, under the hash of x = 1
     path.write_text(lines[0] + json.dumps(edited) + "\n" + lines[2])
-    with SerialEngine() as engine, ResultStore(path, resume=True) as store:
-        with pytest.raises(StoreError, match=r"runs.jsonl' line 2: its spec does not match its spec_hash"):
-            engine.map(square, jobs(3), progress=False, store=store)
+    refused = pytest.raises(StoreError, match=r"runs.jsonl' line 2: its spec does not match its spec_hash")
+    with SerialEngine() as engine, ResultStore(path, resume=True) as store, refused:
+        engine.map(square, jobs(3), progress=False, store=store)
 
 
 def test_metrics_a_command_reads_are_checked_naming_the_line(tmp_path):

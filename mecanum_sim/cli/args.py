@@ -158,7 +158,8 @@ def add_scenario_options(p: argparse.ArgumentParser, *, single: bool) -> None:
         p.add_argument(
             "--path",
             default="circle",
-            help="reference: 'circle' (paper Path I, Eq. 33), 'infinity' (Path II, Eq. 34) or a CSV file with columns t,x,y,phi [s, m, m, rad] (default: circle)",
+            help="reference: 'circle' (paper Path I, Eq. 33), 'infinity' (Path II, Eq. 34) or a CSV file with columns "
+            "t,x,y,phi [s, m, m, rad] (default: circle)",
         )
         p.add_argument(
             "--backend",
@@ -169,13 +170,17 @@ def add_scenario_options(p: argparse.ArgumentParser, *, single: bool) -> None:
         p.add_argument(
             "--disturbance",
             default="paper",
-            help="push of the chassis: 'paper' (0.2 m on circle, 0.1 m on infinity, in +X at t = 10 s; none on a CSV path), 'none', "
-            "metres in +X at 10 s (e.g. 0.3), or 'METRES,TIME[,DX,DY]' (direction DX,DY in the world frame) (default: paper)",
+            help="push of the chassis: 'paper' (0.2 m on circle, 0.1 m on infinity, in +X at t = 10 s; none on a CSV "
+            "path), 'none', "
+            "metres in +X at 10 s (e.g. 0.3), or 'METRES,TIME[,DX,DY]' (direction DX,DY in the world frame) (default: "
+            "paper)",
         )
     p.add_argument(
         "--variant",
         default="default",
-        help="model variant: 'default' (10 rollers per wheel, 2 ms step, floor friction 1.0), 'low_friction' (the same on a 0.3 floor) or 'fast' (8 rollers, 4 ms step: 2.4x cheaper for sweeps and training; its tracking numbers differ from the default's, see models/README.md) (default: default)",
+        help="model variant: 'default' (10 rollers per wheel, 2 ms step, floor friction 1.0), 'low_friction' (the same "
+        "on a 0.3 floor) or 'fast' (8 rollers, 4 ms step: 2.4x cheaper for sweeps and training; its tracking "
+        "numbers differ from the default's, see models/README.md) (default: default)",
     )
     p.add_argument(
         "--floor-friction",
@@ -184,13 +189,17 @@ def add_scenario_options(p: argparse.ArgumentParser, *, single: bool) -> None:
         help="override the floor's sliding friction coefficient [-] (default: the variant's)",
     )
     p.add_argument(
-        "--duration", type=positive("duration"), default=30.0, help="simulated time [s] (default: 30, the paper's)"
+        "--duration",
+        type=positive("duration"),
+        default=30.0,
+        help="simulated time [s], a whole number of control periods (default: 30, the paper's)",
     )
     p.add_argument(
         "--control-period",
         type=positive("control period"),
         default=0.5,
-        help="MPC sampling period T [s], a multiple of the physics step (2 ms; 4 ms with --variant fast, which refuses e.g. 0.25) (default: 0.5, the paper's)",
+        help="MPC sampling period T [s], a multiple of the physics step (2 ms; 4 ms with --variant fast, which refuses "
+        "e.g. 0.25) (default: 0.5, the paper's)",
     )
     p.add_argument(
         "--horizon",

@@ -1,4 +1,4 @@
-"""``mecanum-sim compare``: the paper's Tables 4-11 as paired-seed ensembles (:mod:`mecanum_sim.runs.ensemble`), formatted."""
+"""``mecanum-sim compare``: the paper's Tables 4-11 as paired-seed ensembles (:mod:`mecanum_sim.runs.ensemble`)."""
 
 from __future__ import annotations
 
@@ -11,8 +11,8 @@ from pathlib import Path as FilePath
 
 from mecanum_sim.cli.args import (
     add_engine_options,
-    check_engine_options,
     add_scenario_options,
+    check_engine_options,
     file_name,
     mpc_overrides,
     progress_enabled,
@@ -43,7 +43,8 @@ def add_parser(sub) -> None:
             "Every cell (backend x paper path x push) runs ANFIS-MPC, the fixed MPC at the paper's q, a fixed-q sweep "
             "(5-200) and a retuned sweep (rho = 1000) on the same N seeds (paired). Prints mean, sd and 95 % BCa "
             "bootstrap CI of each metric over a common window t >= 15 s, and ANFIS-MPC against the paper's q, the best "
-            "fixed q and the best retuned MPC (each chosen on one half of the seeds, reported on the other): paired P_or "
+            "fixed q and the best retuned MPC (each chosen on one half of the seeds, reported on the other): paired "
+            "P_or "
             "with its CI, win rate and Wilcoxon / sign test (* = p < 0.05)."
         ),
     )
@@ -59,20 +60,23 @@ def add_parser(sub) -> None:
         type=_seed_count,
         default=DEFAULT_SEEDS,
         metavar="N",
-        help=f"seeds per arm and cell, paired across arms, 4 to 1000 (default: {DEFAULT_SEEDS}: the mean dl peak's CI half-width is within +-10 %% of the mean in the MuJoCo cells)",
+        help=f"seeds per arm and cell, paired across arms, 4 to 1000 (default: {DEFAULT_SEEDS}: the mean dl peak's CI "
+        "half-width is within +-10 %% of the mean in the MuJoCo cells)",
     )
     c.add_argument(
         "--anfis-tag",
         default=None,
         metavar="TAG",
-        help="ANFIS-MPC uses anfis_<path>_<TAG>.json, e.g. 'mujoco' for the files of `train-anfis --backend mujoco` (default: anfis_<path>.json)",
+        help="ANFIS-MPC uses anfis_<path>_<TAG>.json, e.g. 'mujoco' for the files of `train-anfis --backend mujoco` "
+        "(default: anfis_<path>.json)",
     )
     c.add_argument(
         "--anfis-dir",
         type=file_name,
         default=None,
         metavar="DIR",
-        help="folder of the ANFIS files, e.g. anfis_out for the files `mecanum-sim train-anfis` writes (default: the shipped models/ folder)",
+        help="folder of the ANFIS files, e.g. anfis_out for the files `mecanum-sim train-anfis` writes (default: the "
+        "shipped models/ folder)",
     )
     add_engine_options(c, "rollouts")
     _add_output_options(c)
@@ -96,7 +100,8 @@ def _add_output_options(c: argparse.ArgumentParser) -> None:
         type=file_name,
         default=None,
         metavar="DIR",
-        help="also write the paper-style figures (trajectory, dl(t), dphi(t); its Figs. 9-20) of seed 0 as PNG files into DIR (needs matplotlib: pip install 'mecanum-sim[plot]')",
+        help="also write the paper-style figures (trajectory, dl(t), dphi(t); its Figs. 9-20) of seed 0 as PNG files "
+        "into DIR (needs matplotlib: pip install 'mecanum-sim[plot]')",
     )
     c.add_argument("--json", type=file_name, default=None, metavar="FILE", help="write all metrics as JSON to FILE")
     c.add_argument(
@@ -168,7 +173,8 @@ def _anfis_files(paths: list[str], tag: str | None, folder: str | None) -> dict[
         return {}
     if folder is not None and not FilePath(folder).is_dir():
         raise ConfigError(
-            f"--anfis-dir {folder!r} is not a folder; give the folder `mecanum-sim train-anfis --out-dir DIR` wrote (default anfis_out)"
+            f"--anfis-dir {folder!r} is not a folder; give the folder `mecanum-sim train-anfis --out-dir DIR` wrote "
+            "(default anfis_out)"
         )
     files = {p: str(anfis_file(p if tag is None else f"{p}_{tag}", folder)) for p in paths}
     for file in files.values():
@@ -215,10 +221,12 @@ def run(args: argparse.Namespace) -> int:
     wall = time.perf_counter() - start
     table = markdown_table(report)
     print(
-        f"dl in cm, dphi in 0.01 rad (the paper's Eq. 29 units) over t >= {report.window_start_s:g} s; mean [95 % BCa CI] over N paired seeds"
+        f"dl in cm, dphi in 0.01 rad (the paper's Eq. 29 units) over t >= {report.window_start_s:g} s; mean [95 % BCa "
+        "CI] over N paired seeds"
     )
     print(
-        "P_or = (baseline - anfis) / baseline of the means (Eq. 32) with a paired bootstrap CI; win = share of seeds ANFIS-MPC is better; * = paired test p < 0.05"
+        "P_or = (baseline - anfis) / baseline of the means (Eq. 32) with a paired bootstrap CI; win = share of seeds "
+        "ANFIS-MPC is better; * = paired test p < 0.05"
     )
     print(table)
     reused = f", {len(jobs) - ran} taken from the store" if ran < len(jobs) else ""
@@ -268,7 +276,7 @@ _METRIC_COLUMNS = ("dl_peak", "dphi_peak", "dl_peak_to_peak", "dphi_peak_to_peak
 
 
 def markdown_table(report) -> str:
-    """The ensemble report as the Markdown table the CLI prints: each arm's means with CIs, then ANFIS-MPC's paired verdicts."""
+    """The ensemble report as the Markdown table: each arm's means with CIs, then ANFIS-MPC's paired verdicts."""
     lines = list(_HEADER)
     for cell in report.cells:
         c = cell.cell

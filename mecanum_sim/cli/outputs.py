@@ -46,7 +46,9 @@ def add_output_options(r: argparse.ArgumentParser) -> None:
         type=file_name,
         default=None,
         metavar="FILE.rrd",
-        help="recording file (default: out/rollout_<path>_<controller>_<backend>[_<variant>][_mu<friction>][_nopush or _push<m>m-at<t>s] plus a tag per other option that differs from its default, e.g. _q30_dur12s .rrd; folder created)",
+        help="recording file (default: out/rollout_<path>_<controller>_<backend>[_<variant>][_mu<friction>][_nopush or "
+        "_push<m>m-at<t>s] plus a tag per other option that differs from its default, e.g. _q30_dur12s .rrd; "
+        "folder created)",
     )
     r.add_argument(
         "--no-record", action="store_true", help="do not write a recording file (--connect / --serve still stream one)"
@@ -58,7 +60,8 @@ def add_output_options(r: argparse.ArgumentParser) -> None:
         const=DEFAULT_CONNECT_URL,
         default=None,
         metavar="URL",
-        help=f"also stream the recording to a running Rerun viewer (start one with `rerun`) at URL (default URL: {DEFAULT_CONNECT_URL})",
+        help="also stream the recording to a running Rerun viewer (start one with `rerun`) at URL (default URL: "
+        f"{DEFAULT_CONNECT_URL})",
     )
     live.add_argument(
         "--serve",
@@ -67,7 +70,8 @@ def add_output_options(r: argparse.ArgumentParser) -> None:
         const=DEFAULT_SERVE_PORT,
         default=None,
         metavar="PORT",
-        help=f"also serve the recording: a gRPC server on 127.0.0.1:PORT (default {DEFAULT_SERVE_PORT}; `rerun --connect` to it) "
+        help=f"also serve the recording: a gRPC server on 127.0.0.1:PORT (default {DEFAULT_SERVE_PORT}; `rerun "
+        "--connect` to it) "
         "and a web viewer on --web-port; after the run it keeps serving until Ctrl-C (exit code 0)",
     )
     r.add_argument(
@@ -81,14 +85,16 @@ def add_output_options(r: argparse.ArgumentParser) -> None:
         "--frame-rate",
         type=positive("frame rate"),
         default=30.0,
-        help="rate the chassis and roller poses are recorded at [Hz], rounded to a multiple of the physics step (2 ms; 4 ms with --variant fast) (default: 30)",
+        help="rate the chassis and roller poses are recorded at [Hz], rounded to a multiple of the physics step (2 ms; "
+        "4 ms with --variant fast) (default: 30)",
     )
     r.add_argument(
         "--video",
         type=file_name,
         default=None,
         metavar="FILE.mp4",
-        help="also write an H.264 video of the run as env.render() draws it (camera following the chassis, reference path drawn); "
+        help="also write an H.264 video of the run as env.render() draws it (camera following the chassis, reference "
+        "path drawn); "
         "needs pip install 'mecanum-sim[video]' and headless OpenGL (EGL or OSMesa)",
     )
     r.add_argument(
@@ -139,7 +145,8 @@ def check_outputs(args: argparse.Namespace) -> None:
     if args.seeds > 1 and given:
         joined = ", ".join(given)
         raise ConfigError(
-            f"{joined} {'is' if len(given) == 1 else 'are'} for one rollout; with --seeds {args.seeds} the output is the summary (drop {joined} or use --seeds 1)"
+            f"{joined} {'is' if len(given) == 1 else 'are'} for one rollout; with --seeds {args.seeds} the output is "
+            f"the summary (drop {joined} or use --seeds 1)"
         )
     if args.video is None:
         return
@@ -239,7 +246,7 @@ def _recording_target(args: argparse.Namespace, env) -> FilePath | None:
 
 @contextmanager
 def live_viewer(args: argparse.Namespace, say) -> Iterator[object]:
-    """The viewer of ``--connect`` / ``--serve`` (opened before the run: a bad address fails first), or None; closed after."""
+    """The viewer of ``--connect`` / ``--serve`` (opened before the run, closed after), or None."""
     if args.connect is None and args.serve is None:
         yield None
         return
@@ -249,7 +256,8 @@ def live_viewer(args: argparse.Namespace, say) -> Iterator[object]:
     try:
         if args.serve is not None:
             say(
-                f"serving the recording at {live.url} (`rerun --connect {live.url}`, or open {live.web_url} in a browser)"
+                f"serving the recording at {live.url} (`rerun --connect {live.url}`, or open {live.web_url} in a "
+                "browser)"
             )
         yield live
     finally:
@@ -267,7 +275,7 @@ def keep_serving(live, say) -> None:
 
 
 def recorder(args: argparse.Namespace, env, live):
-    """The run's recorder (file and / or viewer, the file checked and its folder created) and its file; (None, None) for neither.
+    """The run's recorder (file and / or viewer; the file checked, its folder created) and its file, or (None, None).
 
     Raises:
         ConfigError: Two outputs name one file, or the file cannot be written.

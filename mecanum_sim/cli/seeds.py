@@ -27,7 +27,7 @@ CONFIDENCE = 0.95
 
 
 def spread(values, seed: int = 0):
-    """The :class:`mecanum_sim.runs.stats.Summary` of the finite ``values`` (None and NaN left out), or None if there are none."""
+    """The :class:`mecanum_sim.runs.stats.Summary` of the finite ``values``, or None if there are none."""
     from mecanum_sim.runs.stats import summarize
 
     finite = [v for v in values if isinstance(v, (int, float)) and math.isfinite(v)]
@@ -62,7 +62,8 @@ def spread_table(summary: dict) -> str:
             )
     widths = [max(len(row[i]) for row in rows) for i in range(6)]
     return "\n".join(
-        f"  {a:<{widths[0]}}  {b:<{widths[1]}}  {c:>{widths[2]}}  {d:<{widths[3]}}  {e:>{widths[4]}}  {f:>{widths[5]}} {g}"
+        f"  {a:<{widths[0]}}  {b:<{widths[1]}}  {c:>{widths[2]}}  {d:<{widths[3]}}  {e:>{widths[4]}}  {f:>{widths[5]}} "
+        f"{g}"
         for a, b, c, d, e, f, g in rows
     )
 
@@ -97,8 +98,8 @@ def run_seeds(args: argparse.Namespace, spec, say) -> tuple[dict, int]:
     summary = {k: spread([run[k] for run in runs], seed=spec.seed) for k in keys}
     ends = Counter(run["termination_reason"] for run in runs)
     say(
-        f"path {spec.path} | controller {spec.label()} | backend {spec.backend} | {len(runs)} seeds on {workers} worker(s) ({args.engine} engine) | end: "
-        + ", ".join(f"{n}x {why}" for why, n in ends.most_common())
+        f"path {spec.path} | controller {spec.label()} | backend {spec.backend} | {len(runs)} seeds on {workers} "
+        f"worker(s) ({args.engine} engine) | end: " + ", ".join(f"{n}x {why}" for why, n in ends.most_common())
     )
     say(spread_table(summary))
     doc = {
@@ -111,7 +112,8 @@ def run_seeds(args: argparse.Namespace, spec, say) -> tuple[dict, int]:
     if faulted:
         say_error(
             args.command,
-            f"physics fault in {len(faulted)} of {len(runs)} seeds ({', '.join(map(str, faulted))}); see termination_reason per seed in --metrics-json",
+            f"physics fault in {len(faulted)} of {len(runs)} seeds ({', '.join(map(str, faulted))}); see "
+            "termination_reason per seed in --metrics-json",
         )
         return doc, EXIT_PHYSICS_FAULT
     return doc, 0
