@@ -1,28 +1,24 @@
 """Train PPO (stable-baselines3) on a learning task of the suite and score it against baselines.
 
-Default task: ``MecanumCircleKinematic-v1``, Path I (2.5 m circle, 0.52 m/s,
-heading held at 0.5 rad) started on the path, on the kinematic twin.
-Why that task: the kinematic backend steps ~80x faster than the MuJoCo one
-(~4000 vs ~50 env steps/s on one core here), which is what makes PPO train
-in minutes; and the circle, unlike the strafe (one constant command), needs a
-policy whose wheel speeds turn with the path, read off the observation's
-reference preview. ``--task`` picks any other suite task (a MuJoCo one trains
-~80x slower).
+Default task: ``MecanumCircleKinematic-v1``, Path I (2.5 m circle, heading held
+at 0.5 rad) started on the path, on the kinematic twin: it steps far faster
+than the MuJoCo one, and the circle needs wheel speeds that turn with the path,
+read off the observation's reference preview. ``--task`` picks any other task.
 
 What it does: PPO with ``RescaleAction`` to [-1, 1] and running observation
-normalisation (``VecNormalize``; the reward is already in [0, 1] per step and
-is normalised only for the value function), a fixed seed (same seed, same
-weights), torch on one thread (``--torch-threads``: on a shared 2-core machine
-two threads ran 20k PPO steps in 514 s, one thread in 14 s). It saves the model to ``--save`` (``.zip``) and the
-normalisation statistics next to it (``<name>.vecnormalize.pkl``), then scores
-the trained policy, the zero action, a uniform-random policy and the project's
-MPC over ``--eval-seeds`` held-out seeds on the task's return, ``is_success``
-rate and the paper's distance error dl (``info["dl"]``, cm).
+normalisation (``VecNormalize``; the reward, already in [0, 1] per step, is
+normalised only for the value function), a fixed seed, torch on one thread
+(``--torch-threads``: more threads oversubscribe a small machine). It saves the
+model to ``--save`` (``.zip``) and the normalisation statistics beside it
+(``<name>.vecnormalize.pkl``, which ``mecanum-sim evaluate sb3:<name>.zip`` loads
+too), then scores the trained policy, the zero action, a uniform-random policy
+and the project's MPC over ``--eval-seeds`` held-out seeds on the task's return,
+``is_success`` rate and the paper's distance error dl (``info["dl"]``, cm).
 
 Needs the optional extra: ``pip install 'mecanum-sim[rl]'`` (stable-baselines3;
 on a CPU-only machine install torch's CPU build first, see ``_RL_MISSING``)::
 
-    python examples/train_ppo.py --timesteps 500000 --save ppo_circle.zip   # ~7 min on 2 shared cores
+    python examples/train_ppo.py --timesteps 500000 --save ppo_circle.zip
     python examples/train_ppo.py --load ppo_circle.zip --eval-task MecanumCircle-v1 --eval-seeds 5
         # evaluate only, here on the MuJoCo twin (roller slip) of the kinematic task it was trained on
 """
@@ -44,6 +40,7 @@ import gymnasium as gym  # noqa: E402
 import numpy as np  # noqa: E402
 
 import mecanum_sim  # noqa: E402, F401  (registers the suite)
+from mecanum_sim.runs.sb3_agent import normaliser_file as vecnormalize_path  # noqa: E402  (where evaluate looks)
 from mecanum_sim.task.suite import task as suite_task  # noqa: E402
 
 DEFAULT_TASK = "circle_kinematic"
@@ -94,9 +91,6 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-# ---------------------------------------------------------------------------- evaluation
-
-
 @dataclass
 class Episode:
     ret: float
@@ -130,17 +124,10 @@ def run_episode(env, act, seed: int) -> Episode:
             du = np.abs(np.diff(u, axis=0)).max(axis=1)
             m = base.wheel_to_body
             null = u[1:] - (np.linalg.pinv(m) @ (m @ u[1:].T)).T  # the part of the command that moves nothing
-            return Episode(
-                total,
-                bool(info.get("is_success", False)),
-                k,
-                float(np.mean(dls)),
-                float(np.mean(tail)) if tail else nan,
-                float(max(tail)) if tail else nan,
-                float(du[0]),
-                float(du[1:].max()) if len(du) > 1 else nan,
-                float(np.sqrt(np.mean(null**2))),
-            )
+            tail_mean, tail_max = (float(np.mean(tail)), float(max(tail))) if tail else (nan, nan)
+            later, rms = float(du[1:].max()) if len(du) > 1 else nan, float(np.sqrt(np.mean(null**2)))
+            success = bool(info.get("is_success", False))
+            return Episode(total, success, k, float(np.mean(dls)), tail_mean, tail_max, float(du[0]), later, rms)
 
 
 def zero_policy(env, seed):
@@ -214,17 +201,11 @@ def print_table(rows: list[dict], n_steps: int) -> None:
             f"{tail[1]:>13s} {du:>11s} {r['u_null_rms_rad_s']:>7.2f}"
         )
     print(
-        "(return: mean +- std over seeds; dl = 100 x distance error [cm]; max: worst step of the worst episode;\n"
-        " 'off path': every episode left the path (> 2 m) before T/4; max |du|: largest change of a wheel-speed "
-        "command\n"
-        " [rad/s] in the first step (from rest) / in later steps; the MPC's limit is 3 (paper Eq. 31), PPO's and "
-        "random's\n"
-        " none; u_null: RMS wheel speed [rad/s] in the null space of the wheel-to-body matrix (wheels working against\n"
-        " each other: no motion on the ideal model, roller slip on a real one))"
+        "(return: mean +- std over seeds; dl = 100 x distance error [cm]; max: worst step of the worst episode; 'off "
+        "path': every episode left the path before T/4; max |du|: largest wheel-speed command change [rad/s] in the "
+        "first step / later steps (the MPC's limit: 3, Eq. 31); u_null: RMS wheel speed [rad/s] in the null space of "
+        "the wheel-to-body matrix (wheels working against each other))"
     )
-
-
-# ---------------------------------------------------------------------------- training
 
 
 def make_env(env_id: str):
@@ -235,13 +216,33 @@ def make_env(env_id: str):
     return gym.wrappers.RescaleAction(env, min_action=-ones, max_action=ones)
 
 
-def vecnormalize_path(model_path: Path) -> Path:
-    return model_path.with_name(model_path.stem + ".vecnormalize.pkl")
+def progress_callback(timesteps: int, t0: float):
+    """A callback printing one line every ~10 % of ``timesteps``: steps, wall time, mean training-episode return."""
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class Progress(BaseCallback):
+        """One line every ~10 % of the budget: steps, wall time, mean training-episode return."""
+
+        def __init__(self):
+            super().__init__()
+            self.every, self.next = max(1, timesteps // 10), max(1, timesteps // 10)
+
+        def _on_step(self) -> bool:
+            if self.num_timesteps >= self.next:
+                self.next += self.every
+                rets = [e["r"] for e in self.model.ep_info_buffer]
+                mean = f"{np.mean(rets):.2f}" if rets else "n/a"
+                print(
+                    f"  {self.num_timesteps:>8d} steps  {time.perf_counter() - t0:6.1f} s  episode return {mean}",
+                    flush=True,
+                )
+            return True
+
+    return Progress()
 
 
 def train(args, env_id: str, torch, sb3) -> tuple[object, object, dict]:
     from stable_baselines3 import PPO
-    from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.vec_env import VecNormalize
 
@@ -264,26 +265,8 @@ def train(args, env_id: str, torch, sb3) -> tuple[object, object, dict]:
         verbose=0,
     )
 
-    class Progress(BaseCallback):
-        """One line every ~10 % of the budget: steps, wall time, mean training-episode return."""
-
-        def __init__(self):
-            super().__init__()
-            self.every, self.next = max(1, args.timesteps // 10), max(1, args.timesteps // 10)
-
-        def _on_step(self) -> bool:
-            if self.num_timesteps >= self.next:
-                self.next += self.every
-                rets = [e["r"] for e in self.model.ep_info_buffer]
-                mean = f"{np.mean(rets):.2f}" if rets else "n/a"
-                print(
-                    f"  {self.num_timesteps:>8d} steps  {time.perf_counter() - t0:6.1f} s  episode return {mean}",
-                    flush=True,
-                )
-            return True
-
     t0 = time.perf_counter()
-    model.learn(total_timesteps=args.timesteps, callback=Progress(), progress_bar=False)
+    model.learn(total_timesteps=args.timesteps, callback=progress_callback(args.timesteps, t0), progress_bar=False)
     wall = time.perf_counter() - t0
     save = Path(args.save)
     if save.suffix != ".zip":
@@ -325,6 +308,43 @@ def ppo_policy(model, vecnorm):
     return act
 
 
+def score(args, ev, model, vecnorm, seeds) -> list[dict]:
+    """The summary row of PPO, zero, random (and MPC) over ``seeds`` on task ``ev``."""
+    policies = {"ppo": None, "zero": zero_policy, "random": random_policy}
+    if not args.no_mpc:
+        policies["mpc"] = mpc_policy
+    rows = []
+    for name, factory in policies.items():
+        if name == "ppo":
+            env = make_env(ev.env_id)
+            episodes = [run_episode(env, ppo_policy(model, vecnorm), s) for s in seeds]
+        else:
+            env = gym.make(ev.env_id)
+            episodes = [run_episode(env, factory(env, s), s) for s in seeds]
+        env.close()
+        rows.append(summarise(name, episodes))
+    return rows
+
+
+def write_json(file, t, ev, seed, seeds, stats, rows, torch, sb3) -> None:
+    out = {
+        "task": t.env_id,
+        "eval_task": ev.env_id,
+        "seed": seed,
+        "eval_seeds": list(seeds),
+        **stats,
+        "versions": {
+            "stable_baselines3": sb3.__version__,
+            "torch": torch.__version__,
+            "gymnasium": gym.__version__,
+            "mecanum_sim": mecanum_sim.__version__,
+            "numpy": np.__version__,
+        },
+        "results": rows,
+    }
+    Path(file).write_text(json.dumps(out, indent=2))
+
+
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
     t = suite_task(args.task)  # fails with the list of tasks before anything heavy is imported
@@ -352,19 +372,8 @@ def main(argv=None) -> int:
         print(f"scoring on {ev.env_id} ({ev.tests})")
 
     seeds = range(args.eval_seed_base, args.eval_seed_base + args.eval_seeds)
-    policies = {"ppo": None, "zero": zero_policy, "random": random_policy}
-    if not args.no_mpc:
-        policies["mpc"] = mpc_policy
-    rows, t0 = [], time.perf_counter()
-    for name, factory in policies.items():
-        if name == "ppo":
-            env = make_env(ev.env_id)
-            episodes = [run_episode(env, ppo_policy(model, vecnorm), s) for s in seeds]
-        else:
-            env = gym.make(ev.env_id)
-            episodes = [run_episode(env, factory(env, s), s) for s in seeds]
-        env.close()
-        rows.append(summarise(name, episodes))
+    t0 = time.perf_counter()
+    rows = score(args, ev, model, vecnorm, seeds)
     stats["eval_wall_s"] = time.perf_counter() - t0
     print_table(rows, n_steps)
     ppo, zero, rnd = rows[0], rows[1], rows[2]
@@ -381,22 +390,7 @@ def main(argv=None) -> int:
             f"evaluation {stats['eval_wall_s']:.1f} s"
         )
     if args.json:
-        out = {
-            "task": t.env_id,
-            "eval_task": ev.env_id,
-            "seed": args.seed,
-            "eval_seeds": list(seeds),
-            **stats,
-            "versions": {
-                "stable_baselines3": sb3.__version__,
-                "torch": torch.__version__,
-                "gymnasium": gym.__version__,
-                "mecanum_sim": mecanum_sim.__version__,
-                "numpy": np.__version__,
-            },
-            "results": rows,
-        }
-        Path(args.json).write_text(json.dumps(out, indent=2))
+        write_json(args.json, t, ev, args.seed, seeds, stats, rows, torch, sb3)
     return 0 if beats else 1
 
 

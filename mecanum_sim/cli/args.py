@@ -152,29 +152,34 @@ def file_name(text: str) -> str:
     return text
 
 
+def _add_rollout_scenario_options(p: argparse.ArgumentParser) -> None:
+    """The scenario options of one rollout: path, backend, push."""
+    p.add_argument(
+        "--path",
+        default="circle",
+        help="reference: 'circle' (paper Path I, Eq. 33), 'infinity' (Path II, Eq. 34) or a CSV file with columns "
+        "t,x,y,phi [s, m, m, rad] (default: circle)",
+    )
+    p.add_argument(
+        "--backend",
+        default="mujoco",
+        choices=BACKENDS.names(),
+        help="; ".join(f"'{n}': {BACKENDS.entry(n).description}" for n in BACKENDS) + " (default: mujoco)",
+    )
+    p.add_argument(
+        "--disturbance",
+        default="paper",
+        help="push of the chassis: 'paper' (0.2 m on circle, 0.1 m on infinity, in +X at t = 10 s; none on a CSV "
+        "path), 'none', "
+        "metres in +X at 10 s (e.g. 0.3), or 'METRES,TIME[,DX,DY]' (direction DX,DY in the world frame) (default: "
+        "paper)",
+    )
+
+
 def add_scenario_options(p: argparse.ArgumentParser, *, single: bool) -> None:
     """The options that define the simulated scenario; ``single``: those of one rollout too (path, backend, push)."""
     if single:
-        p.add_argument(
-            "--path",
-            default="circle",
-            help="reference: 'circle' (paper Path I, Eq. 33), 'infinity' (Path II, Eq. 34) or a CSV file with columns "
-            "t,x,y,phi [s, m, m, rad] (default: circle)",
-        )
-        p.add_argument(
-            "--backend",
-            default="mujoco",
-            choices=BACKENDS.names(),
-            help="; ".join(f"'{n}': {BACKENDS.entry(n).description}" for n in BACKENDS) + " (default: mujoco)",
-        )
-        p.add_argument(
-            "--disturbance",
-            default="paper",
-            help="push of the chassis: 'paper' (0.2 m on circle, 0.1 m on infinity, in +X at t = 10 s; none on a CSV "
-            "path), 'none', "
-            "metres in +X at 10 s (e.g. 0.3), or 'METRES,TIME[,DX,DY]' (direction DX,DY in the world frame) (default: "
-            "paper)",
-        )
+        _add_rollout_scenario_options(p)
     p.add_argument(
         "--variant",
         default="default",

@@ -53,34 +53,7 @@ def add_output_options(r: argparse.ArgumentParser) -> None:
     r.add_argument(
         "--no-record", action="store_true", help="do not write a recording file (--connect / --serve still stream one)"
     )
-    live = r.add_mutually_exclusive_group()
-    live.add_argument(
-        "--connect",
-        nargs="?",
-        const=DEFAULT_CONNECT_URL,
-        default=None,
-        metavar="URL",
-        help="also stream the recording to a running Rerun viewer (start one with `rerun`) at URL (default URL: "
-        f"{DEFAULT_CONNECT_URL})",
-    )
-    live.add_argument(
-        "--serve",
-        nargs="?",
-        type=port,
-        const=DEFAULT_SERVE_PORT,
-        default=None,
-        metavar="PORT",
-        help=f"also serve the recording: a gRPC server on 127.0.0.1:PORT (default {DEFAULT_SERVE_PORT}; `rerun "
-        "--connect` to it) "
-        "and a web viewer on --web-port; after the run it keeps serving until Ctrl-C (exit code 0)",
-    )
-    r.add_argument(
-        "--web-port",
-        type=port,
-        default=DEFAULT_WEB_PORT,
-        metavar="PORT",
-        help=f"port of the web viewer of --serve (default: {DEFAULT_WEB_PORT})",
-    )
+    _add_live_options(r)
     r.add_argument(
         "--frame-rate",
         type=positive("frame rate"),
@@ -115,6 +88,38 @@ def inputs(args: argparse.Namespace) -> dict[str, str | None]:
     if anfis is None and args.controller == "anfis-mpc":
         anfis = str(default_anfis_file(args.path))
     return {"--path": csv, "--anfis" if args.anfis else "the default ANFIS file": anfis}
+
+
+def _add_live_options(r: argparse.ArgumentParser) -> None:
+    """``--connect``, ``--serve`` and ``--web-port``: a Rerun viewer of the run."""
+    live = r.add_mutually_exclusive_group()
+    live.add_argument(
+        "--connect",
+        nargs="?",
+        const=DEFAULT_CONNECT_URL,
+        default=None,
+        metavar="URL",
+        help="also stream the recording to a running Rerun viewer (start one with `rerun`) at URL (default URL: "
+        f"{DEFAULT_CONNECT_URL})",
+    )
+    live.add_argument(
+        "--serve",
+        nargs="?",
+        type=port,
+        const=DEFAULT_SERVE_PORT,
+        default=None,
+        metavar="PORT",
+        help=f"also serve the recording: a gRPC server on 127.0.0.1:PORT (default {DEFAULT_SERVE_PORT}; `rerun "
+        "--connect` to it) "
+        "and a web viewer on --web-port; after the run it keeps serving until Ctrl-C (exit code 0)",
+    )
+    r.add_argument(
+        "--web-port",
+        type=port,
+        default=DEFAULT_WEB_PORT,
+        metavar="PORT",
+        help=f"port of the web viewer of --serve (default: {DEFAULT_WEB_PORT})",
+    )
 
 
 def records(args: argparse.Namespace) -> bool:
@@ -294,10 +299,9 @@ def recorder(args: argparse.Namespace, env, live):
 
 
 class _DeferredRecorder:
-    """A recorder whose Rerun import runs on a thread while the physics runs (rerun-sdk costs ~0.27 s of CPU to import).
+    """A recorder whose Rerun import runs on a thread while the physics runs (MuJoCo releases the GIL in mj_step).
 
-    MuJoCo releases the GIL inside ``mj_step``, so the import overlaps the rollout
-    on a second core; :meth:`record` waits for it and writes as ``Recorder`` does.
+    :meth:`record` waits for the import and writes as ``Recorder`` does.
     """
 
     def __init__(self, target, live) -> None:

@@ -44,36 +44,13 @@ def add_parser(sub) -> None:
         help="seed of the run variations, an integer >= 0; same seed, same file (default: 0)",
     )
     t.add_argument(
-        "--runs",
-        type=count("--runs", MAX_RUNS, why="labelled episodes per path; the time grows linearly with it"),
-        default=None,
-        help=f"labelled episodes per path, at most {MAX_RUNS} (default: 20)",
-    )
-    t.add_argument(
         "--backend",
         default="kinematic",
         choices=["kinematic", "mujoco"],
         help="plant of the runs and of the labelling lookahead; 'mujoco' labels under slip at many times the CPU "
         "time and writes anfis_<path>_mujoco.json (default: kinematic)",
     )
-    t.add_argument(
-        "--candidates",
-        type=count("--candidates", MAX_CANDIDATES, minimum=2, why="q values run per labelled step"),
-        default=None,
-        help=f"candidate q per labelled step, log-spaced over the path's q range, 2 to {MAX_CANDIDATES} (default: 12)",
-    )
-    t.add_argument(
-        "--lookahead",
-        type=count("--lookahead", MAX_LOOKAHEAD, why="control periods each candidate runs"),
-        default=None,
-        help=f"control periods each candidate is run for [periods], at most {MAX_LOOKAHEAD} (default: 6)",
-    )
-    t.add_argument(
-        "--epochs",
-        type=count("--epochs", MAX_EPOCHS, why="passes over the labelled data"),
-        default=None,
-        help="training epochs (default: 150, the paper's Table 2)",
-    )
+    _add_size_options(t)
     t.add_argument(
         "--out-dir",
         type=file_name,
@@ -100,6 +77,34 @@ def add_parser(sub) -> None:
     )
     t.add_argument("--quiet", action="store_true", help="no progress bar")
     t.set_defaults(run=run)
+
+
+def _add_size_options(t: argparse.ArgumentParser) -> None:
+    """``--runs``, ``--candidates``, ``--lookahead``, ``--epochs``: each bounded, with the reason in the message."""
+    t.add_argument(
+        "--runs",
+        type=count("--runs", MAX_RUNS, why="labelled episodes per path; the time grows linearly with it"),
+        default=None,
+        help=f"labelled episodes per path, at most {MAX_RUNS} (default: 20)",
+    )
+    t.add_argument(
+        "--candidates",
+        type=count("--candidates", MAX_CANDIDATES, minimum=2, why="q values run per labelled step"),
+        default=None,
+        help=f"candidate q per labelled step, log-spaced over the path's q range, 2 to {MAX_CANDIDATES} (default: 12)",
+    )
+    t.add_argument(
+        "--lookahead",
+        type=count("--lookahead", MAX_LOOKAHEAD, why="control periods each candidate runs"),
+        default=None,
+        help=f"control periods each candidate is run for [periods], at most {MAX_LOOKAHEAD} (default: 6)",
+    )
+    t.add_argument(
+        "--epochs",
+        type=count("--epochs", MAX_EPOCHS, why="passes over the labelled data"),
+        default=None,
+        help="training epochs (default: 150, the paper's Table 2)",
+    )
 
 
 def _configs(args: argparse.Namespace):
