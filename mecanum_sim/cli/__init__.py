@@ -10,11 +10,15 @@ a physics fault exits with 3 (:data:`~mecanum_sim.cli.args.EXIT_CODES`). Ctrl-C
 (exit code 130) and SIGTERM (exit code 143) stop the same way, in one line from
 the console script's first instant (:mod:`mecanum_sim_launch`): the interrupt
 unwinds the command, so no half-written file and no worker process is left. A
-closed stdout (``| head -0``, ``>&-``) ends quietly. MuJoCo's warnings go to
+closed stdout (``| head -0``, ``>&-``) ends quietly. No output overwrites an
+input or another output (:func:`mecanum_sim.io.files.protect_files`); an output
+folder option (``--out-dir``, ``--record``, ``--figures``) is created if
+missing, an output file's folder must exist. MuJoCo's warnings go to
 stderr only, never into a ``MUJOCO_LOG.TXT`` in the working directory.
 
-The console script and ``python -m mecanum_sim`` run :func:`run`; tests and
-other Python callers call :func:`main`, which returns the exit code.
+The console script runs :func:`mecanum_sim_launch.run`, ``python -m mecanum_sim``
+runs :func:`run`; both call :func:`main`, which returns the exit code (as it does
+for tests and other Python callers).
 """
 
 from __future__ import annotations

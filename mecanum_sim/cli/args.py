@@ -184,7 +184,7 @@ def add_scenario_options(p: argparse.ArgumentParser, *, single: bool) -> None:
         "--variant",
         default="default",
         help="model variant: 'default' (10 rollers per wheel, 2 ms step, floor friction 1.0), 'low_friction' (the same "
-        "on a 0.3 floor) or 'fast' (8 rollers, 4 ms step: 2.4x cheaper for sweeps and training; its tracking "
+        "on a 0.3 floor) or 'fast' (8 rollers, 4 ms step: cheaper for sweeps and training; its tracking "
         "numbers differ from the default's, see models/README.md) (default: default)",
     )
     p.add_argument(

@@ -29,8 +29,7 @@ _HEADER = [
     "| backend | path | push | arm | N | dl peak | dphi peak | dl max-min | dphi max-min |",
     "|---|---|---|---|---|---|---|---|---|",
 ]
-#: Default seeds per arm and cell (see the README: the CI half-width of the mean dl peak
-#: is within +-10 % of the mean in every MuJoCo cell at this N).
+#: Default seeds per arm and cell (the published tables' N; docs/ gives the CI widths it reaches).
 DEFAULT_SEEDS = 12
 
 
@@ -60,8 +59,7 @@ def add_parser(sub) -> None:
         type=_seed_count,
         default=DEFAULT_SEEDS,
         metavar="N",
-        help=f"seeds per arm and cell, paired across arms, 4 to 1000 (default: {DEFAULT_SEEDS}: the mean dl peak's CI "
-        "half-width is within +-10 %% of the mean in the MuJoCo cells)",
+        help=f"seeds per arm and cell, paired across arms, 4 to 1000 (default: {DEFAULT_SEEDS})",
     )
     c.add_argument(
         "--anfis-tag",

@@ -170,9 +170,12 @@ def _inner(agent: str, env) -> Any:
         # The path gives the defaults (q, q range, ANFIS file: the circle's off the paper's paths).
         return make_controller(RolloutSpec(path=env.path.name, controller=agent), env)
     if agent.startswith("sb3:"):
-        from mecanum_sim.runs.sb3_agent import sb3_controller
+        from mecanum_sim.runs.sb3_agent import sb3_policy
 
-        return sb3_controller(agent[4:], env, agent)
+        policy, shape, transform, notes = sb3_policy(agent[4:], env)
+        controller = PolicyController(policy, agent, env.control_period, shape, transform)
+        controller.notes += notes
+        return controller
     if agent.startswith("policy:"):
         policy = _load(agent[7:], "policy")
         if not callable(policy):

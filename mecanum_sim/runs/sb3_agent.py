@@ -1,9 +1,9 @@
-"""A stable-baselines3 model as a controller, with the observation normalisation and action rescaling of its training.
+"""A stable-baselines3 model as a policy, with the observation normalisation and action rescaling of its training.
 
 ``examples/train_ppo.py`` trains through ``gymnasium.wrappers.RescaleAction``
 (the model acts in a unit box) and ``VecNormalize`` (the model sees normalised
 observations), and saves the statistics beside the model as
-``<model>.vecnormalize.pkl``. :func:`sb3_controller` loads both: the statistics
+``<model>.vecnormalize.pkl``. :func:`sb3_policy` loads both: the statistics
 in evaluation mode (``training=False``, ``norm_reward=False``), the actions
 mapped from the model's box to the env's with RescaleAction's own function. A
 model without statistics runs on raw observations, with a note saying so.
@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import importlib
 import zipfile
+from collections.abc import Callable
 from pathlib import Path as FilePath
 
 import gymnasium as gym
@@ -20,7 +21,7 @@ import numpy as np
 
 from mecanum_sim.errors import ConfigError
 
-__all__ = ["normaliser_file", "sb3_controller"]
+__all__ = ["normaliser_file", "sb3_policy"]
 
 _ALGORITHMS = ("PPO", "SAC", "TD3", "A2C", "DDPG", "DQN")
 
@@ -90,10 +91,13 @@ def _rescale(model, env):
     return rescale_box(mine, space.low, space.high)[2]
 
 
-def sb3_controller(file: str, env, label: str):
-    """The model in ``file`` as a :class:`~mecanum_sim.runs.agents.PolicyController` on ``env``."""
-    from mecanum_sim.runs.agents import PolicyController
+def sb3_policy(file: str, env) -> tuple[Callable, tuple[int, ...], Callable | None, list[str]]:
+    """The model in ``file`` for ``env`` (a ``MecanumTrackEnv``): policy, action shape, action map and notes.
 
+    Returns:
+        ``obs -> action`` in the model's action box, the box's shape, RescaleAction's map
+        from that box to the env's (None when they are the same) and notes for the user.
+    """
     model = _load_model(file)
     if model.observation_space.shape != env.observation_space.shape:
         raise ConfigError(
@@ -107,9 +111,9 @@ def sb3_controller(file: str, env, label: str):
             return model.predict(obs, deterministic=True)[0]
         return model.predict(normaliser.normalize_obs(np.asarray(obs)[None]), deterministic=True)[0][0]
 
-    controller = PolicyController(policy, label, env.control_period, model.action_space.shape, _rescale(model, env))
-    if normaliser is None:
-        controller.notes.append(
-            f"note: {label}: no {normaliser_file(file).name} beside the model; it runs on raw observations"
-        )
-    return controller
+    notes = (
+        []
+        if normaliser is not None
+        else [f"note: sb3:{file}: no {normaliser_file(file).name} beside the model; it runs on raw observations"]
+    )
+    return policy, model.action_space.shape, _rescale(model, env), notes
