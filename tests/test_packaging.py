@@ -69,13 +69,12 @@ def test_train_anfis_writes_to_anfis_out_by_default(tmp_path, monkeypatch, capsy
     )
 
 
-def test_train_anfis_refuses_a_missing_out_dir_and_a_file_named_anfis_out(tmp_path, monkeypatch, capsys):
-    monkeypatch.chdir(tmp_path)
-    assert main(["train-anfis", "--path", "infinity", "--out-dir", "missing"]) == 2
+def test_train_anfis_refuses_a_file_named_anfis_out(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)  # a missing --out-dir is created (tests/test_cli.py)
     (tmp_path / "anfis_out").write_text("")
     assert main(["train-anfis", "--path", "infinity"]) == 2
     err = capsys.readouterr().err.splitlines()
-    assert "'missing': the folder does not exist" in err[0] and "is not a folder; pass --out-dir DIR" in err[1]
+    assert "is not a folder; pass --out-dir DIR" in err[0]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["anfis_out"]
 
 

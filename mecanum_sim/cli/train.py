@@ -122,7 +122,8 @@ def _configs(args: argparse.Namespace):
 def _make_folder(out_dir: FilePath, option: str) -> None:
     """Create the output folder if missing and check that files can be written into it."""
     if out_dir.exists() and not out_dir.is_dir():
-        raise ConfigError(f"cannot write to {option} {str(out_dir)!r}: it exists and is not a folder")
+        hint = "; pass --out-dir DIR" if option != "--out-dir" else ""
+        raise ConfigError(f"cannot write to {option} {str(out_dir)!r}: it exists and is not a folder{hint}")
     try:
         out_dir.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
