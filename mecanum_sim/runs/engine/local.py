@@ -16,6 +16,7 @@ from __future__ import annotations
 import multiprocessing
 import os
 import signal
+import time
 from collections.abc import Callable, Iterator
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
@@ -117,10 +118,19 @@ class LocalEngine(Engine):
         super().close()
 
 
-def _killed_by(pool: ProcessPoolExecutor | None) -> str | None:
-    """The signal that ended a worker of ``pool`` (SIGKILL first: the pool itself stops the others with SIGTERM)."""
-    codes = [p.exitcode for p in list((getattr(pool, "_processes", None) or {}).values())]
-    signals = [signal.Signals(-c).name for c in codes if c is not None and c < 0]
-    if "SIGKILL" in signals:
-        return "SIGKILL: killed, e.g. by the out-of-memory killer"
-    return next((name for name in signals if name != "SIGTERM"), "SIGTERM" if signals else None)
+def _killed_by(pool: ProcessPoolExecutor | None, wait_s: float = 2.0) -> str | None:
+    """The signal that ended a worker of ``pool`` (SIGKILL first: the pool itself stops the others with SIGTERM).
+
+    A worker's death is seen (its pipe closes) a moment before its exit status
+    can be read, so this waits up to ``wait_s`` for the statuses.
+    """
+    processes = list((getattr(pool, "_processes", None) or {}).values())
+    deadline = time.monotonic() + wait_s
+    while True:
+        codes = [p.exitcode for p in processes]
+        signals = [signal.Signals(-c).name for c in codes if c is not None and c < 0]
+        if "SIGKILL" in signals:
+            return "SIGKILL: killed, e.g. by the out-of-memory killer"
+        if None not in codes or time.monotonic() > deadline:
+            return next((name for name in signals if name != "SIGTERM"), "SIGTERM" if signals else None)
+        time.sleep(0.02)
