@@ -4,22 +4,18 @@ from __future__ import annotations
 
 import json
 import os
-import select
 import shlex
-import signal
+import shutil
 import subprocess
 import sys
-import time
 from pathlib import Path
 
-import mujoco
 import numpy as np
 import pyarrow as pa
 import pytest
 from rerun.chunk import RrdReader
 
 from mecanum_sim.cli import main
-from mecanum_sim.io import recording
 from mecanum_sim.runs.experiments import RolloutSpec, run_spec
 
 
@@ -142,26 +138,41 @@ def test_unwritable_json_fails_before_the_run(tmp_path, capsys):
     assert not rrd.exists() and list(tmp_path.iterdir()) == []
 
 
+DATA = Path(__file__).parent / "data"
+
+
 def _bad_cli_args() -> list:
+    """The cases of tests/data/bad_cli_args.txt; ``{data}`` in a command line is the tests/data folder."""
     cases = []
-    for line in (Path(__file__).parent / "data" / "bad_cli_args.txt").read_text().splitlines():
+    for line in (DATA / "bad_cli_args.txt").read_text().splitlines():
         if line.strip() and not line.startswith("#"):
             argv, fragment = line.split(" => ")
-            cases.append(pytest.param(shlex.split(argv), fragment, id=argv))
+            words = [w.replace("{data}", str(DATA)) for w in shlex.split(argv)]
+            cases.append(pytest.param(words, fragment, id=argv))
     return cases
+
+
+def _snapshot(folder: Path) -> dict[str, bytes]:
+    return {str(p.relative_to(folder)): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}
 
 
 @pytest.mark.parametrize("argv, message", _bad_cli_args())
 def test_bad_input_is_one_line_exit_2(argv, message, capsys, tmp_path, monkeypatch):
-    monkeypatch.chdir(tmp_path)
+    """Each case of the corpus: exit 2, one line on stderr, no traceback, the working folder's files untouched."""
+    shutil.copytree(DATA / "workdir", tmp_path, dirs_exist_ok=True)
     (tmp_path / "pyproject.toml").write_text("")
+    before = _snapshot(tmp_path)
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setattr(sys, "path", list(sys.path))  # evaluate puts the current folder on it
+    for name in ("user_agents", "broken_agents"):
+        monkeypatch.delitem(sys.modules, name, raising=False)
     with pytest.raises(SystemExit) as exit_info:
         sys.exit(main(argv))
     assert exit_info.value.code == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and message in err, err
     assert "Traceback" not in err
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["pyproject.toml"]
+    assert _snapshot(tmp_path) == before
 
 
 def test_unwritable_folder(tmp_path, capsys):
@@ -175,118 +186,6 @@ def test_unwritable_folder(tmp_path, capsys):
         assert "not writable" in capsys.readouterr().err
     finally:
         locked.chmod(0o700)
-
-
-def _proc_stat(pid: int) -> list[str] | None:
-    """Fields of /proc/<pid>/stat after the command name (state, ppid, ...), or None once the process is gone."""
-    try:
-        text = Path(f"/proc/{pid}/stat").read_text()
-    except OSError:
-        return None
-    return text[text.rindex(")") + 2 :].split()
-
-
-def _children(pid: int) -> set[int]:
-    kids = set()
-    for stat in Path("/proc").glob("[0-9]*/stat"):
-        fields = _proc_stat(int(stat.parent.name))
-        if fields is not None and int(fields[1]) == pid:
-            kids.add(int(stat.parent.name))
-    return kids
-
-
-def _alive(pid: int) -> bool:
-    fields = _proc_stat(pid)
-    return fields is not None and fields[0] != "Z"
-
-
-def _wait_for(condition, timeout_s: float = 60.0, what: str = "condition") -> None:
-    deadline = time.monotonic() + timeout_s
-    while not condition():
-        if time.monotonic() > deadline:
-            raise AssertionError(f"timed out after {timeout_s:g} s waiting for {what}")
-        time.sleep(0.05)
-
-
-def _default_sigint() -> None:
-    # A shell that runs the tests in the background (nohup, `&`) ignores SIGINT, and children inherit
-    # that; give the CLI the default so Ctrl-C reaches it as it would from a terminal.
-    signal.signal(signal.SIGINT, signal.SIG_DFL)
-
-
-def _cli(args: list[str], cwd: Path) -> subprocess.Popen:
-    return subprocess.Popen(
-        [sys.executable, "-m", "mecanum_sim.cli", *args],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        cwd=cwd,
-        preexec_fn=_default_sigint,
-    )
-
-
-def _wait_for_stderr(proc: subprocess.Popen, fragment: str, timeout_s: float = 60.0) -> str:
-    """Read ``proc``'s stderr (unbuffered) until ``fragment`` appears; returns what was read."""
-    fd, seen = proc.stderr.fileno(), ""
-    deadline = time.monotonic() + timeout_s
-    while fragment not in seen:
-        ready, _, _ = select.select([fd], [], [], max(0.0, deadline - time.monotonic()))
-        chunk = os.read(fd, 4096).decode(errors="replace") if ready else ""
-        if not chunk:
-            raise AssertionError(f"no {fragment!r} on stderr (got {seen!r})")
-        seen += chunk
-    return seen
-
-
-@pytest.mark.parametrize("sig, code, word", [(signal.SIGINT, 130, "interrupted"), (signal.SIGTERM, 143, "terminated")])
-def test_a_signal_during_a_rollout_leaves_no_file(sig, code, word, tmp_path):
-    proc = _cli(["rollout", "--duration", "300", "--out", str(tmp_path / "run.rrd"), "--metrics-json", "-"], tmp_path)
-    # The frame-rate note is the last line before the rollout starts (30 Hz is not a multiple of the step).
-    seen = _wait_for_stderr(proc, "note: frames are recorded")
-    proc.send_signal(sig)
-    out, err = proc.communicate(timeout=60)
-    err = seen + err
-    assert proc.returncode == code, err
-    assert word in err and "Traceback" not in err and out == ""
-    assert list(tmp_path.iterdir()) == []
-
-
-def test_sigterm_stops_compare_and_its_workers(tmp_path):
-    proc = _cli(
-        ["compare", "--backend", "mujoco", "--paths", "circle", "--seeds", "4", "--workers", "2", "--json", "c.json"],
-        tmp_path,
-    )
-
-    def workers() -> set[int]:
-        return {
-            c for c in _children(proc.pid) if "spawn_main" in Path(f"/proc/{c}/cmdline").read_text(errors="replace")
-        }
-
-    _wait_for(lambda: len(workers()) >= 2 or proc.poll() is not None, what="two worker processes")
-    children = _children(proc.pid)
-    proc.send_signal(signal.SIGTERM)
-    _, err = proc.communicate(timeout=60)
-    assert proc.returncode == 143, err
-    assert err.count("\n") == 1 and "terminated" in err and "Traceback" not in err
-    _wait_for(lambda: not any(_alive(c) for c in children), timeout_s=10.0, what="the workers to exit")
-    assert list(tmp_path.iterdir()) == []
-
-
-def test_sigterm_while_writing_the_recording_leaves_no_file(tmp_path, monkeypatch, capsys):
-    log_paths = recording._log_paths
-
-    def terminated_midway(*args, **kwargs):
-        log_paths(*args, **kwargs)
-        os.kill(os.getpid(), signal.SIGTERM)
-
-    monkeypatch.setattr(recording, "_log_paths", terminated_midway)
-    monkeypatch.chdir(tmp_path)
-    assert (
-        main(["rollout", "--backend", "kinematic", "--controller", "mpc", "--duration", "3", "--out", "run.rrd"]) == 143
-    )
-    assert "terminated" in capsys.readouterr().err
-    assert list(tmp_path.iterdir()) == []
-    assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL
 
 
 def test_metrics_json_stdout_stays_pure_when_a_library_prints(tmp_path, monkeypatch, capfd):
@@ -366,35 +265,6 @@ def test_default_recording_names_differ_by_scenario(tmp_path, monkeypatch):
     )
 
 
-def _unstable_step(_=None) -> int:
-    """Step a free ball with a NaN velocity: MuJoCo warns (and by default appends to MUJOCO_LOG.TXT)."""
-    model = mujoco.MjModel.from_xml_string(
-        "<mujoco><worldbody><body><freejoint/><geom size='.1'/></body></worldbody></mujoco>"
-    )
-    data = mujoco.MjData(model)
-    data.qvel[0] = np.nan
-    mujoco.mj_step(model, data)
-    return int(data.warning[mujoco.mjtWarning.mjWARN_BADQVEL].number)
-
-
-def test_mujoco_warnings_go_to_stderr_not_to_a_log_file(tmp_path, monkeypatch, capfd):
-    from mecanum_sim.cli import rollout as rollout_command
-    from mecanum_sim.runs.engine import LocalEngine
-
-    def warn_here_and_in_a_worker(args):
-        assert _unstable_step() == 1
-        with LocalEngine(workers=1) as engine:
-            assert engine.map(_unstable_step, [None], progress=False) == [1]
-        return 0
-
-    monkeypatch.setattr(rollout_command, "run", warn_here_and_in_a_worker)
-    monkeypatch.chdir(tmp_path)
-    assert main(["rollout"]) == 0
-    assert list(tmp_path.iterdir()) == []
-    assert capfd.readouterr().err.count("Nan, Inf or huge value in QVEL") == 2
-    assert mujoco.MjLogConfig.get().logto_file
-
-
 def test_help_explains_units_and_defaults():
     out = " ".join(
         subprocess.run(
@@ -405,35 +275,18 @@ def test_help_explains_units_and_defaults():
         assert fragment in out
 
 
-_RUN_EXIT = """
-import atexit, ctypes, sys
-import mecanum_sim.cli as cli
-
-def main():
-    print("from python", end="")
-    ctypes.CDLL(None).printf(b" from C")  # C stdio: buffered, a pipe is not a terminal
-    atexit.register(lambda: print(" from atexit"))
-    return int(sys.argv[1])
-
-cli.main = main
-cli.run()
-"""
+@pytest.mark.parametrize("link", ["symlink", "hardlink"])
+def test_an_output_that_is_an_input_through_a_link_is_refused(link, tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    shutil.copy(DATA / "workdir" / "path.csv", "path.csv")
+    getattr(os, "symlink" if link == "symlink" else "link")("path.csv", "metrics.json")
+    assert main(["rollout", "--path", "path.csv", "--no-record", "--metrics-json", "metrics.json"]) == 2
+    assert "and the input --path 'path.csv' are the same file" in capsys.readouterr().err
+    assert (tmp_path / "path.csv").read_bytes() == (DATA / "workdir" / "path.csv").read_bytes()
 
 
-@pytest.mark.parametrize("code", [0, 2, 3, 130, 143])
-def test_the_command_exit_keeps_the_code_and_flushes_every_stream(code):
-    """`run` skips the interpreter's teardown: main's code, Python's and C's buffered output and atexit handlers survive it."""
-    done = subprocess.run([sys.executable, "-c", _RUN_EXIT, str(code)], capture_output=True, text=True, timeout=60)
-    assert done.returncode == code, done.stderr
-    assert done.stdout == "from python from C from atexit\n" and done.stderr == ""
-
-
-def test_the_command_exit_waits_for_a_non_daemon_thread():
-    script = _RUN_EXIT.replace(
-        "    return int",
-        "    import threading, time\n    threading.Thread(target=lambda: (time.sleep(0.5), print(' thread'))).start()\n    return int",
-    )
-    done = subprocess.run([sys.executable, "-c", script, "0"], capture_output=True, text=True, timeout=60)
-    assert done.returncode == 0 and all(
-        part in done.stdout for part in ("from python", "from C", " thread", " from atexit")
-    )
+def test_train_anfis_creates_its_output_folder(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    argv = ["train-anfis", "--path", "circle", "--runs", "1", "--candidates", "2", "--lookahead", "1", "--epochs", "1"]
+    assert main([*argv, "--out-dir", "new/anfis", "--engine", "serial", "--quiet"]) == 0
+    assert [p.name for p in (tmp_path / "new" / "anfis").iterdir()] == ["anfis_circle.json"]

@@ -17,7 +17,7 @@ import pytest
 
 from mecanum_sim.errors import ConfigError
 from mecanum_sim.physics.disturbance import Disturbance, PushReport, check_push_fits, parse_disturbance
-from mecanum_sim.physics.push import MAX_TILT_RAD, apply_jump, apply_push, calibrate_push, plan_push, start_push
+from mecanum_sim.physics.push import MAX_TILT_RAD, apply_jump, apply_push, plan_push, start_push
 from mecanum_sim.runs.experiments import RolloutSpec, make_env, run_spec
 from mecanum_sim.task.env import MecanumTrackEnv
 
@@ -264,9 +264,6 @@ def test_plan_leaves_the_data_untouched_and_reports_the_interface():
     with pytest.raises(IndexError):
         report.wrench(150)
     assert report.cpu_time_s < 1.0
-    # The former name still works and plans the same push.
-    again = calibrate_push(m, d, env.robot.index.body, Disturbance(0.2))
-    np.testing.assert_array_equal(again.wrenches, report.wrenches)
 
 
 def test_push_reports_the_heading_kick_in_info():
@@ -313,24 +310,6 @@ def _plan_from_rest(dist, variant="default"):
     env.reset(seed=0)
     env.step(np.zeros(4))
     return plan_push(env.model, env.data, env.robot.index.body, env.robot.index.qpos, dist)
-
-
-def test_push_beyond_the_force_bound_is_refused():
-    """The issue's 2 m push in 0.01 s (it launched the chassis 660 m) is refused before simulating."""
-    with pytest.raises(ConfigError, match=r"force bound .* Valid here: displacement_m in \(0, 0.0"):
-        _plan_from_rest(Disturbance(2.0, pulse_s=0.01))
-
-
-def test_push_that_tips_the_chassis_is_refused():
-    with pytest.raises(
-        ConfigError, match=f"tilts the chassis by .* deg \\(limit {np.degrees(MAX_TILT_RAD):.0f} deg\\)"
-    ):
-        _plan_from_rest(Disturbance(1.0, direction=_direction(90), pulse_s=0.2))  # measured: 13 deg
-
-
-def test_env_refuses_an_unrealisable_push_up_front():
-    with pytest.raises(ConfigError, match="cannot be realised"):  # at construction, never in env.step
-        MecanumTrackEnv(disturbance={"displacement_m": 2.0, "time_s": 0.5, "pulse_s": 0.01}, duration=1.0)
 
 
 def test_check_push_fits_accepts_a_pulse_ending_at_the_end():

@@ -7,30 +7,33 @@ argument types and :mod:`~mecanum_sim.cli.report` the output formatting.
 
 Every bad value ends in one line on stderr and exit code 2; a rollout ended by
 a physics fault exits with 3 (:data:`~mecanum_sim.cli.args.EXIT_CODES`). Ctrl-C
-(exit code 130) and SIGTERM (exit code 143) stop the same way: the interrupt
-unwinds the command, so no half-written file and no worker process is left. MuJoCo's
-warnings go to stderr only, never into a ``MUJOCO_LOG.TXT`` in the working
-directory.
+(exit code 130) and SIGTERM (exit code 143) stop the same way, in one line from
+the console script's first instant (:mod:`mecanum_sim_launch`): the interrupt
+unwinds the command, so no half-written file and no worker process is left. A
+closed stdout (``| head -0``, ``>&-``) ends quietly. No output overwrites an
+input or another output (:func:`mecanum_sim.io.files.protect_files`); an output
+folder option (``--out-dir``, ``--record``, ``--figures``) is created if
+missing, an output file's folder must exist. MuJoCo's warnings go to
+stderr only, never into a ``MUJOCO_LOG.TXT`` in the working directory.
 
-The console script and ``python -m mecanum_sim`` run :func:`run`: :func:`main`,
-then an exit that skips the interpreter's teardown of the loaded modules
-(~0.1 s after a recorded rollout); tests and other Python callers call :func:`main`.
+The console script runs :func:`mecanum_sim_launch.run`, ``python -m mecanum_sim``
+runs :func:`run`; both call :func:`main`, which returns the exit code (as it does
+for tests and other Python callers).
 """
 
 from __future__ import annotations
 
 import argparse
-import atexit
 import os
 import signal
 import sys
-import threading
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from typing import NoReturn
 
-from mecanum_sim.cli.args import EXIT_CODES, EXIT_INTERRUPTED, EXIT_TERMINATED, EXIT_USAGE, Parser
+from mecanum_sim.cli.args import EXIT_CODES, EXIT_USAGE, EXIT_WORKER_DIED, Parser
 from mecanum_sim.errors import MecanumSimError
+from mecanum_sim_launch import interrupt_behind, raise_terminated, stopped
 
 __all__ = ["PROG", "build_parser", "main", "run"]
 
@@ -71,46 +74,48 @@ def _user_errors() -> tuple[type[BaseException], ...]:
     return (MecanumSimError, ControllerError, ANFISFormatError)
 
 
-class _Terminated(KeyboardInterrupt):
-    """SIGTERM, raised in the main thread so that the clean-up of Ctrl-C runs for it too."""
-
-
-def _raise_terminated(signum, frame) -> None:
-    # A second SIGTERM must not interrupt the clean-up the first one started.
-    signal.signal(signal.SIGTERM, signal.SIG_IGN)
-    raise _Terminated
+@contextmanager
+def _sigterm_raises() -> Iterator[None]:
+    """SIGTERM raises :class:`~mecanum_sim_launch.Terminated` in the block (restored afterwards)."""
+    previous = signal.signal(signal.SIGTERM, raise_terminated)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
 
 @contextmanager
-def _command_process() -> Iterator[None]:
-    """SIGTERM raises :class:`_Terminated`; MuJoCo logs to the console only. Both restored afterwards."""
+def _mujoco_logs_to_console() -> Iterator[None]:
+    """MuJoCo logs to the console only, never to ``MUJOCO_LOG.TXT`` (restored afterwards)."""
     import mujoco
 
     log = mujoco.MjLogConfig.get()
     to_file = log.logto_file
     log.logto_file = False
     log.set()
-    previous = signal.signal(signal.SIGTERM, _raise_terminated)
     try:
         yield
     finally:
-        signal.signal(signal.SIGTERM, previous)
         log.logto_file = to_file
         log.set()
 
 
-def _interrupt_behind(exc: BaseException | None) -> KeyboardInterrupt | None:
-    """The Ctrl-C or SIGTERM behind ``exc``: itself, or the cause of an ImportError.
+def _closed_streams_to_devnull() -> None:
+    """A closed stdin, stdout or stderr (``>&-``) becomes os.devnull: nothing to print to is not an error.
 
-    An extension module whose initialisation is interrupted (pybind11's
-    mujoco, for one) reports ImportError("initialization failed") with the
-    interrupt as its cause.
+    The file descriptor is reopened too, so that no file the command opens
+    later takes number 1 and receives what a C library prints.
     """
-    while exc is not None:
-        if isinstance(exc, KeyboardInterrupt):
-            return exc
-        exc = exc.__cause__ or exc.__context__
-    return None
+    for fd, name, mode in ((0, "stdin", "r"), (1, "stdout", "w"), (2, "stderr", "w")):
+        try:
+            os.fstat(fd)
+        except OSError:
+            devnull = os.open(os.devnull, os.O_RDWR)
+            if devnull != fd:
+                os.dup2(devnull, fd)
+                os.close(devnull)
+        if getattr(sys, name) is None:
+            setattr(sys, name, open(os.devnull, mode))  # noqa: SIM115  (the process's stream from now on)
 
 
 def _name(args: argparse.Namespace | None) -> str:
@@ -120,28 +125,31 @@ def _name(args: argparse.Namespace | None) -> str:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command in ``argv`` (default: ``sys.argv[1:]``); returns the exit code."""
+    from mecanum_sim.runs.engine.base import WorkerDied
+
+    _closed_streams_to_devnull()
     args = None
     try:
-        parser = build_parser()  # imports the registries: a Ctrl-C can come this early
-        args = parser.parse_args(argv)
-        with _command_process():
-            return args.run(args)
+        with _sigterm_raises():
+            parser = build_parser()  # imports the registries: a Ctrl-C can come this early
+            args = parser.parse_args(argv)
+            with _mujoco_logs_to_console():
+                return args.run(args)
     except BrokenPipeError:
         # The reader went away (e.g. `| head`): stop quietly like any Unix tool.
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, sys.stdout.fileno())
         return 0
     except (KeyboardInterrupt, ImportError) as exc:
-        interrupt = _interrupt_behind(exc)
+        interrupt = interrupt_behind(exc)
         if interrupt is None:
             raise
-        what, code = (
-            ("terminated", EXIT_TERMINATED) if isinstance(interrupt, _Terminated) else ("interrupted", EXIT_INTERRUPTED)
-        )
         store = getattr(args, "store", None)
         kept = f"; the finished runs are kept in the result store {store!r} (continue with --resume)" if store else ""
-        print(f"{_name(args)}: {what}; no partial output was written{kept}", file=sys.stderr)
-        return code
+        return stopped(_name(args), interrupt, kept)
+    except WorkerDied as exc:
+        print(f"{_name(args)}: error: {exc}", file=sys.stderr)
+        return EXIT_WORKER_DIED
     except _user_errors() as exc:
         # Project errors and the controllers' ControllerError / ANFISFormatError are
         # problems with what the user gave: one line, exit 2. Anything else is a bug
@@ -150,41 +158,18 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"{_name(args)}: error: {msg}", file=sys.stderr)
         return EXIT_USAGE
     except OSError as exc:
+        interrupt = interrupt_behind(exc)
+        if interrupt is not None:
+            return stopped(_name(args), interrupt)
         print(f"{_name(args)}: error: {exc.strerror or exc}: {exc.filename or ''}".rstrip(": "), file=sys.stderr)
         return EXIT_USAGE
+    except Exception as exc:  # an interrupt inside an import can surface as another error; else a bug
+        interrupt = interrupt_behind(exc)
+        if interrupt is None:
+            raise
+        return stopped(_name(args), interrupt)
 
 
 def run() -> NoReturn:
-    """The ``mecanum-sim`` command: :func:`main`, then exit with its code without tearing the interpreter down.
-
-    Freeing the ~2000 modules of a recorded rollout (rerun-sdk, MuJoCo, numpy,
-    gymnasium) one by one costs ~0.1 s and does nothing for the command: every
-    output file is complete and closed when :func:`main` returns (written
-    atomically, or removed on error). So the exit flushes Python's and the C
-    library's standard streams, runs the ``atexit`` handlers (worker pools, Ray,
-    logging, coverage) as a normal exit does, and ends the process with
-    ``os._exit``. It exits the normal way instead when :func:`main` raises (a
-    usage error's ``SystemExit``, a bug's traceback), when a non-daemon thread
-    still runs (the interpreter would wait for it), or when a stream cannot be
-    flushed (a closed pipe: Python reports it and sets the exit code as before).
-    """
-    code = main()
-    if any(not t.daemon for t in threading.enumerate() if t is not threading.main_thread()) or not _flushed():
-        sys.exit(code)
-    atexit._run_exitfuncs()
-    if not _flushed():  # what an atexit handler printed
-        sys.exit(code)
-    os._exit(code)
-
-
-def _flushed() -> bool:
-    """Flush ``sys.stdout``, ``sys.stderr`` and the C library's streams (OSQP's and MuJoCo's prints); False if one fails."""
-    import ctypes
-
-    try:
-        for stream in (sys.stdout, sys.stderr):
-            if stream is not None:
-                stream.flush()
-        return ctypes.CDLL(None).fflush(None) == 0
-    except Exception:  # noqa: BLE001  (the normal exit reports it)
-        return False
+    """The ``mecanum-sim`` command: exit with the code of :func:`main`."""
+    sys.exit(main())

@@ -11,8 +11,8 @@ import math
 import sys
 
 import mecanum_sim.physics.backends  # noqa: F401  (registers the backends)
-from mecanum_sim.errors import ConfigError
 from mecanum_sim.registry import BACKENDS
+from mecanum_sim_launch import EXIT_INTERRUPTED, EXIT_TERMINATED
 
 __all__ = [
     "EXIT_CODES",
@@ -20,7 +20,9 @@ __all__ = [
     "EXIT_PHYSICS_FAULT",
     "EXIT_TERMINATED",
     "EXIT_USAGE",
+    "EXIT_WORKER_DIED",
     "Parser",
+    "check_engine_options",
     "count",
     "add_scenario_options",
     "add_sensing_options",
@@ -31,24 +33,23 @@ __all__ = [
     "positive",
     "progress_enabled",
     "q_range",
-    "refuse_same_files",
     "seed",
     "sensing_fields",
+    "workers",
 ]
 
+#: Exit code when a worker process died (killed, out of memory): one line naming the job.
+EXIT_WORKER_DIED = 1
 #: Exit code of a bad value or option.
 EXIT_USAGE = 2
 #: Exit code of a rollout that a physics fault ended (termination_reason "physics_fault: <kind>").
 EXIT_PHYSICS_FAULT = 3
-#: Exit code after Ctrl-C (128 + SIGINT).
-EXIT_INTERRUPTED = 130
-#: Exit code after SIGTERM (128 + SIGTERM).
-EXIT_TERMINATED = 143
 
 #: The exit codes, as ``--help`` shows them (README-ready).
 EXIT_CODES = f"""exit codes:
   0    success (also a rollout that left the path: its metrics cover the part before;
        also --serve stopped with Ctrl-C after the run)
+  {EXIT_WORKER_DIED}    a worker process died (killed, e.g. out of memory); one line naming the job and how to resume
   {EXIT_USAGE}    bad input: an option, a value or a file; one line on stderr, nothing written
   {EXIT_PHYSICS_FAULT}    a rollout ended in a physics fault (termination_reason "physics_fault: <kind>",
        said on stderr); its outputs are written and cover the run up to the fault
@@ -78,19 +79,28 @@ def positive(kind: str):
     return parse
 
 
-def count(kind: str, maximum: int):
-    """An argparse type: an integer in [1, ``maximum``], named ``kind`` in its error message."""
+def count(kind: str, maximum: int, minimum: int = 1, why: str = ""):
+    """An argparse type: an integer in [``minimum``, ``maximum``], named ``kind`` (and the bound's reason ``why``)."""
+    valid = f"{kind} must be an integer in [{minimum}, {maximum}]" + (f" ({why})" if why else "")
 
     def parse(text: str) -> int:
         try:
             value = int(text)
         except ValueError:
-            raise argparse.ArgumentTypeError(f"{kind} must be an integer in [1, {maximum}], got {text!r}") from None
-        if not 1 <= value <= maximum:
-            raise argparse.ArgumentTypeError(f"{kind} must be an integer in [1, {maximum}], got {text!r}")
+            raise argparse.ArgumentTypeError(f"{valid}, got {text!r}") from None
+        if not minimum <= value <= maximum:
+            raise argparse.ArgumentTypeError(f"{valid}, got {text!r}")
         return value
 
     return parse
+
+
+def workers(text: str) -> int:
+    """An argparse type: a worker count in [1, the cores here], fewer when the available memory holds fewer."""
+    from mecanum_sim.runs.engine.base import worker_limit
+
+    most, why = worker_limit()
+    return count("worker count", most, why=why)(text)
 
 
 def q_range(text: str) -> tuple[float, float]:
@@ -144,48 +154,40 @@ def file_name(text: str) -> str:
     return text
 
 
-def refuse_same_files(outputs: dict[str, object]) -> None:
-    """Raise :class:`ConfigError` if two outputs name one file (the later write would destroy the earlier).
-
-    Args:
-        outputs: Option (e.g. ``"--out"``) -> the file it names, or None when unused;
-            ``-`` (stdout) never collides.
-    """
-    from mecanum_sim.io.files import same_file
-
-    named = [(option, file) for option, file in outputs.items() if file is not None and str(file) != "-"]
-    for i, (option_a, file_a) in enumerate(named):
-        for option_b, file_b in named[i + 1 :]:
-            if same_file(file_a, file_b):
-                raise ConfigError(
-                    f"{option_a} {str(file_a)!r} and {option_b} {str(file_b)!r} are the same file; give each output its own file"
-                )
+def _add_rollout_scenario_options(p: argparse.ArgumentParser) -> None:
+    """The scenario options of one rollout: path, backend, push."""
+    p.add_argument(
+        "--path",
+        default="circle",
+        help="reference: 'circle' (paper Path I, Eq. 33), 'infinity' (Path II, Eq. 34) or a CSV file with columns "
+        "t,x,y,phi [s, m, m, rad] (default: circle)",
+    )
+    p.add_argument(
+        "--backend",
+        default="mujoco",
+        choices=BACKENDS.names(),
+        help="; ".join(f"'{n}': {BACKENDS.entry(n).description}" for n in BACKENDS) + " (default: mujoco)",
+    )
+    p.add_argument(
+        "--disturbance",
+        default="paper",
+        help="push of the chassis: 'paper' (0.2 m on circle, 0.1 m on infinity, in +X at t = 10 s; none on a CSV "
+        "path), 'none', "
+        "metres in +X at 10 s (e.g. 0.3), or 'METRES,TIME[,DX,DY]' (direction DX,DY in the world frame) (default: "
+        "paper)",
+    )
 
 
 def add_scenario_options(p: argparse.ArgumentParser, *, single: bool) -> None:
     """The options that define the simulated scenario; ``single``: those of one rollout too (path, backend, push)."""
     if single:
-        p.add_argument(
-            "--path",
-            default="circle",
-            help="reference: 'circle' (paper Path I, Eq. 33), 'infinity' (Path II, Eq. 34) or a CSV file with columns t,x,y,phi [s, m, m, rad] (default: circle)",
-        )
-        p.add_argument(
-            "--backend",
-            default="mujoco",
-            choices=BACKENDS.names(),
-            help="; ".join(f"'{n}': {BACKENDS.entry(n).description}" for n in BACKENDS) + " (default: mujoco)",
-        )
-        p.add_argument(
-            "--disturbance",
-            default="paper",
-            help="push of the chassis: 'paper' (0.2 m on circle, 0.1 m on infinity, in +X at t = 10 s; none on a CSV path), 'none', "
-            "metres in +X at 10 s (e.g. 0.3), or 'METRES,TIME[,DX,DY]' (direction DX,DY in the world frame) (default: paper)",
-        )
+        _add_rollout_scenario_options(p)
     p.add_argument(
         "--variant",
         default="default",
-        help="model variant: 'default' (10 rollers per wheel, 2 ms step, floor friction 1.0), 'low_friction' (the same on a 0.3 floor) or 'fast' (8 rollers, 4 ms step: 2.4x cheaper for sweeps and training; its tracking numbers differ from the default's, see models/README.md) (default: default)",
+        help="model variant: 'default' (10 rollers per wheel, 2 ms step, floor friction 1.0), 'low_friction' (the same "
+        "on a 0.3 floor) or 'fast' (8 rollers, 4 ms step: cheaper for sweeps and training; its tracking "
+        "numbers differ from the default's, see models/README.md) (default: default)",
     )
     p.add_argument(
         "--floor-friction",
@@ -194,13 +196,17 @@ def add_scenario_options(p: argparse.ArgumentParser, *, single: bool) -> None:
         help="override the floor's sliding friction coefficient [-] (default: the variant's)",
     )
     p.add_argument(
-        "--duration", type=positive("duration"), default=30.0, help="simulated time [s] (default: 30, the paper's)"
+        "--duration",
+        type=positive("duration"),
+        default=30.0,
+        help="simulated time [s], a whole number of control periods (default: 30, the paper's)",
     )
     p.add_argument(
         "--control-period",
         type=positive("control period"),
         default=0.5,
-        help="MPC sampling period T [s], a multiple of the physics step (2 ms; 4 ms with --variant fast, which refuses e.g. 0.25) (default: 0.5, the paper's)",
+        help="MPC sampling period T [s], a multiple of the physics step (2 ms; 4 ms with --variant fast, which refuses "
+        "e.g. 0.25) (default: 0.5, the paper's)",
     )
     p.add_argument(
         "--horizon",
@@ -251,7 +257,7 @@ def add_engine_options(p: argparse.ArgumentParser, runs: str) -> None:
         help="join this Ray cluster (--engine ray; default: start Ray locally)",
     )
     p.add_argument(
-        "--workers", type=count("worker count", 256), default=None, help=f"parallel {runs} (default: one per core)"
+        "--workers", type=workers, default=None, help=f"parallel {runs}, at most one per core (default: one per core)"
     )
 
 
@@ -294,3 +300,16 @@ def sensing_fields(args: argparse.Namespace) -> dict:
         sensors = read_sensor_file(args.sensors)
         SensorSpec.from_dict(sensors).validate()  # the field names and ranges, before anything runs
     return {"feedback": args.feedback, "sensors": sensors, "actuation_delay": args.actuation_delay}
+
+
+def check_engine_options(args: argparse.Namespace) -> None:
+    """Refuse engine options that would be ignored: ``--ray-address`` off Ray, ``--workers`` with a cluster's CPUs."""
+    from mecanum_sim.errors import ConfigError
+
+    if args.ray_address is not None and args.engine != "ray":
+        raise ConfigError(f"--ray-address applies to --engine ray (got --engine {args.engine}); drop it or use ray")
+    if args.ray_address is not None and args.workers is not None:
+        raise ConfigError(
+            "--workers sets the CPUs of a Ray instance started here; with --ray-address the cluster's CPUs are "
+            "used: drop --workers"
+        )

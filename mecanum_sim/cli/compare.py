@@ -1,4 +1,4 @@
-"""``mecanum-sim compare``: the paper's Tables 4-11 as paired-seed ensembles (:mod:`mecanum_sim.runs.ensemble`), formatted."""
+"""``mecanum-sim compare``: the paper's Tables 4-11 as paired-seed ensembles (:mod:`mecanum_sim.runs.ensemble`)."""
 
 from __future__ import annotations
 
@@ -12,15 +12,15 @@ from pathlib import Path as FilePath
 from mecanum_sim.cli.args import (
     add_engine_options,
     add_scenario_options,
+    check_engine_options,
     file_name,
     mpc_overrides,
     progress_enabled,
-    refuse_same_files,
 )
 from mecanum_sim.cli.limits import check_scenario_size
 from mecanum_sim.cli.report import write_json, write_text
 from mecanum_sim.errors import ConfigError
-from mecanum_sim.io.files import check_output_file, probe_folder
+from mecanum_sim.io.files import check_output_file, probe_folder, protect_files
 
 __all__ = ["DEFAULT_SEEDS", "add_parser", "json_document", "markdown_table", "run"]
 
@@ -29,8 +29,7 @@ _HEADER = [
     "| backend | path | push | arm | N | dl peak | dphi peak | dl max-min | dphi max-min |",
     "|---|---|---|---|---|---|---|---|---|",
 ]
-#: Default seeds per arm and cell (see the README: the CI half-width of the mean dl peak
-#: is within +-10 % of the mean in every MuJoCo cell at this N).
+#: Default seeds per arm and cell (the published tables' N; docs/ gives the CI widths it reaches).
 DEFAULT_SEEDS = 12
 
 
@@ -43,7 +42,8 @@ def add_parser(sub) -> None:
             "Every cell (backend x paper path x push) runs ANFIS-MPC, the fixed MPC at the paper's q, a fixed-q sweep "
             "(5-200) and a retuned sweep (rho = 1000) on the same N seeds (paired). Prints mean, sd and 95 % BCa "
             "bootstrap CI of each metric over a common window t >= 15 s, and ANFIS-MPC against the paper's q, the best "
-            "fixed q and the best retuned MPC (each chosen on one half of the seeds, reported on the other): paired P_or "
+            "fixed q and the best retuned MPC (each chosen on one half of the seeds, reported on the other): paired "
+            "P_or "
             "with its CI, win rate and Wilcoxon / sign test (* = p < 0.05)."
         ),
     )
@@ -59,20 +59,22 @@ def add_parser(sub) -> None:
         type=_seed_count,
         default=DEFAULT_SEEDS,
         metavar="N",
-        help=f"seeds per arm and cell, paired across arms, 4 to 1000 (default: {DEFAULT_SEEDS}: the mean dl peak's CI half-width is within +-10 %% of the mean in the MuJoCo cells)",
+        help=f"seeds per arm and cell, paired across arms, 4 to 1000 (default: {DEFAULT_SEEDS})",
     )
     c.add_argument(
         "--anfis-tag",
         default=None,
         metavar="TAG",
-        help="ANFIS-MPC uses anfis_<path>_<TAG>.json, e.g. 'mujoco' for the files of `train-anfis --backend mujoco` (default: anfis_<path>.json)",
+        help="ANFIS-MPC uses anfis_<path>_<TAG>.json, e.g. 'mujoco' for the files of `train-anfis --backend mujoco` "
+        "(default: anfis_<path>.json)",
     )
     c.add_argument(
         "--anfis-dir",
         type=file_name,
         default=None,
         metavar="DIR",
-        help="folder of the ANFIS files, e.g. anfis_out for the files `mecanum-sim train-anfis` writes (default: the shipped models/ folder)",
+        help="folder of the ANFIS files, e.g. anfis_out for the files `mecanum-sim train-anfis` writes (default: the "
+        "shipped models/ folder)",
     )
     c.add_argument(
         "--params",
@@ -85,6 +87,12 @@ def add_parser(sub) -> None:
         "the other arms stay (repeatable)",
     )
     add_engine_options(c, "rollouts")
+    _add_output_options(c)
+    c.set_defaults(run=run)
+
+
+def _add_output_options(c: argparse.ArgumentParser) -> None:
+    """``--store``, ``--resume``, ``--figures``, ``--json``, ``--markdown``."""
     c.add_argument(
         "--store",
         type=file_name,
@@ -100,13 +108,13 @@ def add_parser(sub) -> None:
         type=file_name,
         default=None,
         metavar="DIR",
-        help="also write the paper-style figures (trajectory, dl(t), dphi(t); its Figs. 9-20) of seed 0 as PNG files into DIR (needs matplotlib: pip install 'mecanum-sim[plot]')",
+        help="also write the paper-style figures (trajectory, dl(t), dphi(t); its Figs. 9-20) of seed 0 as PNG files "
+        "into DIR (needs matplotlib: pip install 'mecanum-sim[plot]')",
     )
     c.add_argument("--json", type=file_name, default=None, metavar="FILE", help="write all metrics as JSON to FILE")
     c.add_argument(
         "--markdown", type=file_name, default=None, metavar="FILE", help="write the table as Markdown to FILE"
     )
-    c.set_defaults(run=run)
 
 
 def _names(text: str) -> list[str]:
@@ -136,20 +144,29 @@ def _seed_count(text: str) -> int:
 
 
 def _jobs(args: argparse.Namespace):
+    """The ensemble's jobs, every cell's scenario checked and no output on an input, before anything runs."""
     from mecanum_sim.runs.compare import validate
     from mecanum_sim.runs.ensemble import Cell, ensemble_jobs
     from mecanum_sim.runs.experiments import make_env
+    from mecanum_sim.runs.factories import default_anfis_file
     from mecanum_sim.runs.params import tuned_arms
 
     backends, paths = _names(args.backend), _names(args.paths)
     validate(backends, paths, 0, 1, args.duration)
+    anfis = _anfis_files(paths, args.anfis_tag, args.anfis_dir)
+    protect_files(
+        {"--json": args.json, "--markdown": args.markdown, "--store": args.store},
+        {
+            "--anfis-dir": args.anfis_dir,
+            "ANFIS file": list(anfis.values()) or [default_anfis_file(p) for p in paths],
+            "--params": list(args.params or ()),
+        },
+    )
     cells = [Cell(b, p, pushed) for b in backends for p in paths for pushed in (False, True)]
     tuned, notes = tuned_arms(args.params or (), list(range(args.seeds)))
     for note in notes:
         print(note)
-    jobs = ensemble_jobs(
-        cells, list(range(args.seeds)), args.duration, _anfis_files(paths, args.anfis_tag, args.anfis_dir), tuned
-    )
+    jobs = ensemble_jobs(cells, list(range(args.seeds)), args.duration, anfis, tuned)
     extra = dict(variant=args.variant, floor_friction=args.floor_friction, control_period=args.control_period)
     overrides = mpc_overrides(args)
     jobs = [(c, a, s, replace(spec, **extra, mpc={**overrides, **spec.mpc})) for c, a, s, spec in jobs]
@@ -169,7 +186,8 @@ def _anfis_files(paths: list[str], tag: str | None, folder: str | None) -> dict[
         return {}
     if folder is not None and not FilePath(folder).is_dir():
         raise ConfigError(
-            f"--anfis-dir {folder!r} is not a folder; give the folder `mecanum-sim train-anfis --out-dir DIR` wrote (default anfis_out)"
+            f"--anfis-dir {folder!r} is not a folder; give the folder `mecanum-sim train-anfis --out-dir DIR` wrote "
+            "(default anfis_out)"
         )
     files = {p: str(anfis_file(p if tag is None else f"{p}_{tag}", folder)) for p in paths}
     for file in files.values():
@@ -185,24 +203,27 @@ def _anfis_files(paths: list[str], tag: str | None, folder: str | None) -> dict[
 def run(args: argparse.Namespace) -> int:
     """Run the ``compare`` command; returns the exit code."""
     from mecanum_sim.runs.engine import make_engine
-    from mecanum_sim.runs.ensemble import analyse, window_metrics
+    from mecanum_sim.runs.ensemble import ENSEMBLE_METRICS, analyse, window_metrics
     from mecanum_sim.runs.store import ResultStore, task_name
 
     check_scenario_size(args, None)
-    refuse_same_files({"--json": args.json, "--markdown": args.markdown, "--store": args.store})
+    check_engine_options(args)
     if args.resume and not args.store:
         raise ConfigError("--resume continues the sweep in --store FILE; give --store")
+    jobs = _jobs(args)
     for file in (args.json, args.markdown):
         if file:
             check_output_file(file, "output")
     if args.figures:
         _prepare_figures(args.figures)
-    jobs = _jobs(args)
     start = time.perf_counter()
     store = ResultStore(args.store, resume=args.resume) if args.store else contextlib.nullcontext()
     with make_engine(args.engine, workers=args.workers, address=args.ray_address) as engine, store as opened:
         if opened is not None:
-            opened.check_task(task_name(window_metrics))
+            number = (int, float)
+            opened.check_task(
+                task_name(window_metrics), {**dict.fromkeys(ENSEMBLE_METRICS, number), "termination_reason": str}
+            )
         held = len(opened) if opened is not None else 0
         metrics = engine.map(
             window_metrics, [spec for *_, spec in jobs], progress=progress_enabled(args), desc="rollouts", store=opened
@@ -213,10 +234,12 @@ def run(args: argparse.Namespace) -> int:
     wall = time.perf_counter() - start
     table = markdown_table(report)
     print(
-        f"dl in cm, dphi in 0.01 rad (the paper's Eq. 29 units) over t >= {report.window_start_s:g} s; mean [95 % BCa CI] over N paired seeds"
+        f"dl in cm, dphi in 0.01 rad (the paper's Eq. 29 units) over t >= {report.window_start_s:g} s; mean [95 % BCa "
+        "CI] over N paired seeds"
     )
     print(
-        "P_or = (baseline - anfis) / baseline of the means (Eq. 32) with a paired bootstrap CI; win = share of seeds ANFIS-MPC is better; * = paired test p < 0.05"
+        "P_or = (baseline - anfis) / baseline of the means (Eq. 32) with a paired bootstrap CI; win = share of seeds "
+        "ANFIS-MPC is better; * = paired test p < 0.05"
     )
     print(table)
     reused = f", {len(jobs) - ran} taken from the store" if ran < len(jobs) else ""
@@ -266,7 +289,7 @@ _METRIC_COLUMNS = ("dl_peak", "dphi_peak", "dl_peak_to_peak", "dphi_peak_to_peak
 
 
 def markdown_table(report) -> str:
-    """The ensemble report as the Markdown table the CLI prints: each arm's means with CIs, then ANFIS-MPC's paired verdicts."""
+    """The ensemble report as the Markdown table: each arm's means with CIs, then ANFIS-MPC's paired verdicts."""
     lines = list(_HEADER)
     for cell in report.cells:
         c = cell.cell

@@ -18,15 +18,16 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path as FilePath
 
-from mecanum_sim.cli.args import file_name, port, positive, refuse_same_files
+from mecanum_sim.cli.args import file_name, port, positive
 from mecanum_sim.errors import ConfigError, RecordingError
-from mecanum_sim.io.files import check_output_file
+from mecanum_sim.io.files import check_output_file, protect_files
 from mecanum_sim.io.recording_live import DEFAULT_CONNECT_URL, DEFAULT_SERVE_PORT, DEFAULT_WEB_PORT
 
 __all__ = [
     "add_output_options",
     "check_outputs",
     "frame_rate",
+    "inputs",
     "keep_serving",
     "live_viewer",
     "recorder",
@@ -45,49 +46,28 @@ def add_output_options(r: argparse.ArgumentParser) -> None:
         type=file_name,
         default=None,
         metavar="FILE.rrd",
-        help="recording file (default: out/rollout_<path>_<controller>_<backend>[_<variant>][_mu<friction>][_nopush or _push<m>m-at<t>s] plus a tag per other option that differs from its default, e.g. _q30_dur12s .rrd; folder created)",
+        help="recording file (default: out/rollout_<path>_<controller>_<backend>[_<variant>][_mu<friction>][_nopush or "
+        "_push<m>m-at<t>s] plus a tag per other option that differs from its default, e.g. _q30_dur12s .rrd; "
+        "folder created)",
     )
     r.add_argument(
         "--no-record", action="store_true", help="do not write a recording file (--connect / --serve still stream one)"
     )
-    live = r.add_mutually_exclusive_group()
-    live.add_argument(
-        "--connect",
-        nargs="?",
-        const=DEFAULT_CONNECT_URL,
-        default=None,
-        metavar="URL",
-        help=f"also stream the recording to a running Rerun viewer (start one with `rerun`) at URL (default URL: {DEFAULT_CONNECT_URL})",
-    )
-    live.add_argument(
-        "--serve",
-        nargs="?",
-        type=port,
-        const=DEFAULT_SERVE_PORT,
-        default=None,
-        metavar="PORT",
-        help=f"also serve the recording: a gRPC server on 127.0.0.1:PORT (default {DEFAULT_SERVE_PORT}; `rerun --connect` to it) "
-        "and a web viewer on --web-port; after the run it keeps serving until Ctrl-C (exit code 0)",
-    )
-    r.add_argument(
-        "--web-port",
-        type=port,
-        default=DEFAULT_WEB_PORT,
-        metavar="PORT",
-        help=f"port of the web viewer of --serve (default: {DEFAULT_WEB_PORT})",
-    )
+    _add_live_options(r)
     r.add_argument(
         "--frame-rate",
         type=positive("frame rate"),
         default=30.0,
-        help="rate the chassis and roller poses are recorded at [Hz], rounded to a multiple of the physics step (2 ms; 4 ms with --variant fast) (default: 30)",
+        help="rate the chassis and roller poses are recorded at [Hz], rounded to a multiple of the physics step (2 ms; "
+        "4 ms with --variant fast) (default: 30)",
     )
     r.add_argument(
         "--video",
         type=file_name,
         default=None,
         metavar="FILE.mp4",
-        help="also write an H.264 video of the run as env.render() draws it (camera following the chassis, reference path drawn); "
+        help="also write an H.264 video of the run as env.render() draws it (camera following the chassis, reference "
+        "path drawn); "
         "needs pip install 'mecanum-sim[video]' and headless OpenGL (EGL or OSMesa)",
     )
     r.add_argument(
@@ -96,6 +76,49 @@ def add_output_options(r: argparse.ArgumentParser) -> None:
         default=10.0,
         metavar="HZ",
         help=f"frames per second of --video, at most {MAX_VIDEO_FPS:g} (default: 10)",
+    )
+
+
+def inputs(args: argparse.Namespace) -> dict[str, str | None]:
+    """The files a rollout reads: a CSV ``--path`` and the ANFIS file of anfis-mpc (``--anfis`` or the default)."""
+    from mecanum_sim.runs.factories import default_anfis_file
+
+    csv = args.path if args.path.lower().endswith(".csv") or FilePath(args.path).is_file() else None
+    anfis = args.anfis
+    if anfis is None and args.controller == "anfis-mpc":
+        anfis = str(default_anfis_file(args.path))
+    return {"--path": csv, "--anfis" if args.anfis else "the default ANFIS file": anfis}
+
+
+def _add_live_options(r: argparse.ArgumentParser) -> None:
+    """``--connect``, ``--serve`` and ``--web-port``: a Rerun viewer of the run."""
+    live = r.add_mutually_exclusive_group()
+    live.add_argument(
+        "--connect",
+        nargs="?",
+        const=DEFAULT_CONNECT_URL,
+        default=None,
+        metavar="URL",
+        help="also stream the recording to a running Rerun viewer (start one with `rerun`) at URL (default URL: "
+        f"{DEFAULT_CONNECT_URL})",
+    )
+    live.add_argument(
+        "--serve",
+        nargs="?",
+        type=port,
+        const=DEFAULT_SERVE_PORT,
+        default=None,
+        metavar="PORT",
+        help=f"also serve the recording: a gRPC server on 127.0.0.1:PORT (default {DEFAULT_SERVE_PORT}; `rerun "
+        "--connect` to it) "
+        "and a web viewer on --web-port; after the run it keeps serving until Ctrl-C (exit code 0)",
+    )
+    r.add_argument(
+        "--web-port",
+        type=port,
+        default=DEFAULT_WEB_PORT,
+        metavar="PORT",
+        help=f"port of the web viewer of --serve (default: {DEFAULT_WEB_PORT})",
     )
 
 
@@ -116,15 +139,19 @@ def check_outputs(args: argparse.Namespace) -> None:
     """Refuse, before any work, outputs that cannot be written or do not fit the options.
 
     Raises:
-        ConfigError: ``--seeds N > 1`` with an output of one rollout, or a bad ``--video-fps``.
+        ConfigError: An output on an input or on another output, an option the run would ignore,
+            ``--seeds N > 1`` with an output of one rollout, or a bad ``--video-fps``.
         RecordingError: The video file or extra, or no headless OpenGL for the video.
     """
+    _refuse_ignored(args)
+    protect_files({"--out": args.out, "--metrics-json": args.metrics_json, "--video": args.video}, inputs(args))
     single = {"--out": args.out, "--connect": args.connect, "--serve": args.serve, "--video": args.video}
     given = [option for option, value in single.items() if value is not None]
     if args.seeds > 1 and given:
         joined = ", ".join(given)
         raise ConfigError(
-            f"{joined} {'is' if len(given) == 1 else 'are'} for one rollout; with --seeds {args.seeds} the output is the summary (drop {joined} or use --seeds 1)"
+            f"{joined} {'is' if len(given) == 1 else 'are'} for one rollout; with --seeds {args.seeds} the output is "
+            f"the summary (drop {joined} or use --seeds 1)"
         )
     if args.video is None:
         return
@@ -136,6 +163,31 @@ def check_outputs(args: argparse.Namespace) -> None:
     check_video_file(args.video)
     require_video_extra()
     select_gl_backend()
+
+
+def _refuse_ignored(args: argparse.Namespace) -> None:
+    """Refuse options this rollout would ignore: ``--out`` with ``--no-record``, engine options of one rollout."""
+    from mecanum_sim.cli.args import check_engine_options
+
+    if args.no_record and args.out is not None:
+        raise ConfigError(f"--out {args.out!r} names a recording and --no-record asks for none; drop one of them")
+    if args.seeds == 1:
+        given = [
+            o
+            for o, v in (
+                ("--engine", args.engine != "local"),
+                ("--ray-address", args.ray_address is not None),
+                ("--workers", args.workers is not None),
+            )
+            if v
+        ]
+        if given:
+            verb = "applies" if len(given) == 1 else "apply"
+            raise ConfigError(
+                f"{', '.join(given)} {verb} to the runs of --seeds N > 1; a single rollout runs in this process "
+                "(drop it or give --seeds N)"
+            )
+    check_engine_options(args)
 
 
 def _default_recording(args: argparse.Namespace, env) -> FilePath:
@@ -200,7 +252,7 @@ def _recording_target(args: argparse.Namespace, env) -> FilePath | None:
 
 @contextmanager
 def live_viewer(args: argparse.Namespace, say) -> Iterator[object]:
-    """The viewer of ``--connect`` / ``--serve`` (opened before the run: a bad address fails first), or None; closed after."""
+    """The viewer of ``--connect`` / ``--serve`` (opened before the run, closed after), or None."""
     if args.connect is None and args.serve is None:
         yield None
         return
@@ -210,7 +262,8 @@ def live_viewer(args: argparse.Namespace, say) -> Iterator[object]:
     try:
         if args.serve is not None:
             say(
-                f"serving the recording at {live.url} (`rerun --connect {live.url}`, or open {live.web_url} in a browser)"
+                f"serving the recording at {live.url} (`rerun --connect {live.url}`, or open {live.web_url} in a "
+                "browser)"
             )
         yield live
     finally:
@@ -228,19 +281,14 @@ def keep_serving(live, say) -> None:
 
 
 def recorder(args: argparse.Namespace, env, live):
-    """The run's recorder (file and / or viewer, the file checked and its folder created) and its file; (None, None) for neither.
+    """The run's recorder (file and / or viewer; the file checked, its folder created) and its file, or (None, None).
 
     Raises:
         ConfigError: Two outputs name one file, or the file cannot be written.
     """
     target = _recording_target(args, env)
-    refuse_same_files(
-        {
-            "--out" if args.out else "the default recording": target,
-            "--metrics-json": args.metrics_json,
-            "--video": args.video,
-        }
-    )
+    outputs = {"--out" if args.out else "the default recording": target, "--metrics-json": args.metrics_json}
+    protect_files({**outputs, "--video": args.video}, inputs(args))
     if target is None and live is None:
         return None, None
     if target is not None:
@@ -252,10 +300,9 @@ def recorder(args: argparse.Namespace, env, live):
 
 
 class _DeferredRecorder:
-    """A recorder whose Rerun import runs on a thread while the physics runs (rerun-sdk costs ~0.27 s of CPU to import).
+    """A recorder whose Rerun import runs on a thread while the physics runs (MuJoCo releases the GIL in mj_step).
 
-    MuJoCo releases the GIL inside ``mj_step``, so the import overlaps the rollout
-    on a second core; :meth:`record` waits for it and writes as ``Recorder`` does.
+    :meth:`record` waits for the import and writes as ``Recorder`` does.
     """
 
     def __init__(self, target, live) -> None:

@@ -21,14 +21,23 @@ import time
 from collections.abc import Callable, Iterable, Iterator
 from typing import TYPE_CHECKING, Any, Generic, NamedTuple, TypeVar
 
-from mecanum_sim.errors import ConfigError
+from mecanum_sim.errors import ConfigError, MecanumSimError
 from mecanum_sim.runs.engine.progress import progress_bar
 from mecanum_sim.runs.engine.worker import Outcome
 
 if TYPE_CHECKING:
     from mecanum_sim.runs.store import ResultStore
 
-__all__ = ["Completed", "Engine", "check_workers", "default_workers", "mark_job"]
+__all__ = [
+    "WORKER_MEMORY_B",
+    "Completed",
+    "Engine",
+    "WorkerDied",
+    "check_workers",
+    "default_workers",
+    "mark_job",
+    "worker_limit",
+]
 
 J = TypeVar("J")
 R = TypeVar("R")
@@ -58,6 +67,32 @@ def default_workers() -> int:
         return len(os.sched_getaffinity(0))
     except AttributeError:  # not Linux
         return os.cpu_count() or 1
+
+
+#: Memory one local worker process needs, roughly (interpreter, MuJoCo, numpy, a model) [B].
+WORKER_MEMORY_B = 150 * 2**20
+
+
+def _available_memory_b() -> int | None:
+    """``MemAvailable`` of /proc/meminfo [B], or None where there is none."""
+    try:
+        with open("/proc/meminfo") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        return None
+    return None
+
+
+def worker_limit() -> tuple[int, str]:
+    """The most workers worth starting here, and why: one per core, fewer if the available memory holds fewer."""
+    cores = default_workers()
+    available = _available_memory_b()
+    if available is not None and available // WORKER_MEMORY_B < cores:
+        most = max(1, available // WORKER_MEMORY_B)
+        return most, f"{available / 2**30:.2g} GiB of memory available, about 150 MB per worker"
+    return cores, f"{cores} cores here; more workers than cores only share them"
 
 
 def check_workers(workers: int | None) -> int:
@@ -189,6 +224,9 @@ class Engine(abc.ABC):
                     bar.update(1)
                     for j in same[i]:
                         yield Completed(j, result, outcome.wall_time_s, outcome.cpu_time_s, False)
+            except WorkerDied as exc:
+                i = to_run[exc.job_position] if exc.job_position is not None else None
+                raise WorkerDied(_died_message(exc, i, jobs, store), exc.job_position) from exc
             except Exception as exc:
                 position = getattr(exc, "job_position", None)
                 if position is not None:
@@ -212,7 +250,7 @@ def _plan(fn: Callable, jobs: list, store: ResultStore | None) -> tuple[str, lis
     task = task_name(fn)
     stored, to_run, same, first = [], [], {}, {}
     for i, key in enumerate(spec_hash(job) for job in jobs):
-        record = store.get(task, key)
+        record = store.get(task, key, jobs[i])
         if record is not None:
             stored.append((i, record))
         elif key in first:
@@ -222,6 +260,24 @@ def _plan(fn: Callable, jobs: list, store: ResultStore | None) -> tuple[str, lis
             to_run.append(i)
             same[i] = [i]
     return task, stored, to_run, same
+
+
+class WorkerDied(MecanumSimError):
+    """A worker process died while it ran a job (killed by a signal, out of memory, a crash in native code)."""
+
+    def __init__(self, message: str, job_position: int | None = None) -> None:
+        super().__init__(message)
+        self.job_position = job_position
+
+
+def _died_message(exc: WorkerDied, index: int | None, jobs: list, store: ResultStore | None) -> str:
+    """One line: what died, in which job, and how to continue without losing the finished runs."""
+    job = f" in job {index} of {len(jobs)} ({jobs[index]!r})" if index is not None else ""
+    if store is not None:
+        resume = f"the finished runs are kept in {str(store.path)!r}: run again with --store {store.path} --resume"
+    else:
+        resume = "run again with --store FILE to keep finished runs, and --resume to continue from them"
+    return f"{exc}{job}; {resume}"
 
 
 def mark_job(exc: BaseException, position: int) -> BaseException:
