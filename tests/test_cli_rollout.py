@@ -1,4 +1,4 @@
-"""`mecanum-sim rollout`: --video, --seeds with --randomization, the physics-fault exit code, the exit codes in --help."""
+"""`mecanum-sim rollout`: --video, --seeds, --feedback and sensors, the physics-fault exit code, --help's exit codes."""
 
 from __future__ import annotations
 
@@ -154,3 +154,41 @@ def test_the_default_recording_name_tags_a_randomization_other_than_the_default(
     assert [p.name for p in (tmp_path / "out").iterdir()] == [
         "rollout_circle_mpc_kinematic_nopush_dur6s_randnone.rrd"
     ]  # the push at 10 s is past 6 s
+
+
+@pytest.mark.parametrize("backend", ["kinematic", "mujoco"])
+def test_feedback_sensors_and_delay_on_both_backends(tmp_path, capsys, backend):
+    sensors = tmp_path / "sensors.json"
+    sensors.write_text(json.dumps({"fix_sigma_xy_m": 0.03, "fix_rate_hz": 5.0}))
+    args = ["rollout", "--backend", backend, "--controller", "mpc", "--duration", "3", "--no-record", "--quiet"]
+    sensed = [*args, "--feedback", "ekf", "--sensors", str(sensors), "--actuation-delay", "0.04"]
+    assert main([*sensed, "--metrics-json", "-"]) == 0
+    out = capsys.readouterr()
+    doc = json.loads(out.out)
+    assert doc["dl_peak"] > 0 and doc["estimate_error_peak_m"] > 0 and "belief_dl_peak" in doc
+    true_at, belief_at = out.err.index("dl_peak"), out.err.index("what the robot believed (ekf estimate")
+    assert true_at < belief_at < out.err.index("belief_dl_peak")  # the true metrics first
+    assert main([*args, "--metrics-json", "-"]) == 0
+    assert "belief_dl_peak" not in json.loads(capsys.readouterr().out)  # truth: today's metrics only
+
+
+@pytest.mark.parametrize(
+    "extra, message",
+    [
+        (["--feedback", "gps"], "invalid choice: 'gps'"),
+        (["--feedback", "ekf", "--sensors", "missing.json"], "cannot read the sensor file 'missing.json'"),
+        (["--sensors", "s.json"], "sensors have no effect with feedback='truth'"),
+        (["--feedback", "odometry", "--sensors", "s.json"], r"SensorSpec.encoder_rate_hz = 300.0 is invalid"),
+        (["--actuation-delay", "0.003"], "actuation_delay = 0.003 s is invalid; valid: 0 to 0.1 s"),
+    ],
+)
+def test_bad_sensing_options_are_one_line(tmp_path, monkeypatch, capsys, extra, message):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "s.json").write_text(json.dumps({"encoder_rate_hz": 300.0}))
+    try:
+        code = main([*KINEMATIC, "--no-record", *extra])
+    except SystemExit as exc:  # argparse's own refusal
+        code = exc.code
+    assert code == 2
+    err = capsys.readouterr().err
+    assert message in err and err.count("\n") == 1, err

@@ -1,4 +1,4 @@
-"""A rollout's video: frames picked at the video rate, bodies placed as mj_kinematics places them, drawn as env.render() draws."""
+"""A rollout's video: frames at the video rate, bodies placed as mj_kinematics does, drawn as env.render() does."""
 
 from __future__ import annotations
 
@@ -62,3 +62,29 @@ def test_no_frames_no_video(tmp_path):
     with pytest.raises(RecordingError, match="sampled no body frames"):
         write_rollout_video(tmp_path / "v.mp4", env.model, None, env.path.sample, 10.0)
     assert list(tmp_path.iterdir()) == []
+
+
+def test_a_result_video_draws_the_trail_the_estimate_the_push_and_the_numbers(tmp_path):
+    try:
+        select_gl_backend()
+    except RenderError as exc:
+        pytest.skip(f"no headless GL here: {exc}")
+    from mecanum_sim.io.render_overlay import Overlay
+    from mecanum_sim.io.rollout_video import result_overlays, write_result_video
+
+    spec = RolloutSpec(controller="mpc", backend="kinematic", feedback="ekf", duration=3.0, disturbance="0.2,1")
+    env = MecanumTrackEnv(backend="kinematic", feedback="ekf", duration=3.0, disturbance="0.2,1", frame_rate=10.0)
+    result = run_episode(env, make_controller(spec, env), seed=0)
+    overlays = result_overlays(result, env.robot.index.body, 10.0)
+    during, after = overlays(12, 12), overlays(25, 25)  # 1.2 s: the push arrow is shown; 2.5 s: gone
+    assert during.arrow is not None and after.arrow is None
+    assert [len(points) for points, _ in after.trails] == [26, 6]  # body frames so far; control samples so far
+    assert "t =  2.50 s" in after.text and "believed dl" in after.text
+    with ChassisRenderer(env.model, width=96, height=96) as renderer:
+        env.reset(seed=0)
+        env.physics.body_poses()
+        plain = renderer.render(env.data)
+        drawn = renderer.render(env.data, overlay=Overlay(after.trails, during.arrow, after.text))
+    assert np.any(plain != drawn)
+    count = write_result_video(tmp_path / "run.mp4", env, result, 10.0, top_down=True, width=64, height=64)
+    assert count == 31 and (tmp_path / "run.mp4").stat().st_size > 0

@@ -275,10 +275,8 @@ def write_video_of(args: argparse.Namespace, env, result, say) -> None:
     """Render the run's body frames at ``--video-fps`` and write ``--video`` (if given)."""
     if args.video is None:
         return
-    from mecanum_sim.io.rollout_video import write_rollout_video
+    from mecanum_sim.io.rollout_video import write_result_video
 
     t0 = time.perf_counter()
-    count = write_rollout_video(
-        args.video, env.model, result.frames, env.path.sample, args.video_fps, reference_path=env.reference_samples()
-    )
+    count = write_result_video(args.video, env, result, args.video_fps, top_down=getattr(args, "video_top_down", False))
     say(f"video: {args.video} ({count} frames at {args.video_fps:g} fps, rendered in {time.perf_counter() - t0:.1f} s)")

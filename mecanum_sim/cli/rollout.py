@@ -78,6 +78,26 @@ def add_parser(sub) -> None:
         "exact start, the same for every seed, 'physical' = the start noise plus floor friction, payload and push "
         "direction (default: default)",
     )
+    _add_seed_options(r)
+    add_engine_options(r, "runs of --seeds N")
+    add_output_options(r)
+    r.add_argument(
+        "--video-top-down",
+        action="store_true",
+        help="film --video from straight above the chassis instead of the scene's oblique view",
+    )
+    r.add_argument(
+        "--metrics-json",
+        type=file_name,
+        default=None,
+        metavar="FILE",
+        help="also write the metrics (plus termination_reason, end_time_s; with --seeds, every run and the "
+        "summary) as JSON to FILE; '-' = stdout, the table then goes to stderr",
+    )
+    r.set_defaults(run=run)
+
+
+def _add_seed_options(r: argparse.ArgumentParser) -> None:
     r.add_argument(
         "--seed",
         type=seed,
@@ -92,17 +112,6 @@ def add_parser(sub) -> None:
         help="run seeds SEED..SEED+N-1 and print each metric's mean +- sd and 95 %% bootstrap CI instead of one "
         f"run's metrics; no recording (at most {MAX_SEEDS}; default: 1)",
     )
-    add_engine_options(r, "runs of --seeds N")
-    add_output_options(r)
-    r.add_argument(
-        "--metrics-json",
-        type=file_name,
-        default=None,
-        metavar="FILE",
-        help="also write the metrics (plus termination_reason, end_time_s; with --seeds, every run and the "
-        "summary) as JSON to FILE; '-' = stdout, the table then goes to stderr",
-    )
-    r.set_defaults(run=run)
 
 
 def _add_controller_options(r: argparse.ArgumentParser) -> None:

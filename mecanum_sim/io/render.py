@@ -42,15 +42,13 @@ import numpy as np
 
 from mecanum_sim.errors import ConfigError
 from mecanum_sim.io.gl_backend import RenderError, failure_message, has_display, open_gl_context, select_gl_backend
+from mecanum_sim.io.render_overlay import MAX_TRAIL_SEGMENTS, Overlay, add_overlay, footprint, path_segments
 from mecanum_sim.physics.model import ChassisIndex
 
 __all__ = ["RENDER_MODES", "RenderError", "ChassisRenderer"]
 
 RENDER_MODES: tuple[str, ...] = ("rgb_array", "depth_array", "human")
 _MAX_SIZE_PX = 4096
-_PATH_RGBA = (1.0, 0.55, 0.1, 1.0)
-_REFERENCE_RGBA = (0.2, 0.9, 0.3, 0.45)
-_OVERLAY_Z_M = 0.01  # just above the floor (z = 0) so the floor does not hide it
 
 
 def _free_gl(gl_context: Any, mjr_context: mujoco.MjrContext) -> None:
@@ -65,79 +63,6 @@ def _close_viewer(viewer: Any, threads: list[threading.Thread]) -> None:
     # the interpreter (a segfault after close() under Xvfb), so wait for it.
     for thread in threads:
         thread.join(timeout=5.0)
-
-
-def _path_segments(poses: np.ndarray | None, max_segments: int) -> np.ndarray:
-    """Polyline segment end points on the floor, shape (M, 2, 3) [m], at most ``max_segments``."""
-    if poses is None:
-        return np.zeros((0, 2, 3))
-    arr = np.asarray(poses, dtype=float)
-    if arr.ndim != 2 or arr.shape[0] < 2 or arr.shape[1] not in (2, 3) or not np.all(np.isfinite(arr)):
-        raise ConfigError(
-            f"reference_path must be finite poses [x m, y m(, phi rad)] of shape (N >= 2, 2 or 3), got shape {arr.shape}."
-        )
-    stride = int(np.ceil((len(arr) - 1) / max_segments))
-    points = arr[::stride, :2]
-    if (len(arr) - 1) % stride:
-        points = np.vstack([points, arr[-1, :2]])  # always end where the path ends
-    points = np.column_stack([points, np.full(len(points), _OVERLAY_Z_M)])
-    return np.stack([points[:-1], points[1:]], axis=1)
-
-
-def _add_geom(scene: mujoco.MjvScene, kind: mujoco.mjtGeom, rgba: tuple, size=None, pos=None, mat=None) -> Any:
-    geom = scene.geoms[scene.ngeom]
-    mujoco.mjv_initGeom(
-        geom,
-        kind,
-        np.zeros(3) if size is None else size,
-        np.zeros(3) if pos is None else pos,
-        np.eye(3).ravel() if mat is None else mat,
-        np.asarray(rgba, dtype=np.float32),
-    )
-    geom.category = mujoco.mjtCatBit.mjCAT_DECOR
-    scene.ngeom += 1
-    return geom
-
-
-def _add_overlay(
-    scene: mujoco.MjvScene,
-    segments: np.ndarray,
-    line_width_px: float,
-    reference_pose: np.ndarray | None,
-    footprint: np.ndarray,
-) -> None:
-    """Append the path polyline and the reference-pose marker to a scene's geoms (after mjv_updateScene).
-
-    The path is GL lines of a fixed width in pixels rather than capsules: a
-    capsule is a tessellated mesh, and software GL (llvmpipe, what EGL and
-    OSMesa give on a machine without a GPU) pays for every triangle.
-    """
-    for a, b in segments:
-        geom = _add_geom(scene, mujoco.mjtGeom.mjGEOM_LINE, _PATH_RGBA)
-        mujoco.mjv_connector(geom, mujoco.mjtGeom.mjGEOM_LINE, line_width_px, a, b)
-    if reference_pose is None:
-        return
-    x, y, phi = np.asarray(reference_pose, dtype=float)
-    c, s = np.cos(phi), np.sin(phi)
-    mat = np.array([c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0])
-    _add_geom(scene, mujoco.mjtGeom.mjGEOM_BOX, _REFERENCE_RGBA, [*footprint, 0.004], [x, y, _OVERLAY_Z_M], mat)
-    tip = np.array([x + footprint[0] * c, y + footprint[0] * s, 2.0 * _OVERLAY_Z_M])
-    arrow = _add_geom(scene, mujoco.mjtGeom.mjGEOM_ARROW, _REFERENCE_RGBA[:3] + (1.0,))
-    mujoco.mjv_connector(arrow, mujoco.mjtGeom.mjGEOM_ARROW, 0.03, [x, y, 2.0 * _OVERLAY_Z_M], tip)
-
-
-def _footprint(model: mujoco.MjModel, body: int) -> np.ndarray:
-    """Half length and half width of the chassis' largest visual box [m] (drawn at the reference pose)."""
-    boxes = [
-        g
-        for g in range(model.body_geomadr[body], model.body_geomadr[body] + model.body_geomnum[body])
-        if model.geom_type[g] == mujoco.mjtGeom.mjGEOM_BOX
-        and model.geom_contype[g] == 0
-        and model.geom_conaffinity[g] == 0
-    ]
-    if not boxes:
-        return np.array([0.3, 0.15])
-    return model.geom_size[max(boxes, key=lambda g: np.prod(model.geom_size[g, :2])), :2].copy()
 
 
 def _check_options(
@@ -229,9 +154,9 @@ class ChassisRenderer:
         index = ChassisIndex(model)
         self._body = index.body
         self._lookat_height = float(model.qpos0[index.qpos + 2])
-        self._footprint = _footprint(model, index.body)
+        self._footprint = footprint(model, index.body)
         self._max_path_segments = int(max_path_segments)
-        self._segments = _path_segments(reference_path, self._max_path_segments)
+        self._segments = path_segments(reference_path, self._max_path_segments)
         self._camera = mujoco.MjvCamera()
         self._camera.type = mujoco.mjtCamera.mjCAMERA_FREE
         self._camera.distance = float(camera_distance)
@@ -269,7 +194,8 @@ class ChassisRenderer:
         self._mjr.readDepthMap = mujoco.mjtDepthMap.mjDEPTH_ZEROFAR
         # Freed at close() or garbage collection, and at interpreter exit before the GL modules are torn down.
         self._finalizer = weakref.finalize(self, _free_gl, self._gl, self._mjr)
-        self._scene = mujoco.MjvScene(model, maxgeom=model.ngeom + self._max_path_segments + 8)
+        extra = self._max_path_segments + 2 * MAX_TRAIL_SEGMENTS + 8  # path, two trails, markers
+        self._scene = mujoco.MjvScene(model, maxgeom=model.ngeom + extra)
         flags = self._scene.flags
         flags[mujoco.mjtRndFlag.mjRND_SHADOW] = flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = self._shadows_and_reflection
         if self._mode == "depth_array":
@@ -295,15 +221,18 @@ class ChassisRenderer:
 
     def set_reference_path(self, reference_path: np.ndarray | None) -> None:
         """Replace the drawn path: poses ``[x, y(, phi)]`` [m, m, rad], shape (N >= 2, 2 or 3), or None for none."""
-        self._segments = _path_segments(reference_path, self._max_path_segments)
+        self._segments = path_segments(reference_path, self._max_path_segments)
 
-    def render(self, data: mujoco.MjData, reference_pose: np.ndarray | None = None) -> np.ndarray | None:
+    def render(
+        self, data: mujoco.MjData, reference_pose: np.ndarray | None = None, overlay: Overlay | None = None
+    ) -> np.ndarray | None:
         """Draw ``data`` as it is (call ``mj_kinematics`` first if ``qpos`` changed since the last update).
 
         Args:
             data: State of this renderer's model; only its body and geom poses are read.
             reference_pose: Current reference ``[x, y, phi]`` [m, m, rad], marked by a footprint
                 and a heading arrow; None for no marker.
+            overlay: Trails, an arrow and a line of text for this frame (``"rgb_array"`` only), or None.
 
         Returns:
             ``"rgb_array"``: (height, width, 3) uint8; ``"depth_array"``: (height, width) float32,
@@ -336,8 +265,11 @@ class ChassisRenderer:
             zbuffer = np.empty((self._height, self._width), dtype=np.float32)
             mujoco.mjr_readPixels(None, zbuffer, self._rect, self._mjr)
             return _metric_depth(zbuffer[::-1], self._model)  # OpenGL rows run bottom-up
-        _add_overlay(self._scene, self._segments, self._line_width_px, pose, self._footprint)
+        add_overlay(self._scene, self._segments, self._line_width_px, pose, self._footprint, overlay)
         mujoco.mjr_render(self._rect, self._scene, self._mjr)
+        if overlay is not None and overlay.text:
+            grid = mujoco.mjtGridPos.mjGRID_TOPLEFT
+            mujoco.mjr_overlay(mujoco.mjtFont.mjFONT_NORMAL, grid, self._rect, overlay.text, "", self._mjr)
         rgb = np.empty((self._height, self._width, 3), dtype=np.uint8)
         mujoco.mjr_readPixels(rgb, None, self._rect, self._mjr)
         return np.ascontiguousarray(rgb[::-1])
@@ -367,7 +299,7 @@ class ChassisRenderer:
         with self._viewer.lock():
             self._follow(self._viewer.cam, data)
             self._viewer.user_scn.ngeom = 0
-            _add_overlay(self._viewer.user_scn, self._segments, self._line_width_px, pose, self._footprint)
+            add_overlay(self._viewer.user_scn, self._segments, self._line_width_px, pose, self._footprint)
         self._viewer.sync()
         return None
 

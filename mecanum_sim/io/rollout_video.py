@@ -8,14 +8,16 @@ nearest to its time, places the bodies and their geoms in an ``MjData``
 for those body poses, without needing ``qpos``), and draws it with
 :class:`~mecanum_sim.io.render.ChassisRenderer`: the camera follows the chassis,
 the reference path and the current reference pose are drawn, exactly as
-``env.render()`` does. :func:`~mecanum_sim.io.video.write_video` streams the
-frames to the file (the optional ``video`` extra).
+``env.render()`` does. :func:`write_result_video` adds the driven trail, the
+estimate the robot acted on (when it estimated its pose), the push as an arrow
+for a second and the time and dl in the corner, and offers a top-down camera.
+:func:`~mecanum_sim.io.video.write_video` streams the frames to the file (the
+optional ``video`` extra).
 
 Example::
 
-    result = run_spec(RolloutSpec(backend="kinematic", frame_rate=10.0))
-    write_rollout_video("run.mp4", env.model, result.frames, env.path.sample, fps=10.0,
-                        reference_path=env.reference_samples())
+    env = make_env(spec); result = run_episode(env, make_controller(spec, env))  # spec.frame_rate set
+    write_result_video("run.mp4", env, result, fps=10.0, top_down=True)
 """
 
 from __future__ import annotations
@@ -27,10 +29,17 @@ import mujoco
 import numpy as np
 
 from mecanum_sim.errors import RecordingError
+from mecanum_sim.io.render_overlay import Overlay
 from mecanum_sim.io.video import write_video
 from mecanum_sim.physics.frames import Frames
 
-__all__ = ["place_bodies", "video_frame_indices", "write_rollout_video"]
+__all__ = ["place_bodies", "result_overlays", "video_frame_indices", "write_result_video", "write_rollout_video"]
+
+_TRAIL_RGBA = (0.95, 0.95, 0.95, 1.0)
+_ESTIMATE_RGBA = (0.0, 0.67, 0.47, 1.0)
+_ARROW_SHOWN_S = 1.0  # how long the push arrow stays in the video [s]
+_ARROW_Z = 0.3  # the push arrow is drawn at this height, pointing at the chassis [m]
+_TOP_DOWN = {"camera_elevation": -89.9, "camera_azimuth": 90.0, "camera_distance": 5.0}
 
 
 def video_frame_indices(times: np.ndarray, fps: float) -> np.ndarray:
@@ -91,12 +100,66 @@ def place_bodies(model: mujoco.MjModel, data: mujoco.MjData, xpos: np.ndarray, x
 
 
 def _frames(
-    model: mujoco.MjModel, frames: Frames, picks: np.ndarray, references: np.ndarray, renderer
+    model: mujoco.MjModel, frames: Frames, picks: np.ndarray, references: np.ndarray, renderer, overlays
 ) -> Iterator[np.ndarray]:
     data = mujoco.MjData(model)
-    for i, reference in zip(picks, references):
+    for n, (i, reference) in enumerate(zip(picks, references)):
         place_bodies(model, data, frames.xpos[i], frames.xquat[i])
-        yield renderer.render(data, reference_pose=reference)
+        yield renderer.render(data, reference_pose=reference, overlay=None if overlays is None else overlays(n, i))
+
+
+def result_overlays(result, chassis: int, fps: float) -> Callable[[int, int], Overlay]:
+    """What video frame n (showing body frame i) draws of ``result``: trails, the push arrow, time and dl."""
+    frames, t0 = result.frames, float(result.frames.t[0])
+    trail = frames.xpos[:, chassis, :2]
+    sensed = result.measurements is not None
+    push = result.push
+
+    def overlay(n: int, i: int) -> Overlay:
+        t = t0 + n / fps
+        trails = [(trail[: i + 1], _TRAIL_RGBA)]
+        text = f"t = {t:5.2f} s   dl = {np.interp(t, result.t, result.dl):5.2f} cm"
+        if sensed:
+            shown = int(np.searchsorted(result.t, t + 1e-9))
+            trails.append((result.estimate[:shown, :2], _ESTIMATE_RGBA))
+            text += f"   believed dl = {np.interp(t, result.t, result.belief_dl):5.2f} cm"
+        arrow = None
+        if push is not None and push.time_s <= t < push.time_s + _ARROW_SHOWN_S:
+            at = np.array([*(np.interp(push.time_s, frames.t, trail[:, k]) for k in range(2)), _ARROW_Z])
+            direction = np.asarray(push.direction, dtype=float) / np.linalg.norm(push.direction)
+            length = max(2.0 * push.requested_displacement_m, 0.3)
+            arrow = (at - np.array([*direction * length, 0.0]), at)
+        return Overlay(tuple(trails), arrow, text)
+
+    return overlay
+
+
+def write_result_video(path, env, result, fps: float, *, top_down: bool = False, width=480, height=480) -> int:
+    """The video of a finished rollout of ``env`` (:func:`write_rollout_video` with :func:`result_overlays`).
+
+    Args:
+        path: The ``.mp4`` file.
+        env: The rollout's env (``MecanumTrackEnv``).
+        result: Its :class:`~mecanum_sim.runs.runner.RolloutResult` (with body frames).
+        fps: Video frame rate [Hz].
+        top_down: Look straight down on the chassis instead of the scene's oblique view.
+        width, height: Frame size [px].
+    """
+    if result.frames is None or len(result.frames.t) == 0:
+        raise RecordingError("the rollout sampled no body frames to make a video of; run it with a frame_rate")
+    overlays = result_overlays(result, env.robot.index.body, fps)
+    return write_rollout_video(
+        path,
+        env.model,
+        result.frames,
+        env.path.sample,
+        fps,
+        reference_path=env.reference_samples(),
+        width=width,
+        height=height,
+        overlays=overlays,
+        camera=_TOP_DOWN if top_down else {},
+    )
 
 
 def write_rollout_video(
@@ -109,6 +172,8 @@ def write_rollout_video(
     reference_path: np.ndarray | None = None,
     width: int = 480,
     height: int = 480,
+    overlays: Callable[[int, int], Overlay] | None = None,
+    camera: dict | None = None,
 ) -> int:
     """Render a rollout's body frames at ``fps`` and write them as an H.264 MP4.
 
@@ -122,6 +187,8 @@ def write_rollout_video(
         reference_path: Poses drawn as the path, shape (N, 2 or 3) (``env.reference_samples()``).
         width: Frame width [px].
         height: Frame height [px].
+        overlays: ``(video frame n, body frame i) -> Overlay`` drawn on each frame, or None.
+        camera: ``camera_distance`` / ``camera_azimuth`` / ``camera_elevation`` of the renderer, or None.
 
     Returns:
         The number of frames written.
@@ -136,5 +203,6 @@ def write_rollout_video(
         raise RecordingError("the rollout sampled no body frames to make a video of; run it with a frame_rate")
     picks = video_frame_indices(frames.t, fps)
     references = reference(frames.t[0] + np.arange(len(picks)) / fps)
-    with ChassisRenderer(model, width=width, height=height, reference_path=reference_path) as renderer:
-        return write_video(_frames(model, frames, picks, references, renderer), fps, path)
+    view = dict(camera or {})
+    with ChassisRenderer(model, width=width, height=height, reference_path=reference_path, **view) as renderer:
+        return write_video(_frames(model, frames, picks, references, renderer, overlays), fps, path)

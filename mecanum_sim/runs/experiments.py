@@ -9,6 +9,7 @@ can farm rollouts out to worker processes.
 from __future__ import annotations
 
 import math
+import numbers
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path as FilePath
@@ -18,6 +19,7 @@ import numpy as np
 
 from mecanum_sim.errors import ConfigError
 from mecanum_sim.physics.disturbance import check_push_fits
+from mecanum_sim.sensing import FEEDBACK_MODES
 
 __all__ = [
     "check_push_completes",
@@ -129,10 +131,13 @@ class RolloutSpec:
         if self.q is not None:
             if self.controller != "mpc":
                 raise ConfigError(
-                    f"a fixed q applies to the 'mpc' controller only (got controller {self.controller!r}); anfis-mpc picks q itself"
+                    f"a fixed q applies to the 'mpc' controller only (got controller {self.controller!r}); "
+                    "anfis-mpc picks q itself"
                 )
-            if not (isinstance(self.q, (int, float)) and math.isfinite(self.q) and self.q > 0):
+            if not (isinstance(self.q, numbers.Real) and math.isfinite(self.q) and self.q > 0):
                 raise ConfigError(f"q must be a positive weight ratio, got {self.q!r}")
+        if self.feedback not in FEEDBACK_MODES:
+            raise ConfigError(f"unknown feedback {self.feedback!r}; valid: {', '.join(FEEDBACK_MODES)}")
 
     def identity_omits(self) -> tuple[str, ...]:
         """Fields left out of the spec's identity in a result store (:func:`mecanum_sim.runs.store.spec_hash`).
@@ -285,7 +290,8 @@ def paper_cases(
             anfis = str(anfis_file(f"{path}_{anfis_tag}"))
             if not FilePath(anfis).is_file():
                 raise ConfigError(
-                    f"ANFIS file {anfis!r} does not exist; write it with `mecanum-sim train-anfis --backend {anfis_tag}` or choose another --anfis-tag"
+                    f"ANFIS file {anfis!r} does not exist; write it with "
+                    f"`mecanum-sim train-anfis --backend {anfis_tag}` or choose another --anfis-tag"
                 )
         for disturbed in (False, True):
             for controller in ("mpc", "anfis-mpc"):

@@ -119,7 +119,7 @@ def episode_steps(duration_s: float, control_period_s: float) -> int:
             f"duration {duration_s:g} s is not a multiple of the control period {control_period_s:g} s: "
             f"the episode runs {steps} periods ({steps * control_period_s:g} s)",
             UserWarning,
-            stacklevel=3,
+            stacklevel=4,  # the caller of MecanumTrackEnv(...)
         )
     return int(steps)
 
