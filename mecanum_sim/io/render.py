@@ -122,7 +122,7 @@ class ChassisRenderer:
             drawn as a polyline; see :meth:`set_reference_path`.
         max_path_segments: The polyline is subsampled to at most this many line segments.
         shadows_and_reflection: Draw shadows and the floor's reflection (the scene's look);
-            off by default: under software GL they cost ~3x the frame time
+            off by default: under software GL they cost several times the frame time
             (``benchmarks/bench_render.py``).
 
     Raises:

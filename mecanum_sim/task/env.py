@@ -189,7 +189,7 @@ class MecanumTrackEnv(SnapshotMixin, ViewsMixin, gym.Env):
         """The model (through the per-process cache), its RobotSpec and the physics backend."""
         backend_cls = BACKENDS.get(backend)
         self.backend, self.variant, self.floor_friction, self.xml_file = backend, variant, floor_friction, xml_file
-        # Compiled once per process and copied (the hull kinematics cost ~50 ms; a copy ~1.5 ms).
+        # Compiled once per process and copied (deriving the hull kinematics costs far more than a copy).
         chassis = load_chassis(variant, xml_path=xml_file, floor_friction=floor_friction)
         self.model = chassis.model
         self.robot = RobotSpec.from_derived(chassis.model, chassis.kinematics, chassis.geometry)
