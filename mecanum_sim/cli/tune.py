@@ -15,9 +15,10 @@ import sys
 import time
 from pathlib import Path as FilePath
 
-from mecanum_sim.cli.args import add_engine_options, count, file_name, positive, progress_enabled, refuse_same_files
+from mecanum_sim.cli.args import add_engine_options, count, file_name, positive, progress_enabled
 from mecanum_sim.cli.args import seed as seed_type
 from mecanum_sim.errors import ConfigError
+from mecanum_sim.io.files import protect_files
 
 __all__ = ["DEFAULT_SEEDS", "add_parser", "run"]
 
@@ -181,7 +182,7 @@ def _outputs(args: argparse.Namespace) -> tuple[FilePath, FilePath]:
 
     out = FilePath(args.out if args.out is not None else f"tuned/{args.controller}.json")
     study = FilePath(args.study) if args.study is not None else out.with_suffix(".journal")
-    refuse_same_files({"--out": out, "--study": study})
+    protect_files({"--out": out, "--study": study})
     check_study_file(study, args.resume)
     for file in (out, study):
         try:
