@@ -33,13 +33,15 @@ ARMS = ",".join(
 COMMON = ["verdicts", "--backend", "mujoco", "--randomization", "physical", "--store", STORE, "--resume", "--quiet"]
 PAPER = ["--paths", "circle,infinity", "--push", "both", "--feedback", "truth,ekf,odometry_gyro", "--arms", ARMS]
 HELD_OUT = ["--paths", "procedural:0,procedural:1,procedural:2", "--push", "no", "--feedback", "ekf", "--arms", ARMS]
+Q_GRID = "q=5,q=6.51,q=8.47,q=11,q=14.3,q=18.7,q=24.3,q=31.6,q=41.2,q=53.6,q=69.7,q=90.7,q=118,q=154,q=200"
+SELECTION = ["--paths", "circle,infinity", "--push", "no", "--feedback", "truth", "--arms", f"anfis-mpc,mpc,{Q_GRID}"]
 #: name -> the verdicts arguments of one table (the seeds are part of each).
 RUNS = {
     "paper": [*COMMON, *PAPER, "--seeds", "0:8"],
     "paper_fresh": [*COMMON, *PAPER, "--seeds", "500:508"],
     "held_out": [*COMMON, *HELD_OUT, "--seeds", "0:8"],
+    "selection": [*COMMON, *SELECTION, "--seeds", "0:12"],
 }
-HEADLINES = ("paper", "paper_fresh", "held_out")
 BEGIN, END = "<!-- results:begin -->", "<!-- results:end -->"
 
 
@@ -81,6 +83,9 @@ def section(headlines: dict[str, str]) -> str:
         "**Held-out procedural paths (no controller or ANFIS was tuned or trained on them), seeds 0..7:**",
         "",
         headlines["held_out"],
+        "",
+        "The best fixed q, picked on a random half of seeds 0..11 and reported on the other half, 20 splits: "
+        "see docs/results/verdicts_selection.md.",
         END,
     ]
     return "\n".join(parts)
@@ -94,7 +99,7 @@ def main(argv: list[str]) -> int:
     check = "--check" in argv
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp) if check else ROOT / "docs/results"
-        headlines = {name: run(name, folder)[1].strip() for name in HEADLINES}
+        headlines = {name: run(name, folder)[1].strip() for name in RUNS}
     readme = (ROOT / "README.md").read_text()
     new = re.sub(re.escape(BEGIN) + ".*?" + re.escape(END), lambda _: section(headlines), readme, flags=re.S)
     if check:
