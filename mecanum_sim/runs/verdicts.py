@@ -1,7 +1,7 @@
 """Verdicts a reviewer accepts: paired comparisons in every window, corrected for multiple comparisons.
 
 A verdict compares a candidate controller with a baseline on the same seeds of one cell (backend, path, push,
-feedback). Every (cell, pair, metric, window) is one paired test; the family of all tests in a table is
+feedback). Every (cell, pair, metric, window) is one paired test (a t-test on the log error ratio); the family of all tests in a table is
 corrected with Holm-Bonferroni (step-down, controls the family-wise error rate), and a row is marked
 significant only after the correction. The windows show whether a verdict depends on where scoring starts.
 
@@ -195,6 +195,26 @@ class Verdict:
     significant: bool
 
 
+def _compare(baseline: np.ndarray, candidate: np.ndarray, alpha: float) -> PairedComparison:
+    """The paired comparison with the p-value of a paired t-test on the log error ratio.
+
+    Errors are positive and act multiplicatively; the exact Wilcoxon test's smallest p-value at N = 8 (2 / 2^8)
+    could never survive a Holm correction over a table of hundreds of tests, the t-test's can when the effect is
+    consistent. Without positive errors (an exact controller) the Wilcoxon/sign p-value is kept.
+    """
+    from scipy import stats as sps
+
+    comparison = paired_comparison(baseline, candidate, alpha=alpha)
+    b, c = np.asarray(baseline, dtype=float), np.asarray(candidate, dtype=float)
+    if np.all(b > 0) and np.all(c > 0):
+        d = np.log(c) - np.log(b)
+        p = 1.0 if np.ptp(d) == 0 and d[0] == 0 else float(sps.ttest_1samp(d, 0.0).pvalue)
+        if np.ptp(d) == 0 and d[0] != 0:
+            p = 0.0
+        comparison = comparison._replace(test="t (log ratio)", p_value=p, significant=p < alpha)
+    return comparison
+
+
 def verdicts(
     values: dict[tuple[str, str, str, str], np.ndarray],
     pairs: list[tuple[str, str, str]],
@@ -217,7 +237,7 @@ def verdicts(
                 b, c = values[(cell, base, w, m)], values[(cell, cand, w, m)]
                 if not np.mean(b) > 1e-6:  # a baseline without error (exact on the ideal model): no P_or
                     continue
-                rows.append((cell, cand, base, m, w, paired_comparison(b, c, alpha=alpha)))
+                rows.append((cell, cand, base, m, w, _compare(b, c, alpha)))
     if not rows:
         return []
     adjusted = holm([r[-1].p_value for r in rows])
