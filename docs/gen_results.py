@@ -33,13 +33,18 @@ ARMS = ",".join(
 COMMON = ["verdicts", "--backend", "mujoco", "--randomization", "physical", "--store", STORE, "--resume", "--quiet"]
 PAPER = ["--paths", "circle,infinity", "--push", "both", "--arms", ARMS]
 HELD_OUT = ["--paths", "procedural:0,procedural:1,procedural:2", "--push", "no", "--feedback", "ekf", "--arms", ARMS]
+DEAD_RECKONING = [
+    "--paths", "circle,infinity", "--push", "no", "--feedback", "odometry_gyro",
+    "--arms", f"anfis-mpc,mpc,mpc@{TUNED}/mpc.json,pid@{TUNED}/pid.json",
+]  # fmt: skip
 Q_GRID = "q=5,q=6.51,q=8.47,q=11,q=14.3,q=18.7,q=24.3,q=31.6,q=41.2,q=53.6,q=69.7,q=90.7,q=118,q=154,q=200"
 SELECTION = ["--paths", "circle,infinity", "--push", "no", "--feedback", "truth", "--arms", f"anfis-mpc,mpc,{Q_GRID}"]
 #: name -> the verdicts arguments of one table (the seeds are part of each).
 RUNS = {
-    "paper": [*COMMON, *PAPER, "--feedback", "truth,ekf,odometry_gyro", "--seeds", "0:8"],
+    "paper": [*COMMON, *PAPER, "--feedback", "truth,ekf", "--seeds", "0:8"],
     "paper_fresh": [*COMMON, *PAPER, "--feedback", "truth,ekf", "--seeds", "500:508"],
     "held_out": [*COMMON, *HELD_OUT, "--seeds", "0:8"],
+    "dead_reckoning": [*COMMON, *DEAD_RECKONING, "--seeds", "0:8"],
     "selection": [*COMMON, *SELECTION, "--seeds", "0:8"],
 }
 BEGIN, END = "<!-- results:begin -->", "<!-- results:end -->"
@@ -76,13 +81,17 @@ def section(headlines: dict[str, str]) -> str:
         "",
         headlines["paper"],
         "",
-        "**The same cells (truth and EKF) on fresh seeds 500..507:**",
+        "**The same cells on fresh seeds 500..507:**",
         "",
         headlines["paper_fresh"],
         "",
         "**Held-out procedural paths (no controller or ANFIS was tuned or trained on them), seeds 0..7:**",
         "",
         headlines["held_out"],
+        "",
+        "**Dead reckoning (encoders + gyro, no absolute fix), seeds 0..7:**",
+        "",
+        headlines["dead_reckoning"],
         "",
         "The best fixed q, picked on a random half of seeds 0..7 and reported on the other half, 20 splits: "
         "see docs/results/verdicts_selection.md.",
