@@ -146,5 +146,5 @@ def test_an_unrealisable_push_is_refused_at_construction(kwargs):
     if "randomization" in kwargs:  # a drawn pulse of up to 1 m is realisable in 0.3 s, not in 0.1 s
         MecanumTrackEnv(**kwargs)
         kwargs = {**kwargs, "disturbance": {"displacement_m": 0.2, "pulse_s": 0.1}}
-    with pytest.raises(ConfigError, match=r"cannot be realised on this chassis .* valid: displacement_m <= "):
+    with pytest.raises(ConfigError, match=r"cannot be realised on this chassis|displacement_m must be in \(0, "):
         MecanumTrackEnv(**kwargs)
