@@ -151,25 +151,10 @@ def _pct(c, significant: bool) -> str:
     return f"{100 * c.p_or:+.0f}%{'*' if significant else ''}"
 
 
-def markdown(report: dict) -> str:
-    """The report as Markdown: arm means, the Holm-corrected verdicts, the selection's stability."""
+def _verdict_lines(report: dict) -> list[str]:
+    """The Holm-corrected verdict rows: main window per metric, then the dl peak's window sensitivity."""
     w = report["window"]
     lines = [
-        f"Seeds {report['seeds'][0]}..{report['seeds'][-1]} (N = {len(report['seeds'])} per arm, paired); "
-        f"dl in cm, dphi in 0.01 rad, scored {w}; mean [95 % BCa CI] of the true error.",
-        "",
-        "| cell | arm | dl peak | dphi peak | believed dl peak | estimate error peak [cm] | failed |",
-        "|---|---|---|---|---|---|---|",
-    ]
-    for r in report["summaries"]:
-        dl, dp = r["dl_peak"], r["dphi_peak"]
-        believed = "truth" if r["belief_dl_peak"] is None else f"{r['belief_dl_peak']:.3g}"
-        lines.append(
-            f"| {r['cell']} | {r['arm']} | {dl.mean:.3g} [{dl.ci.low:.3g}, {dl.ci.high:.3g}] | "
-            f"{dp.mean:.3g} [{dp.ci.low:.3g}, {dp.ci.high:.3g}] | {believed} | {r['estimate_error_peak_cm']:.3g} | "
-            f"{r['failed']} |"
-        )
-    lines += [
         "",
         "P_or = (baseline - candidate) / baseline of the means (> 0: the candidate's error is smaller), "
         f"win = share of seeds it is better; * = significant after Holm-Bonferroni over all "
@@ -200,6 +185,28 @@ def markdown(report: dict) -> str:
             + " / ".join(_pct(v.comparison, v.significant) for v in windows)
             + " |"
         )
+    return lines
+
+
+def markdown(report: dict) -> str:
+    """The report as Markdown: arm means, the Holm-corrected verdicts, the selection's stability."""
+    w = report["window"]
+    lines = [
+        f"Seeds {report['seeds'][0]}..{report['seeds'][-1]} (N = {len(report['seeds'])} per arm, paired); "
+        f"dl in cm, dphi in 0.01 rad, scored {w}; mean [95 % BCa CI] of the true error.",
+        "",
+        "| cell | arm | dl peak | dphi peak | believed dl peak | estimate error peak [cm] | failed |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for r in report["summaries"]:
+        dl, dp = r["dl_peak"], r["dphi_peak"]
+        believed = "truth" if r["belief_dl_peak"] is None else f"{r['belief_dl_peak']:.3g}"
+        lines.append(
+            f"| {r['cell']} | {r['arm']} | {dl.mean:.3g} [{dl.ci.low:.3g}, {dl.ci.high:.3g}] | "
+            f"{dp.mean:.3g} [{dp.ci.low:.3g}, {dp.ci.high:.3g}] | {believed} | {r['estimate_error_peak_cm']:.3g} | "
+            f"{r['failed']} |"
+        )
+    lines += _verdict_lines(report)
     if report["selection"]:
         lines += [
             "",
