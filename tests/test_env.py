@@ -24,7 +24,10 @@ def test_check_env_passes(backend):
 
 
 def test_make_without_prior_import():
-    code = "import gymnasium as g; e = g.make('mecanum_sim:MecanumTrack-v1', duration=1.0, backend='kinematic'); print(e.reset(seed=0)[0].shape)"
+    code = (
+        "import gymnasium as g; e = g.make('mecanum_sim:MecanumTrack-v1', duration=1.0, backend='kinematic'); "
+        "print(e.reset(seed=0)[0].shape)"
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "(25,)"
 
@@ -170,7 +173,7 @@ def test_kinematic_push_is_an_exact_jump():
 
 @pytest.mark.parametrize("backend", ["mujoco", "kinematic"])
 def test_frame_sampling_does_not_change_the_physics(backend):
-    """30 Hz frames (every 17 physics steps, not a divisor of the 250 per period) keep the time exact and the spacing uniform."""
+    """30 Hz frames (every 17 physics steps, not a divisor of 250 per period): exact times, uniform spacing."""
     runs = {}
     for rate in (None, 30.0):
         env = gym.make("MecanumTrack-v1", backend=backend, duration=2.0, frame_rate=rate, disturbance=None)

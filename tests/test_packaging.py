@@ -23,7 +23,7 @@ PYPROJECT = tomllib.loads((ROOT / "pyproject.toml").read_text())
 
 
 def test_every_source_package_is_installed():
-    """A sub-package missing from ``[tool.setuptools] packages`` imports in a checkout but not after ``pip install .``."""
+    """A sub-package missing from ``[tool.setuptools] packages`` imports in a checkout, not after ``pip install .``."""
     listed = set(PYPROJECT["tool"]["setuptools"]["packages"])
     found = {
         ".".join(init.parent.relative_to(ROOT).parts)
@@ -91,7 +91,7 @@ def _digests(folder: Path) -> dict[str, str]:
 
 
 def test_non_editable_install_works_from_another_folder(tmp_path):
-    """``pip install .`` (a wheel, not a link to the checkout) runs, types, licenses, and never writes into site-packages."""
+    """``pip install .`` (a wheel, not a link to the checkout) runs, types, licenses, never writes site-packages."""
     src = _source_copy(tmp_path)
     venv = tmp_path / "venv"
     subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True)
@@ -118,7 +118,10 @@ def test_non_editable_install_works_from_another_folder(tmp_path):
             [str(venv / "bin" / "mecanum-sim"), *args], capture_output=True, text=True, cwd=work, env=env, timeout=300
         )
 
-    probe = "import mecanum_sim, pathlib; p = pathlib.Path(mecanum_sim.__file__).parent; print(p, (p / 'py.typed').is_file())"
+    probe = (
+        "import mecanum_sim, pathlib; p = pathlib.Path(mecanum_sim.__file__).parent; "
+        "print(p, (p / 'py.typed').is_file())"
+    )
     where, typed = subprocess.run(
         [py, "-c", probe], capture_output=True, text=True, cwd=work, env=env, check=True
     ).stdout.split()

@@ -1,7 +1,8 @@
 """Verdicts a reviewer accepts: paired comparisons in every window, corrected for multiple comparisons.
 
 A verdict compares a candidate controller with a baseline on the same seeds of one cell (backend, path, push,
-feedback). Every (cell, pair, metric, window) is one paired test (a t-test on the log error ratio); the family of all tests in a table is
+feedback). Every (cell, pair, metric, window) is one paired test (a t-test on the log error ratio); the family
+of all tests in a table is
 corrected with Holm-Bonferroni (step-down, controls the family-wise error rate), and a row is marked
 significant only after the correction. The windows show whether a verdict depends on where scoring starts.
 

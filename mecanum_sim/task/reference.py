@@ -68,7 +68,7 @@ class ReferenceWindow:
         return TrackingErrors(distance, heading, side)
 
     def observation(self, k: int, pose: np.ndarray, twist: np.ndarray, wheel_speeds: np.ndarray) -> np.ndarray:
-        """The env's observation (see ``MecanumTrackEnv``): reference now and ahead relative to the robot, twist, wheels."""
+        """The observation (see ``MecanumTrackEnv``): reference now and ahead relative to the robot, twist, wheels."""
         R = rotation(pose[2])
         ref = self.pose(k)
         parts = [
