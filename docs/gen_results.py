@@ -38,7 +38,7 @@ DEAD_RECKONING = [
     "--arms", f"anfis-mpc,mpc,mpc@{TUNED}/mpc.json,pid@{TUNED}/pid.json",
 ]  # fmt: skip
 Q_GRID = "q=5,q=6.51,q=8.47,q=11,q=14.3,q=18.7,q=24.3,q=31.6,q=41.2,q=53.6,q=69.7,q=90.7,q=118,q=154,q=200"
-SELECTION = ["--paths", "circle,infinity", "--push", "no", "--feedback", "truth", "--arms", f"anfis-mpc,mpc,{Q_GRID}"]
+SELECTION = ["--paths", "circle", "--push", "no", "--feedback", "truth", "--arms", f"anfis-mpc,mpc,{Q_GRID}"]
 #: name -> the verdicts arguments of one table (the seeds are part of each).
 RUNS = {
     "paper": [*COMMON, *PAPER, "--feedback", "truth,ekf", "--seeds", "0:8"],
