@@ -108,7 +108,13 @@ def main(argv: list[str]) -> int:
     check = "--check" in argv
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp) if check else ROOT / "docs/results"
-        headlines = {name: run(name, folder)[1].strip() for name in RUNS}
+        outputs = {name: run(name, folder) for name in RUNS}
+    headlines = {name: text.strip() for name, (_, text) in outputs.items()}
+    if check:
+        missing = [name for name, (printed, _) in outputs.items() if "(0 run)" not in printed]
+        if missing:
+            print(f"the store lacked rollouts of {', '.join(missing)}: run python docs/gen_results.py", file=sys.stderr)
+            return 1
     readme = (ROOT / "README.md").read_text()
     new = re.sub(re.escape(BEGIN) + ".*?" + re.escape(END), lambda _: section(headlines), readme, flags=re.S)
     if check:
