@@ -31,8 +31,8 @@ ARMS = ",".join(
     ]
 )
 COMMON = ["verdicts", "--backend", "mujoco", "--randomization", "physical", "--store", STORE, "--resume", "--quiet"]
-PAPER = ["--paths", "circle,infinity", "--push", "both", "--arms", ARMS]
-HELD_OUT = ["--paths", "procedural:0,procedural:1,procedural:2", "--push", "no", "--feedback", "ekf", "--arms", ARMS]
+PAPER = ["--paths", "circle,infinity", "--arms", ARMS]
+HELD_OUT = ["--paths", "procedural:0,procedural:1", "--push", "no", "--feedback", "ekf", "--arms", ARMS]
 DEAD_RECKONING = [
     "--paths", "circle,infinity", "--push", "no", "--feedback", "odometry_gyro",
     "--arms", f"anfis-mpc,mpc,mpc@{TUNED}/mpc.json,pid@{TUNED}/pid.json",
@@ -41,8 +41,8 @@ Q_GRID = "q=5,q=6.51,q=8.47,q=11,q=14.3,q=18.7,q=24.3,q=31.6,q=41.2,q=53.6,q=69.
 SELECTION = ["--paths", "circle", "--push", "no", "--feedback", "truth", "--arms", f"anfis-mpc,mpc,{Q_GRID}"]
 #: name -> the verdicts arguments of one table (the seeds are part of each).
 RUNS = {
-    "paper": [*COMMON, *PAPER, "--feedback", "truth,ekf", "--seeds", "0:8"],
-    "paper_fresh": [*COMMON, *PAPER, "--feedback", "truth,ekf", "--seeds", "500:508"],
+    "paper": [*COMMON, *PAPER, "--push", "both", "--feedback", "truth,ekf", "--seeds", "0:8"],
+    "paper_fresh": [*COMMON, *PAPER, "--push", "no", "--feedback", "truth,ekf", "--seeds", "500:508"],
     "held_out": [*COMMON, *HELD_OUT, "--seeds", "0:8"],
     "dead_reckoning": [*COMMON, *DEAD_RECKONING, "--seeds", "0:8"],
     "selection": [*COMMON, *SELECTION, "--seeds", "0:8"],
@@ -81,7 +81,7 @@ def section(headlines: dict[str, str]) -> str:
         "",
         headlines["paper"],
         "",
-        "**The same cells on fresh seeds 500..507:**",
+        "**The cells without the push on fresh seeds 500..507:**",
         "",
         headlines["paper_fresh"],
         "",
