@@ -105,3 +105,18 @@ def test_bad_input_is_one_line(extra, message, capsys):
     code = main(["verdicts", "--backend", "kinematic", "--quiet", *extra])
     err = capsys.readouterr().err
     assert code == 2 and message in err and len(err.strip().splitlines()) == 1
+
+
+def test_an_output_on_an_input_or_another_output_is_refused(tmp_path, capsys):
+    from mecanum_sim.cli import main
+
+    params = tmp_path / "pid.json"
+    params.write_text('{"controller": "pid", "params": {}}')
+    before = params.read_bytes()
+    base = ["verdicts", "--backend", "kinematic", "--paths", "circle", "--push", "no", "--seeds", "0:4", "--quiet"]
+    assert main([*base, "--arms", f"pid@{params},mpc", "--json", str(params)]) == 2
+    assert params.read_bytes() == before
+    same = str(tmp_path / "v.out")
+    assert main([*base, "--arms", "pid,mpc", "--json", same, "--markdown", same]) == 2
+    assert main([*base, "--arms", "pid,mpc", "--store", same, "--json", same]) == 2
+    assert "same file" in capsys.readouterr().err

@@ -80,14 +80,19 @@ def add_output_options(r: argparse.ArgumentParser) -> None:
 
 
 def inputs(args: argparse.Namespace) -> dict[str, str | None]:
-    """The files a rollout reads: a CSV ``--path`` and the ANFIS file of anfis-mpc (``--anfis`` or the default)."""
+    """The files a rollout reads: a CSV ``--path``, the ANFIS file, ``--params`` and ``--sensors``."""
     from mecanum_sim.runs.factories import default_anfis_file
 
     csv = args.path if args.path.lower().endswith(".csv") or FilePath(args.path).is_file() else None
     anfis = args.anfis
     if anfis is None and args.controller == "anfis-mpc":
         anfis = str(default_anfis_file(args.path))
-    return {"--path": csv, "--anfis" if args.anfis else "the default ANFIS file": anfis}
+    return {
+        "--path": csv,
+        "--anfis" if args.anfis else "the default ANFIS file": anfis,
+        "--params": getattr(args, "params", None),
+        "--sensors": getattr(args, "sensors", None),
+    }
 
 
 def _add_live_options(r: argparse.ArgumentParser) -> None:

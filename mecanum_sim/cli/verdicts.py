@@ -111,6 +111,25 @@ def _jobs(args: argparse.Namespace):
     return jobs, arms[0].label
 
 
+def _protect(args: argparse.Namespace, jobs) -> None:
+    """Refuse an output that is another output or an input (store, parameter files, ANFIS files, CSV paths)."""
+    from mecanum_sim.io.files import protect_files
+
+    read = {"parameter file": [], "ANFIS file": [], "--paths": []}
+    for arm in _names(args.arms, "arms"):
+        head = arm.partition("+")[0]
+        if "@" in head:
+            read["parameter file"].append(head.partition("@")[2])
+    for _, _, _, spec in jobs:
+        if spec.anfis:
+            read["ANFIS file"].append(spec.anfis)
+        if str(spec.path).lower().endswith(".csv"):
+            read["--paths"].append(str(spec.path))
+    read = {k: sorted(set(v)) for k, v in read.items()}
+    outputs = {"--json": args.json, "--markdown": args.markdown, "--headline": args.headline, "--store": args.store}
+    protect_files({k: v for k, v in outputs.items() if v != "-"}, read)
+
+
 def run(args: argparse.Namespace) -> int:
     """Run the ``verdicts`` command; returns the exit code."""
     from mecanum_sim.runs.engine import make_engine
@@ -124,6 +143,7 @@ def run(args: argparse.Namespace) -> int:
     if not 1 <= args.splits <= 1000:
         raise ConfigError(f"--splits must be in [1, 1000], got {args.splits}")
     jobs, candidate = _jobs(args)
+    _protect(args, jobs)
     start = time.perf_counter()
     store = ResultStore(args.store, resume=args.resume) if args.store else contextlib.nullcontext()
     with make_engine(args.engine, workers=args.workers, address=args.ray_address) as engine, store as opened:
