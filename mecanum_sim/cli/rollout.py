@@ -190,6 +190,8 @@ def _notes(args: argparse.Namespace, spec, env, say) -> None:
             f"note: frames are recorded every {env.frame_period * 1e3:.0f} ms ({1.0 / env.frame_period:.1f} Hz), "
             f"the nearest multiple of the physics step to {asked} {spec.frame_rate:g}"
         )
+    if spec.disturbance == "paper" and env.disturbance is None and env.path.default_disturbance_m:
+        say(f"note: no push: the paper's push at t = 10 s is past the {args.duration:g} s episode")
     if env.path.time_span is not None:
         first, last = env.path.time_span
         if first > 0:
