@@ -33,6 +33,11 @@ ARMS = ",".join(
 COMMON = ["verdicts", "--backend", "mujoco", "--randomization", "physical", "--store", STORE, "--resume", "--quiet"]
 PAPER = ["--paths", "circle,infinity", "--arms", ARMS]
 HELD_OUT = ["--paths", "procedural:0,procedural:1", "--push", "no", "--feedback", "ekf", "--arms", ARMS]
+#: Does adaptive q help a tuned MPC? The ANFIS relabelled for the tuned MPC against that MPC (no new rollouts).
+ADAPTIVE = [
+    "--paths", "circle,infinity", "--feedback", "truth,ekf",
+    "--arms", f"anfis-mpc@{TUNED}/relabelled.json+docs/results/anfis_tuned,mpc@{TUNED}/mpc.json",
+]  # fmt: skip
 DEAD_RECKONING = [
     "--paths", "circle,infinity", "--push", "no", "--feedback", "odometry_gyro",
     "--arms", f"anfis-mpc,mpc,mpc@{TUNED}/mpc.json,pid@{TUNED}/pid.json",
@@ -43,6 +48,8 @@ SELECTION = ["--paths", "circle", "--push", "no", "--feedback", "truth", "--arms
 RUNS = {
     "paper": [*COMMON, *PAPER, "--push", "both", "--feedback", "truth,ekf", "--seeds", "0:8"],
     "paper_fresh": [*COMMON, *PAPER, "--push", "no", "--feedback", "truth,ekf", "--seeds", "500:508"],
+    "adaptive": [*COMMON, *ADAPTIVE, "--push", "both", "--seeds", "0:8"],
+    "adaptive_fresh": [*COMMON, *ADAPTIVE, "--push", "no", "--seeds", "500:508"],
     "held_out": [*COMMON, *HELD_OUT, "--seeds", "0:8"],
     "dead_reckoning": [*COMMON, *DEAD_RECKONING, "--seeds", "0:8"],
     "selection": [*COMMON, *SELECTION, "--seeds", "0:8"],
@@ -84,6 +91,13 @@ def section(headlines: dict[str, str]) -> str:
         "**The cells without the push on fresh seeds 500..507:**",
         "",
         headlines["paper_fresh"],
+        "",
+        "**Does adaptive q help a tuned MPC?** The ANFIS relabelled for the tuned MPC (its rho and N_p) against"
+        " that MPC, seeds 0..7, then the no-push cells on seeds 500..507:",
+        "",
+        headlines["adaptive"],
+        "",
+        headlines["adaptive_fresh"],
         "",
         "**Held-out procedural paths (no controller or ANFIS was tuned or trained on them), seeds 0..7:**",
         "",

@@ -245,14 +245,14 @@ def markdown(report: dict) -> str:
 
 
 def headline(report: dict) -> str:
-    """One table: each arm's mean true dl peak per cell; * where it differs from the candidate after Holm."""
+    """One table: each arm's mean true dl and dphi peak per cell; * where it differs from the candidate after Holm."""
     arms = list(dict.fromkeys(r["arm"] for r in report["summaries"]))
     w = report["window"]
-    index = {(v.cell, v.baseline): v for v in report["verdicts"] if v.window == w and v.metric == "dl_peak"}
+    index = {(v.cell, v.baseline, v.metric): v for v in report["verdicts"] if v.window == w}
     lines = [
-        f"Mean true dl peak [cm] {w}, N = {len(report['seeds'])} paired seeds ({report['seeds'][0]}.."
-        f"{report['seeds'][-1]}); * = differs from {arms[0]} after Holm-Bonferroni over the whole table; "
-        f"in brackets: what {arms[0]} believed its dl peak was.",
+        f"Mean true dl peak [cm] / dphi peak [0.01 rad] {w}, N = {len(report['seeds'])} paired seeds "
+        f"({report['seeds'][0]}..{report['seeds'][-1]}); * = differs from {arms[0]} after Holm-Bonferroni over "
+        f"all {len(report['verdicts'])} tests of the table; in brackets: the dl peak {arms[0]} believed.",
         "",
         "| cell | " + " | ".join(arms) + " |",
         "|---|" + "---|" * len(arms),
@@ -263,10 +263,13 @@ def headline(report: dict) -> str:
     for cell, by_arm in rows.items():
         first = by_arm[arms[0]]
         believed = "" if first["belief_dl_peak"] is None else f" ({first['belief_dl_peak']:.2f})"
-        cols = [f"{first['dl_peak'].mean:.2f}{believed}"]
+        cols = [f"{first['dl_peak'].mean:.2f} / {first['dphi_peak'].mean:.2f}{believed}"]
         for a in arms[1:]:
-            v = index.get((cell, a))
-            cols.append(f"{by_arm[a]['dl_peak'].mean:.2f}{'*' if v is not None and v.significant else ''}")
+            marks = [
+                "*" if (v := index.get((cell, a, m))) is not None and v.significant else ""
+                for m in ("dl_peak", "dphi_peak")
+            ]
+            cols.append(f"{by_arm[a]['dl_peak'].mean:.2f}{marks[0]} / {by_arm[a]['dphi_peak'].mean:.2f}{marks[1]}")
         lines.append(f"| {cell} | " + " | ".join(cols) + " |")
     return "\n".join(lines)
 
