@@ -170,3 +170,15 @@ def test_agent_from_a_package_in_the_current_folder_and_record_folder_created(tm
     argv = ["evaluate", "my_pkg.ctrl:make", "--tasks", "strafe_kinematic", "--seeds", "1", "--engine", "serial"]
     assert main([*argv, "--record", "recs/new", "--quiet"]) == 0
     assert [p.name for p in (tmp_path / "recs" / "new").iterdir()] == ["strafe_kinematic_my_pkg.ctrl_make_seed0.rrd"]
+
+
+def test_seed_start_scores_other_seeds(tmp_path):
+    import json
+
+    def score(start: int) -> float:
+        out = tmp_path / f"{start}.json"
+        args = ["evaluate", "zero", "--tasks", "circle_kinematic", "--seeds", "2", "--seed-start", str(start)]
+        assert main([*args, "--engine", "serial", "--quiet", "--json", str(out)]) == 0
+        return json.loads(out.read_text())["rows"][0]["return"]["mean"]
+
+    assert score(0) != score(7)

@@ -13,6 +13,7 @@ from mecanum_sim.cli.args import (
     add_engine_options,
     add_scenario_options,
     check_engine_options,
+    count,
     file_name,
     mpc_overrides,
     progress_enabled,
@@ -60,6 +61,13 @@ def add_parser(sub) -> None:
         default=DEFAULT_SEEDS,
         metavar="N",
         help=f"seeds per arm and cell, paired across arms, 4 to 1000 (default: {DEFAULT_SEEDS})",
+    )
+    c.add_argument(
+        "--seed-start",
+        type=count("--seed-start", 10**9, minimum=0),
+        default=0,
+        metavar="S",
+        help="first seed: the seeds are S..S+N-1, so a table can be checked on fresh seeds (default: 0)",
     )
     c.add_argument(
         "--anfis-tag",
@@ -143,6 +151,10 @@ def _seed_count(text: str) -> int:
     return n
 
 
+def _seed_list(args: argparse.Namespace) -> list[int]:
+    return list(range(args.seed_start, args.seed_start + args.seeds))
+
+
 def _jobs(args: argparse.Namespace):
     """The ensemble's jobs, every cell's scenario checked and no output on an input, before anything runs."""
     from mecanum_sim.runs.compare import validate
@@ -163,10 +175,10 @@ def _jobs(args: argparse.Namespace):
         },
     )
     cells = [Cell(b, p, pushed) for b in backends for p in paths for pushed in (False, True)]
-    tuned, notes = tuned_arms(args.params or (), list(range(args.seeds)))
+    tuned, notes = tuned_arms(args.params or (), _seed_list(args))
     for note in notes:
         print(note)
-    jobs = ensemble_jobs(cells, list(range(args.seeds)), args.duration, anfis, tuned)
+    jobs = ensemble_jobs(cells, _seed_list(args), args.duration, anfis, tuned)
     extra = dict(variant=args.variant, floor_friction=args.floor_friction, control_period=args.control_period)
     overrides = mpc_overrides(args)
     jobs = [(c, a, s, replace(spec, **extra, mpc={**overrides, **spec.mpc})) for c, a, s, spec in jobs]
@@ -230,7 +242,7 @@ def run(args: argparse.Namespace) -> int:
         )
         workers = engine.workers
         ran = len(opened) - held if opened is not None else len(jobs)
-    report = analyse(jobs, metrics, list(range(args.seeds)))
+    report = analyse(jobs, metrics, _seed_list(args))
     wall = time.perf_counter() - start
     table = markdown_table(report)
     print(

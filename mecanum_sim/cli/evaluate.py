@@ -49,7 +49,14 @@ def add_parser(sub) -> None:
         type=count("seed count", MAX_SEEDS),
         default=5,
         metavar="N",
-        help="episodes per agent and task, seeds 0..N-1 (default: 5)",
+        help="episodes per agent and task, seeds S..S+N-1 (default: 5)",
+    )
+    e.add_argument(
+        "--seed-start",
+        type=count("--seed-start", 10**9, minimum=0),
+        default=0,
+        metavar="S",
+        help="first seed (default: 0): check a leaderboard on fresh seeds",
     )
     e.add_argument(
         "--episode-timeout",
@@ -202,7 +209,10 @@ def run(args: argparse.Namespace) -> int:
 
     agents, tasks = _prepare(args, say)
     jobs = [
-        EvalJob(t, a, s, args.record, args.episode_timeout) for a in agents for t in tasks for s in range(args.seeds)
+        EvalJob(t, a, s, args.record, args.episode_timeout)
+        for a in agents
+        for t in tasks
+        for s in range(args.seed_start, args.seed_start + args.seeds)
     ]
     start = time.perf_counter()
     results = _results(args, jobs)
