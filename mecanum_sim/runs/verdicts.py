@@ -117,7 +117,10 @@ def _spec(cell: VerdictCell, arm: VerdictArm, seed: int, base: RolloutSpec) -> R
 
     anfis = digest = None
     if arm.controller == "anfis-mpc":
-        anfis = str(anfis_file(cell.path, arm.anfis_dir) if arm.anfis_dir else default_anfis_file(cell.path))
+        from mecanum_sim.task.paths import PAPER_PATHS
+
+        own = cell.path if cell.path in PAPER_PATHS else "circle"  # the circle's ANFIS off the paper's paths
+        anfis = str(anfis_file(own, arm.anfis_dir) if arm.anfis_dir else default_anfis_file(cell.path))
         if not FilePath(anfis).is_file():
             raise ConfigError(f"arm {arm.label!r}: ANFIS file {anfis!r} does not exist")
         digest = file_sha256(anfis)
