@@ -106,6 +106,13 @@ nav:
       - "Full table: compare": results/compare.md
       - "Full table: ANFIS labelled in MuJoCo": results/compare_anfis_mujoco.md
       - "Full table: leaderboard": results/leaderboard.md
+      - "Verdicts: paper paths": results/verdicts_paper.md
+      - "Verdicts: fresh seeds": results/verdicts_paper_fresh.md
+      - "Verdicts: adaptive q on a tuned MPC": results/verdicts_adaptive.md
+      - "Verdicts: adaptive q, fresh seeds": results/verdicts_adaptive_fresh.md
+      - "Verdicts: held-out paths": results/verdicts_held_out.md
+      - "Verdicts: dead reckoning": results/verdicts_dead_reckoning.md
+      - "Verdicts: best fixed q selection": results/verdicts_selection.md
       - Benchmarks: benchmarks.md
   - Reference:
       - CLI: cli.md

@@ -41,7 +41,7 @@ def test_the_readme_opens_with_the_two_commands():
 def test_the_readme_is_short_and_its_results_can_be_replaced():
     assert len(README.splitlines()) <= 200
     begin, end = README.index("<!-- results:begin -->"), README.index("<!-- results:end -->")
-    assert begin < end and "mecanum-sim compare" in README[begin:end]
+    assert begin < end and "docs/gen_results.py" in README[begin:end]
 
 
 def _nav_pages() -> list[str]:
