@@ -100,6 +100,7 @@ nav:
       - The ANFIS in depth: anfis.md
       - Many rollouts (engine, store): runs.md
       - Tuning: tuning.md
+      - "Verdicts: Holm-corrected comparisons": verdicts.md
       - Recordings and video: recordings.md
   - Results:
       - results.md
@@ -112,7 +113,7 @@ nav:
       - API:
           - api/index.md
           - Task (env, suite, paths): api/task.md
-          - Runs (runner, experiments, evaluate): api/runs.md
+          - Runs (runner, agents, evaluate, tune, verdicts): api/runs.md
           - Statistics and result store: api/stats.md
           - Physics (robot, push, backends): api/physics.md
           - Sensing: api/sensing.md
