@@ -1,7 +1,7 @@
-"""The headless ``mecanum-sim`` command: ``rollout``, ``compare``, ``evaluate`` and ``train-anfis``.
+"""The headless ``mecanum-sim`` command: rollout, compare, verdicts, evaluate, tune and train-anfis.
 
-One module per command (:mod:`~mecanum_sim.cli.rollout`,
-:mod:`~mecanum_sim.cli.compare`, :mod:`~mecanum_sim.cli.train`), each adding
+One module per command (:mod:`~mecanum_sim.cli.rollout`, :mod:`~mecanum_sim.cli.compare`,
+:mod:`~mecanum_sim.cli.verdicts`, :mod:`~mecanum_sim.cli.tune`, :mod:`~mecanum_sim.cli.train`), each adding
 its parser and running it; :mod:`~mecanum_sim.cli.args` holds the shared
 argument types and :mod:`~mecanum_sim.cli.report` the output formatting.
 

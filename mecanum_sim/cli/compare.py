@@ -34,6 +34,24 @@ _HEADER = [
 DEFAULT_SEEDS = 12
 
 
+def _add_seed_options(c) -> None:
+    """``--seeds N`` and ``--seed-start S``: the paired seeds S..S+N-1."""
+    c.add_argument(
+        "--seeds",
+        type=_seed_count,
+        default=DEFAULT_SEEDS,
+        metavar="N",
+        help=f"seeds per arm and cell, paired across arms, 4 to 1000 (default: {DEFAULT_SEEDS})",
+    )
+    c.add_argument(
+        "--seed-start",
+        type=count("--seed-start", 10**9, minimum=0),
+        default=0,
+        metavar="S",
+        help="first seed: the seeds are S..S+N-1, so a table can be checked on fresh seeds (default: 0)",
+    )
+
+
 def add_parser(sub) -> None:
     """Add the ``compare`` command to the subparsers ``sub``."""
     c = sub.add_parser(
@@ -55,20 +73,7 @@ def add_parser(sub) -> None:
         help="comma-separated backends: mujoco, kinematic (default: mujoco,kinematic)",
     )
     c.add_argument("--paths", default="circle,infinity", help="comma-separated paper paths (default: circle,infinity)")
-    c.add_argument(
-        "--seeds",
-        type=_seed_count,
-        default=DEFAULT_SEEDS,
-        metavar="N",
-        help=f"seeds per arm and cell, paired across arms, 4 to 1000 (default: {DEFAULT_SEEDS})",
-    )
-    c.add_argument(
-        "--seed-start",
-        type=count("--seed-start", 10**9, minimum=0),
-        default=0,
-        metavar="S",
-        help="first seed: the seeds are S..S+N-1, so a table can be checked on fresh seeds (default: 0)",
-    )
+    _add_seed_options(c)
     c.add_argument(
         "--anfis-tag",
         default=None,

@@ -113,7 +113,7 @@ def _jobs(args: argparse.Namespace):
 
 def _protect(args: argparse.Namespace, jobs) -> None:
     """Refuse an output that is another output or an input (store, parameter files, ANFIS files, CSV paths)."""
-    from mecanum_sim.io.files import protect_files
+    from mecanum_sim.io.files import check_output_file, protect_files
 
     read = {"parameter file": [], "ANFIS file": [], "--paths": []}
     for arm in _names(args.arms, "arms"):
@@ -128,6 +128,9 @@ def _protect(args: argparse.Namespace, jobs) -> None:
     read = {k: sorted(set(v)) for k, v in read.items()}
     outputs = {"--json": args.json, "--markdown": args.markdown, "--headline": args.headline, "--store": args.store}
     protect_files({k: v for k, v in outputs.items() if v != "-"}, read)
+    for file in (args.json, args.markdown, args.headline):
+        if file and file != "-":
+            check_output_file(file, "output")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -142,13 +145,18 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError("--resume continues the sweep in --store FILE; give --store")
     if not 1 <= args.splits <= 1000:
         raise ConfigError(f"--splits must be in [1, 1000], got {args.splits}")
+    if args.duration < max(WINDOWS.values()) + 5.0:
+        raise ConfigError(
+            f"--duration {args.duration:g} s leaves no scoring window: the latest window starts at "
+            f"{max(WINDOWS.values()):g} s, so give --duration >= {max(WINDOWS.values()) + 5:g} s"
+        )
     jobs, candidate = _jobs(args)
     _protect(args, jobs)
     start = time.perf_counter()
     store = ResultStore(args.store, resume=args.resume) if args.store else contextlib.nullcontext()
     with make_engine(args.engine, workers=args.workers, address=args.ray_address) as engine, store as opened:
         if opened is not None:
-            opened.check_task(task_name(verdict_metrics))
+            opened.check_task(task_name(verdict_metrics), {"windows": dict, "termination_reason": str})
         held = len(opened) if opened is not None else 0
         results = engine.map(
             verdict_metrics, [spec for *_, spec in jobs], progress=progress_enabled(args), desc="rollouts", store=opened

@@ -159,6 +159,9 @@ def agent_files(agent: str) -> list[str]:
     if agent.startswith("sb3:"):
         model = agent[4:]
         return [model] + ([str(normaliser_file(model))] if normaliser_file(model).is_file() else [])
+    controller, at, params = agent.partition("@")
+    if at and ":" not in controller:  # CONTROLLER@FILE: the parameter file
+        return [params]
     target = agent[7:] if agent.startswith("policy:") else agent
     file = _module_file(target) if ":" in target else None
     return [file] if file else []
