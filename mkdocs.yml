@@ -113,7 +113,9 @@ nav:
       - "Verdicts: adaptive q, fresh seeds": results/verdicts_adaptive_fresh.md
       - "Verdicts: held-out paths": results/verdicts_held_out.md
       - "Verdicts: dead reckoning": results/verdicts_dead_reckoning.md
+      - "Verdicts: dead reckoning, fresh seeds": results/verdicts_dead_reckoning_fresh.md
       - "Verdicts: best fixed q selection": results/verdicts_selection.md
+      - "Verdicts: best fixed q selection, fresh seeds": results/verdicts_selection_fresh.md
       - Benchmarks: benchmarks.md
   - Reference:
       - CLI: cli.md

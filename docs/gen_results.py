@@ -52,7 +52,9 @@ RUNS = {
     "adaptive_fresh": [*COMMON, *ADAPTIVE, "--push", "no", "--seeds", "500:508"],
     "held_out": [*COMMON, *HELD_OUT, "--seeds", "0:8"],
     "dead_reckoning": [*COMMON, *DEAD_RECKONING, "--seeds", "0:8"],
+    "dead_reckoning_fresh": [*COMMON, *DEAD_RECKONING, "--seeds", "500:508"],
     "selection": [*COMMON, *SELECTION, "--seeds", "0:8"],
+    "selection_fresh": [*COMMON, *SELECTION, "--seeds", "500:508"],
 }
 BEGIN, END = "<!-- results:begin -->", "<!-- results:end -->"
 
@@ -103,12 +105,14 @@ def section(headlines: dict[str, str]) -> str:
         "",
         headlines["held_out"],
         "",
-        "**Dead reckoning (encoders + gyro, no absolute fix), seeds 0..7:**",
+        "**Dead reckoning (encoders + gyro, no absolute fix), seeds 0..7 and 500..507:**",
         "",
         headlines["dead_reckoning"],
         "",
-        "The best fixed q, picked on a random half of seeds 0..7 and reported on the other half, 20 splits: "
-        "see docs/results/verdicts_selection.md.",
+        headlines["dead_reckoning_fresh"],
+        "",
+        "The best fixed q, picked on a random half of the seeds and reported on the other half, 20 splits: "
+        "docs/results/verdicts_selection.md (seeds 0..7) and verdicts_selection_fresh.md (500..507).",
         END,
     ]
     return "\n".join(parts)
