@@ -107,6 +107,7 @@ nav:
       - "Full table: compare": results/compare.md
       - "Full table: ANFIS labelled in MuJoCo": results/compare_anfis_mujoco.md
       - "Full table: leaderboard": results/leaderboard.md
+      - "Full table: leaderboard, fresh seeds": results/leaderboard_fresh.md
       - "Verdicts: paper paths": results/verdicts_paper.md
       - "Verdicts: fresh seeds": results/verdicts_paper_fresh.md
       - "Verdicts: adaptive q on a tuned MPC": results/verdicts_adaptive.md
